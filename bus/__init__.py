@@ -1,0 +1,1 @@
+"""Key expressions, wire messages, zenoh session configuration and fault injection."""

@@ -1,0 +1,1 @@
+"""Loads a topology, configures agents, runs the clocks, launches swarms; the CLI."""

@@ -1,0 +1,1 @@
+"""Subscribes to a run, writes the recording, verifies counts, inspects, plots."""

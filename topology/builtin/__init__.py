@@ -1,0 +1,1 @@
+"""Built-in topologies (YAML files beside this module), addressable by name."""

@@ -1,0 +1,103 @@
+"""Load a topology by path or built-in name, apply overrides, check it.
+
+Names: the YAML files in ``topology/builtin`` (``paper-g1``, ``paper-g1-leader``) and
+``random-N`` / ``random-N-SEED`` (a random balanced network, :mod:`topology.generate`).
+"""
+
+from __future__ import annotations
+
+import re
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from topology.checks import build_topology
+from topology.errors import TopologyError
+from topology.generate import random_network_document
+from topology.model import Topology
+from topology.schema import TopologySpec
+
+_RANDOM = re.compile(r"^random-(\d+)(?:-(\d+))?$")
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in YAML topologies."""
+    folder = resources.files("topology.builtin")
+    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def load_document(ref: str) -> tuple[dict[str, Any], str]:
+    """The raw document for a path or name, and a label for messages."""
+    match = _RANDOM.match(ref)
+    if match:
+        n, seed = int(match.group(1)), int(match.group(2) or 0)
+        if n < 2:
+            raise TopologyError(f"{ref}: a random network needs at least 2 agents")
+        return random_network_document(n, seed=seed), ref
+    if ref in builtin_names():
+        text = resources.files("topology.builtin").joinpath(f"{ref}.yaml").read_text()
+        return _parse(text, ref), ref
+    path = Path(ref)
+    if not path.is_file():
+        known = ", ".join(builtin_names())
+        raise TopologyError(f"{ref}: no such file or built-in topology (built-ins: {known}, random-N)")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TopologyError(f"{ref}: cannot read ({exc})") from None
+    return _parse(text, ref), ref
+
+
+def _parse(text: str, label: str) -> dict[str, Any]:
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise TopologyError(f"{label}: not valid YAML{where}") from None
+    if not isinstance(doc, dict):
+        raise TopologyError(f"{label}: expected a mapping at the top level")
+    return doc
+
+
+def _first_error(exc: ValidationError) -> str:
+    err = exc.errors()[0]
+    where = ".".join(str(p) for p in err["loc"]) or "document"
+    return f"{where}: {err['msg']}"
+
+
+def topology_from_document(
+    doc: dict[str, Any], label: str, overrides: dict[str, Any] | None = None
+) -> Topology:
+    """Validate a raw document (with protocol/horizon overrides) and build the Topology."""
+    doc = dict(doc)
+    for key, value in (overrides or {}).items():
+        if value is None:
+            continue
+        if key == "horizon":
+            doc["horizon"] = value
+        else:
+            protocol = dict(doc.get("protocol") or {})
+            protocol[key] = value
+            doc["protocol"] = protocol
+    try:
+        spec = TopologySpec.model_validate(doc)
+    except ValidationError as exc:
+        raise TopologyError(f"{label}: {_first_error(exc)}") from None
+    try:
+        return build_topology(spec, source=label)
+    except TopologyError as exc:
+        raise TopologyError(f"{label}: {exc}") from None
+
+
+def load_topology(ref: str, overrides: dict[str, Any] | None = None) -> Topology:
+    """Load, override and check the topology at path or built-in name ``ref``.
+
+    ``overrides`` maps protocol keys (``saturation``, ``rho``, ``delta``, ``beta``, ``theta``,
+    ``psi0``, ``gain``) and ``horizon`` to values; ``None`` values are ignored.
+    """
+    doc, label = load_document(ref)
+    return topology_from_document(doc, label, overrides)
