@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents.config import AgentConfig
-from agents.law import Interval, sat, trigger_time
+from agents.law import Interval, trigger_time
 from topology.model import FloatArray
 
 
@@ -111,9 +111,15 @@ class AgentCore:
         self._drive = (
             np.einsum("lij,lj->i", c.input_weights, c.input_values) if len(c.input_signs) else np.zeros(d)
         )
-        self._degree_full = self._abs.sum(axis=0) + self._abs_in_sum
-        self._x_nb = np.zeros((len(c.neighbours), d))
-        self._present = np.zeros(len(c.neighbours), dtype=bool)
+        k = len(c.neighbours)
+        # u_hat = drive + [-(sum_j |A_ij| + sum_l |B_il|) | A_i1 ... A_ik] @ [x_hat_i; x_hat_j...]:
+        # one matrix-vector product per replan (the hot path of every shell).
+        self._gather = np.zeros((d, (k + 1) * d))
+        self._gather[:, :d] = -(self._abs.sum(axis=0) + self._abs_in_sum)
+        self._gather[:, d:] = c.weights.transpose(1, 0, 2).reshape(d, k * d)
+        self._stack = np.zeros((k + 1) * d)
+        self._missing = k
+        self._present = np.zeros(k, dtype=bool)
         self.u_hat = np.zeros(d)
         self._s = np.zeros(d)
         self._saturated = False
@@ -129,7 +135,7 @@ class AgentCore:
     @property
     def ready(self) -> bool:
         """True once every neighbour's initial broadcast has arrived."""
-        return bool(self._present.all())
+        return self._missing == 0
 
     @property
     def running(self) -> bool:
@@ -173,14 +179,17 @@ class AgentCore:
             nb is None
             or seq <= nb.seq
             or values.shape != (self.config.dimension,)
-            or not np.all(np.isfinite(values))
+            or not all(map(math.isfinite, values.tolist()))
         ):
             self.rejected += 1
             return False
         self._advance(t)
         nb.seq = seq
-        self._x_nb[nb.index] = values
-        self._present[nb.index] = True
+        d = self.config.dimension
+        self._stack[(nb.index + 1) * d : (nb.index + 2) * d] = values
+        if not self._present[nb.index]:
+            self._present[nb.index] = True
+            self._missing -= 1
         self.received += 1
         if self._running:
             self._set_input(t)
@@ -240,32 +249,43 @@ class AgentCore:
         """Recompute u_hat from the copies held (eqs. 7 / 17) and plan the next trigger."""
         if self._saturated:
             self.saturated_until = t
-        present = self._present
-        if present.all():
-            degree = self._degree_full
-            pull = np.einsum("kij,kj->i", self.config.weights, self._x_nb)
+        d = self.config.dimension
+        self._stack[:d] = self.x_hat
+        if self._missing == 0:
+            self.u_hat = self._drive + self._gather @ self._stack
         else:
-            degree = self._abs[present].sum(axis=0) + self._abs_in_sum
-            pull = np.einsum("kij,kj->i", self.config.weights[present], self._x_nb[present])
-        self.u_hat = self._drive - degree @ self.x_hat + pull
+            # Only under faults: leave out every neighbour not heard from yet (both its terms).
+            cols = np.concatenate([np.ones(d, dtype=bool), np.repeat(self._present, d)])
+            degree = self._abs[self._present].sum(axis=0) + self._abs_in_sum
+            pull = self._gather[:, d:][:, cols[d:]] @ self._stack[d:][cols[d:]]
+            self.u_hat = self._drive - degree @ self.x_hat + pull
         level = self.config.protocol.saturation
-        self._s = sat(self.u_hat, level)
-        self._saturated = bool(np.any(np.abs(self.u_hat) > level))
-        self._interval = self._make_interval()
+        u = self.u_hat.tolist()
+        s = [level if v > level else -level if v < -level else v for v in u]
+        self._saturated = s != u
+        self._s = np.array(s)
+        self._interval = self._make_interval(u, s)
         if self.trace is not None:
             self.trace.append((t, self.x.copy(), self.u_hat.copy()))
         planned = trigger_time(self._interval, t, self.config.t_end)
         self._plan = math.inf if planned is None else planned
 
-    def _make_interval(self) -> Interval:
+    def _make_interval(self, u: list[float] | None = None, s: list[float] | None = None) -> Interval:
         p = self.config.protocol
-        s = self._s
-        e0 = self.x_hat - self.x
+        u = self.u_hat.tolist() if u is None else u
+        s = self._s.tolist() if s is None else s
+        e0 = (self.x_hat - self.x).tolist()
+        a = b = c = g = 0.0
+        for sk, ek, uk in zip(s, e0, u, strict=True):
+            a += sk * sk
+            b += ek * sk
+            c += ek * ek
+            g += uk * sk
         return Interval(
-            a=float(s @ s),
-            b=-2.0 * float(e0 @ s),
-            c=float(e0 @ e0),
-            g=p.rho * float(self.u_hat @ s),
+            a=a,
+            b=-2.0 * b,
+            c=c,
+            g=p.rho * g,
             psi0=self.psi,
             gain=self.config.gain,
             theta=p.theta,

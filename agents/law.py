@@ -33,9 +33,24 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-_INV_FACT = [1.0 / math.factorial(k) for k in range(3, 24)]  # 1/3!, 1/4!, ...
-_SERIES_SMALL = _INV_FACT[:12][::-1]  # enough terms for |z| < 0.1
-_SERIES_LARGE = _INV_FACT[:19][::-1]  # enough terms for |z| < 1
+_F = [1.0 / math.factorial(k) for k in range(24)]
+
+
+# fmt: off
+def _phi3_series(z: float) -> float:
+    """phi_3(z) = sum_m z^m / (m + 3)! by Horner, unrolled, with as many terms as |z| needs."""
+    f = _F
+    az = -z if z < 0 else z
+    if az < 0.01:  # 7 terms: the next is below 1e-21 relative
+        return f[3] + z * (f[4] + z * (f[5] + z * (f[6] + z * (f[7] + z * (f[8] + z * f[9])))))
+    tail = f[14]  # 12 terms for |z| < 0.1
+    if az >= 0.1:  # 19 terms for |z| < 1
+        tail = f[21]
+        for k in range(20, 13, -1):
+            tail = f[k] + z * tail
+    return f[3] + z * (f[4] + z * (f[5] + z * (f[6] + z * (f[7] + z * (f[8] + z * (
+        f[9] + z * (f[10] + z * (f[11] + z * (f[12] + z * (f[13] + z * tail))))))))))
+# fmt: on
 
 
 def sat(u: FloatArray, level: float) -> FloatArray:
@@ -45,19 +60,13 @@ def sat(u: FloatArray, level: float) -> FloatArray:
 
 def phi123(z: float) -> tuple[float, float, float, float]:
     """``(e^z, phi_1(z), phi_2(z), phi_3(z))`` accurate to a few ulps for ``z <= 0``."""
-    az = -z if z < 0 else z
-    if az < 1.0:
-        coeffs = _SERIES_SMALL if az < 0.1 else _SERIES_LARGE
-        p3 = 0.0
-        for c in coeffs:
-            p3 = p3 * z + c
+    if -1.0 < z < 1.0:
+        p3 = _phi3_series(z)
         p2 = 0.5 + z * p3
-        p1 = 1.0 + z * p2
-        return math.exp(z), p1, p2, p3
+        return math.exp(z), 1.0 + z * p2, p2, p3
     p1 = math.expm1(z) / z
     p2 = (p1 - 1.0) / z
-    p3 = (p2 - 0.5) / z
-    return math.exp(z), p1, p2, p3
+    return math.exp(z), p1, p2, (p2 - 0.5) / z
 
 
 class Interval:
@@ -121,14 +130,33 @@ class Interval:
             2.0 * theta * w * self.a - ddpsi,
         )
 
-    def inflection(self) -> float | None:
+    def at_zero(self) -> tuple[float, float, float]:
+        """``(F, F', F'')`` at ``tau = 0``, where psi = psi0 needs no exponential."""
+        w, beta, delta, theta = self.gain, self.beta, self.delta, self.theta
+        dpsi = -beta * self.psi0 + delta * (self.g - w * self.c)
+        return (
+            theta * (w * self.c - self.g) - self.psi0,
+            theta * w * self.b - dpsi,
+            2.0 * theta * w * self.a + beta * dpsi + delta * w * self.b,
+        )
+
+    def trigger_slope(self, tau: float) -> tuple[float, float]:
+        """``(F, F')`` at ``tau`` (what Newton's method needs)."""
+        w, delta, theta = self.gain, self.delta, self.theta
+        esq = (self.a * tau + self.b) * tau + self.c
+        psi = self.psi(tau)
+        dpsi = -self.beta * psi + delta * (self.g - w * esq)
+        return theta * (w * esq - self.g) - psi, theta * w * (2.0 * self.a * tau + self.b) - dpsi
+
+    def inflection(self, f2_0: float | None = None) -> float | None:
         """The zero of F'' (where F changes from concave to convex), or None if it has none.
 
         ``F''(tau) = 2 q2 - K beta^2 e^(-beta tau)`` with ``q2 = varpi a (theta + delta/beta) >= 0``
         is monotone, so it changes sign at most once, and only when ``F''(0) < 0 < q2``.
         """
         q2 = self.gain * self.a * (self.theta + self.delta / self.beta)
-        f2_0 = self.trigger_derivatives(0.0)[2]
+        if f2_0 is None:
+            f2_0 = self.trigger_derivatives(0.0)[2]
         if f2_0 < 0.0 < q2:
             return math.log1p(-f2_0 / (2.0 * q2)) / self.beta
         return None
@@ -148,68 +176,96 @@ def _quadratic_step(f: float, d: float, dd: float) -> float | None:
     return min(cands) if cands else None
 
 
-def _solve(iv: Interval, lo: float, hi: float, guess: float | None, which: int) -> float:
-    """Safeguarded Newton for a sign change of F (which=0) or F' (which=1) in [lo, hi].
+def _newton(
+    iv: Interval, lo: float, hi: float, x: float, known: tuple[float, float] | None = None
+) -> float:
+    """A zero of F in [lo, hi] (F(lo) <= 0 < F(hi)) by Newton's method kept inside the bracket.
 
-    On entry the function is not positive at lo and positive at hi (for F') or the other
-    way round (F' decreasing); every iterate stays inside the shrinking bracket.
+    ``known`` is ``(F(x), F'(x))`` when the caller has it. Stops once the step is below a
+    few ulps; the callers settle the last ulp.
     """
-    f_lo_sign = iv.trigger_derivatives(lo)[which] > 0.0
-    x = guess if guess is not None and lo < guess < hi else 0.5 * (lo + hi)
-    for _ in range(200):
-        vals = iv.trigger_derivatives(x)
-        fx, dx = vals[which], vals[which + 1]
-        if (fx > 0.0) == f_lo_sign:
-            lo = x
-        else:
+    for _ in range(100):
+        fx, dx = iv.trigger_slope(x) if known is None else known
+        known = None
+        if fx > 0.0:
             hi = x
-        if hi - lo <= 4e-16 * hi:
-            break
-        nxt = x - fx / dx if dx != 0.0 else lo
-        if not lo < nxt < hi:
+        else:
+            lo = x
+        nxt = x - fx / dx if dx > 0.0 else 0.5 * (lo + hi)
+        if not lo <= nxt <= hi:
             nxt = 0.5 * (lo + hi)
-        if nxt == x:
-            # Newton has converged: close the bracket on whichever side x is not.
-            nxt = math.nextafter(x, hi if (fx > 0.0) == f_lo_sign else lo)
-            if not lo < nxt < hi:
-                break
+        # Newton's error squares each step: once a step is below 1e-9 of x the next iterate
+        # is within an ulp or two, and the callers settle the last ulp by stepping.
+        if abs(nxt - x) <= 1e-9 * abs(x) or hi - lo <= 4e-16 * hi:
+            return nxt
         x = nxt
-    return hi if which == 0 else x
+    return hi
+
+
+def _slope_zero(iv: Interval, lo: float, hi: float) -> float:
+    """The zero of F' in (lo, hi) on a concave piece: F'(lo) > 0 > F'(hi), F' decreasing."""
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if iv.trigger_slope(mid)[1] > 0.0:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-13 * hi:
+            break
+    return 0.5 * (lo + hi)
+
+
+def _crossing(iv: Interval, horizon: float) -> float | None:
+    """tau within a few ulps of the first upward crossing of F in [0, horizon], or None."""
+    f_lo, d_lo, dd_lo = iv.at_zero()
+    if f_lo > 0.0:
+        return 0.0
+    if horizon <= 0.0:
+        return None
+    tc = iv.inflection(dd_lo)
+    ends = [tc, horizon] if tc is not None and tc < horizon else [horizon]
+    lo = 0.0
+    for hi in ends:
+        f_hi: float | None = None
+        if dd_lo >= 0.0:
+            # Convex piece with F(lo) <= 0: at most one upward crossing. The Taylor parabola at
+            # lo usually overshoots the root a little, which brackets it without touching hi.
+            step = _quadratic_step(f_lo, d_lo, dd_lo)
+            if step is not None and lo + step < hi:
+                guess = lo + step
+                at_guess = iv.trigger_slope(guess)
+                if at_guess[0] > 0.0:
+                    return _newton(iv, lo, guess, guess, at_guess)
+            f_hi = iv.trigger(hi)
+            if f_hi > 0.0:
+                return _newton(iv, lo, hi, hi)
+        elif d_lo > 0.0:
+            # Concave piece, F' decreasing: F rises to a maximum (where F' = 0), then falls.
+            top = hi if iv.trigger_slope(hi)[1] >= 0.0 else _slope_zero(iv, lo, hi)
+            if iv.trigger(top) > 0.0:
+                return _newton(iv, lo, top, lo)
+        if hi == horizon:
+            break
+        lo = hi
+        f_lo, d_lo, dd_lo = iv.trigger_derivatives(lo)
+        dd_lo = max(dd_lo, 0.0)  # past the inflection F'' >= 0; rounding must not say otherwise
+    return None
 
 
 def first_crossing(iv: Interval, horizon: float) -> float | None:
     """The first tau in ``[0, horizon]`` at which F becomes positive, or None.
 
     Returns 0.0 when ``F(0) > 0`` (a neighbour's broadcast can cause this). A tangency
-    (F touching zero from below) is not a crossing.
+    (F touching zero from below) is not a crossing. ``F(tau) > 0`` at the returned tau.
     """
-    f_lo, d_lo, dd_lo = iv.trigger_derivatives(0.0)
-    if f_lo > 0.0:
-        return 0.0
-    if horizon <= 0.0:
-        return None
-    ends = [horizon]
-    tc = iv.inflection()
-    if tc is not None and tc < horizon:
-        ends.insert(0, tc)
-    lo = 0.0
-    for hi in ends:
-        f_hi, d_hi, dd_hi = iv.trigger_derivatives(hi)
-        if dd_lo + dd_hi >= 0.0:
-            # Convex piece with F(lo) <= 0: at most one upward crossing, iff F(hi) > 0.
-            if f_hi > 0.0:
-                step = _quadratic_step(f_lo, d_lo, dd_lo)
-                return _solve(iv, lo, hi, None if step is None else lo + step, 0)
-        elif d_lo > 0.0:
-            # Concave piece, F' decreasing: F rises to a maximum (where F' = 0), then falls.
-            top = hi
-            if d_hi < 0.0:
-                top = _solve(iv, lo, hi, None, 1)
-            if iv.trigger(top) > 0.0:
-                step = _quadratic_step(f_lo, d_lo, dd_lo)
-                return _solve(iv, lo, top, None if step is None else lo + step, 0)
-        lo, f_lo, d_lo, dd_lo = hi, f_hi, d_hi, dd_hi
-    return None
+    tau = _crossing(iv, horizon)
+    if tau is None or tau == 0.0:
+        return tau
+    for _ in range(64):
+        if iv.trigger(tau) > 0.0:
+            break
+        tau = math.nextafter(tau, math.inf)
+    return tau
 
 
 def trigger_time(iv: Interval, t_ref: float, t_end: float) -> float | None:
@@ -218,7 +274,7 @@ def trigger_time(iv: Interval, t_ref: float, t_end: float) -> float | None:
     Exact to floating point: F is positive at the returned t and not positive at the float
     just below it (unless that is t_ref itself, the start of the interval).
     """
-    tau = first_crossing(iv, t_end - t_ref)
+    tau = _crossing(iv, t_end - t_ref)
     if tau is None:
         return None
     if tau == 0.0:

@@ -1,0 +1,70 @@
+"""Hypothesis strategies, all in one place (attrs' habit)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import strategies as st
+
+from agents.law import Interval
+
+finite = {"allow_nan": False, "allow_infinity": False}
+
+
+@st.composite
+def intervals(draw: st.DrawFn, max_gain: float = 2e4) -> Interval:
+    """A physically consistent trigger interval: e0, s in R^3 give a, b, c; g >= 0; psi0 > 0."""
+    d = 3
+    level = draw(st.floats(0.05, 2.0))
+    s = np.array(draw(st.lists(st.floats(-1.0, 1.0, **finite), min_size=d, max_size=d))) * level
+    e0 = np.array(draw(st.lists(st.floats(-0.05, 0.05, **finite), min_size=d, max_size=d)))
+    if draw(st.booleans()):
+        e0 = np.zeros(d)  # just after the agent's own broadcast
+    beta = draw(st.floats(0.1, 5.0))
+    delta = draw(st.floats(0.0, 1.0))
+    theta = (1 - delta) / beta + draw(st.floats(0.01, 2.0))
+    return Interval(
+        a=float(s @ s),
+        b=-2.0 * float(e0 @ s),
+        c=float(e0 @ e0),
+        g=draw(st.floats(0.0, 0.9)) * float(s @ s) / max(level, 1e-12) * level,
+        psi0=draw(st.floats(1e-3, 2.0)),
+        gain=draw(st.floats(1.0, max_gain)),
+        theta=theta,
+        beta=beta,
+        delta=delta,
+    )
+
+
+@st.composite
+def humped_intervals(draw: st.DrawFn) -> Interval:
+    """Intervals whose F rises to an interior local maximum before turning up for good.
+
+    e0 = lam s with lam > 1 makes F'(0) > 0 > F''(0) (see tests/test_law.py), so F has a
+    hump that a tuned psi0 can make touch zero: the tangency case.
+    """
+    s = np.array(draw(st.lists(st.floats(0.1, 0.5), min_size=3, max_size=3)))
+    lam = draw(st.floats(1.5, 5.0))
+    e0 = lam * s
+    a = float(s @ s)
+    return Interval(
+        a=a,
+        b=-2.0 * float(e0 @ s),
+        c=float(e0 @ e0),
+        g=0.0,
+        psi0=1.0,
+        gain=draw(st.floats(0.02, 1.0)) / a,
+        theta=0.5,
+        beta=1.0,
+        delta=1.0,
+    )
+
+
+@st.composite
+def balanced_documents(draw: st.DrawFn, max_agents: int = 8) -> dict[str, object]:
+    """A random structurally balanced topology document (the generator, random seed and size)."""
+    from topology.generate import random_network_document
+
+    n = draw(st.integers(2, max_agents))
+    seed = draw(st.integers(0, 2**31 - 1))
+    degree = draw(st.floats(1.0, 5.0))
+    return random_network_document(n, seed=seed, mean_degree=degree, gain="paper")

@@ -1,0 +1,137 @@
+"""The sans-io agent core: two cores joined by a fake link, and the rules it enforces."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents.config import AgentConfig, agent_config
+from agents.core import AgentCore, Broadcast, ProtocolViolation
+from topology import load_topology
+
+TWO = {
+    "name": "pair",
+    "dimension": 2,
+    "agents": ["a", "b"],
+    "edges": [{"between": ["a", "b"], "weight": [[-2.0, 0.5], [0.5, -3.0]]}],
+    "protocol": {"saturation": 0.5, "rho": 0.9, "delta": 1.0, "beta": 1.0, "theta": 0.5, "psi0": 0.5},
+    "horizon": 5.0,
+}
+
+
+def _pair() -> tuple[AgentCore, AgentCore]:
+    from topology.load import topology_from_document
+
+    t = topology_from_document(TWO, "pair")
+    return AgentCore(agent_config(t, 0)), AgentCore(agent_config(t, 1))
+
+
+def _link(frm: Broadcast, to: AgentCore) -> None:
+    assert to.receive(frm.t, frm.agent, frm.seq, frm.x_hat)
+
+
+def test_two_cores_over_a_fake_link_reach_bipartite_consensus() -> None:
+    """Two antagonistic agents, driven only by each other's broadcasts, end at x_a = -x_b."""
+    a, b = _pair()
+    ba, bb = a.start(np.array([0.9, -0.2])), b.start(np.array([0.1, 0.7]))
+    _link(ba, b)
+    _link(bb, a)
+    a.begin()
+    b.begin()
+    fired = 0
+    while True:
+        t_a, t_b = a.next_event_time, b.next_event_time
+        if min(t_a, t_b) == math.inf:
+            break
+        sender, other = (a, b) if t_a <= t_b else (b, a)
+        _link(sender.fire(min(t_a, t_b)), other)
+        fired += 1
+    ra, rb = a.finish(5.0), b.finish(5.0)
+    assert fired > 4
+    np.testing.assert_allclose(ra.final_state, [-v for v in rb.final_state], atol=1e-2)
+    assert ra.broadcasts == len(ra.trigger_times) == a.seq
+
+
+def test_every_agent_broadcasts_at_time_zero() -> None:
+    """start() is the paper's t_1 = 0 broadcast of x(0), seq 1."""
+    a, _ = _pair()
+    out = a.start(np.array([0.3, 0.4]))
+    assert (out.t, out.seq, out.x_hat.tolist()) == (0.0, 1, [0.3, 0.4])
+
+
+def test_no_motion_and_no_plan_before_begin() -> None:
+    """Until begin() the agent holds still (rule 1)."""
+    a, b = _pair()
+    a.start(np.array([0.3, 0.4]))
+    _link(b.start(np.array([0.0, 0.0])), a)
+    assert a.ready and a.next_event_time == math.inf
+
+
+@pytest.mark.parametrize(
+    ("sender", "seq", "x_hat"),
+    [
+        ("stranger", 2, [0.0, 0.0]),
+        ("b", 1, [0.0, 0.0]),  # not above the seq already seen
+        ("b", 0, [0.0, 0.0]),
+        ("b", 5, [0.0, 0.0, 0.0]),
+        ("b", 5, [float("nan"), 0.0]),
+        ("b", 5, [float("inf"), 0.0]),
+    ],
+)
+def test_bad_messages_are_rejected_and_counted(sender: str, seq: int, x_hat: list[float]) -> None:
+    """A message from a non-neighbour, with an old seq, wrong dimension or non-finite is refused."""
+    a, b = _pair()
+    a.start(np.array([0.3, 0.4]))
+    _link(b.start(np.array([0.0, 0.0])), a)
+    a.begin()
+    before = (a.next_event_time, a.x.copy(), a.received)
+    assert not a.receive(0.1, sender, seq, np.array(x_hat))
+    assert a.rejected == 1
+    assert (a.next_event_time, a.received) == (before[0], before[2])
+    np.testing.assert_array_equal(a.x, before[1])
+
+
+def test_time_never_goes_back() -> None:
+    a, b = _pair()
+    a.start(np.array([0.3, 0.4]))
+    _link(b.start(np.array([0.0, 0.0])), a)
+    a.begin()
+    a.fire(0.5)
+    with pytest.raises(ProtocolViolation):
+        a.fire(0.25)
+
+
+def test_after_a_broadcast_the_trigger_is_negative() -> None:
+    """Right after its own broadcast an agent never plans to fire again at the same instant."""
+    t = load_topology("paper-g1")
+    core = AgentCore(agent_config(t, 1))
+    core.start(np.array([0.5, -0.5, 0.2]))
+    for j in t.neighbours(1):
+        core.receive(0.0, t.agents[j[0]], 1, np.array([-0.3, 0.1, 0.9]))
+    core.begin()
+    t0 = core.next_event_time
+    core.fire(t0)
+    assert core.next_event_time > t0
+
+
+def test_missing_neighbour_is_left_out_until_it_arrives() -> None:
+    """Under faults an agent may begin without a neighbour; its input ignores that edge."""
+    a, b = _pair()
+    a.start(np.array([0.3, 0.4]))
+    a.begin()
+    np.testing.assert_array_equal(a.u_hat, [0.0, 0.0])
+    _link(b.start(np.array([0.0, 0.0])), a)
+    assert np.any(a.u_hat != 0.0)
+
+
+def test_config_round_trips_exactly() -> None:
+    """to_dict/from_dict (the wire form of the config) preserves every float bit for bit."""
+    t = load_topology("paper-g1-leader")
+    for i in range(t.n):
+        cfg = agent_config(t, i)
+        back = AgentConfig.from_dict(cfg.to_dict())
+        assert back.gain == cfg.gain and back.protocol == cfg.protocol
+        np.testing.assert_array_equal(back.weights, cfg.weights)
+        np.testing.assert_array_equal(back.input_values, cfg.input_values)
