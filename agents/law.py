@@ -176,9 +176,7 @@ def _quadratic_step(f: float, d: float, dd: float) -> float | None:
     return min(cands) if cands else None
 
 
-def _newton(
-    iv: Interval, lo: float, hi: float, x: float, known: tuple[float, float] | None = None
-) -> float:
+def _newton(iv: Interval, lo: float, hi: float, x: float, known: tuple[float, float] | None = None) -> float:
     """A zero of F in [lo, hi] (F(lo) <= 0 < F(hi)) by Newton's method kept inside the bracket.
 
     ``known`` is ``(F(x), F'(x))`` when the caller has it. Stops once the step is below a

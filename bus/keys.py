@@ -1,0 +1,112 @@
+"""Key expressions of a run (DESIGN section 3): ``etswarm/<run-id>/...``; the sender is the key.
+
+::
+
+    agent/<id>/state     a broadcast at a triggering instant: the message that is counted
+    agent/<id>/plan      virtual clock: the agent's next event time
+    agent/<id>/summary   end-of-run report from each agent
+    clock                virtual clock: the coordinator's grants
+    control              start and stop
+    config/<id>          queryable: the agent's local configuration
+    run                  queryable: the topology and run parameters (for the recorder)
+    recorder/report      the recorder's verification, published once it closed the file
+    alive/<role>/<id>    liveliness tokens (roles: agent, coordinator, recorder)
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+PREFIX = "etswarm"
+# One chunk of a key expression: no separators, wildcards or the verbatim/selector marks.
+_CHUNK = re.compile(r"^[A-Za-z0-9_.\-+=:@%~]+$")
+
+
+def check_chunk(kind: str, value: str) -> str:
+    """``value`` if it can stand as one key-expression chunk, else ValueError naming it."""
+    if not _CHUNK.match(value):
+        raise ValueError(
+            f"{kind} '{value}' cannot be used in a key expression "
+            "(allowed: letters, digits and _ . - + = : @ % ~)"
+        )
+    return value
+
+
+@dataclass(frozen=True)
+class RunKeys:
+    """The keys of one run."""
+
+    run_id: str
+
+    def __post_init__(self) -> None:
+        check_chunk("run id", self.run_id)
+
+    @property
+    def root(self) -> str:
+        return f"{PREFIX}/{self.run_id}"
+
+    def state(self, agent: str) -> str:
+        return f"{self.root}/agent/{agent}/state"
+
+    def plan(self, agent: str) -> str:
+        return f"{self.root}/agent/{agent}/plan"
+
+    def summary(self, agent: str) -> str:
+        return f"{self.root}/agent/{agent}/summary"
+
+    @property
+    def clock(self) -> str:
+        return f"{self.root}/clock"
+
+    @property
+    def control(self) -> str:
+        return f"{self.root}/control"
+
+    def config(self, agent: str) -> str:
+        return f"{self.root}/config/{agent}"
+
+    @property
+    def run(self) -> str:
+        return f"{self.root}/run"
+
+    @property
+    def recorder_report(self) -> str:
+        return f"{self.root}/recorder/report"
+
+    def alive(self, role: str, ident: str) -> str:
+        return f"{self.root}/alive/{role}/{ident}"
+
+    @property
+    def everything(self) -> str:
+        return f"{self.root}/**"
+
+    def agent_of(self, key: str) -> tuple[str, str] | None:
+        """``(agent, kind)`` for an ``agent/<id>/<kind>`` key of this run, else None."""
+        parts = key.split("/")
+        if len(parts) == 5 and parts[0] == PREFIX and parts[1] == self.run_id and parts[2] == "agent":
+            return parts[3], parts[4]
+        return None
+
+    def alive_of(self, key: str) -> tuple[str, str] | None:
+        """``(role, id)`` for a liveliness key of this run, else None."""
+        parts = key.split("/")
+        if len(parts) == 5 and parts[0] == PREFIX and parts[1] == self.run_id and parts[2] == "alive":
+            return parts[3], parts[4]
+        return None
+
+
+def key_matches(pattern: str, key: str) -> bool:
+    """Zenoh key-expression matching of a concrete ``key`` by ``pattern`` (``*`` and ``**``)."""
+    pat, parts = pattern.split("/"), key.split("/")
+
+    def match(i: int, j: int) -> bool:
+        if i == len(pat):
+            return j == len(parts)
+        if pat[i] == "**":
+            return any(match(i + 1, k) for k in range(j, len(parts) + 1))
+        if j == len(parts):
+            return False
+        return (pat[i] == "*" or pat[i] == parts[j]) and match(i + 1, j + 1)
+
+    return match(0, 0)

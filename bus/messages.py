@@ -1,0 +1,134 @@
+"""Wire messages: pydantic models at the edge, msgpack on the wire.
+
+Decoding validates: it returns a model or raises :class:`BadMessage` (garbage bytes, wrong
+schema, non-finite numbers). Checks that need the receiver's state (dimension, increasing seq,
+time not before the receiver's) are the receiver's; they raise or count the same way.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal, TypeVar
+
+import msgpack
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+
+class BadMessage(ValueError):
+    """A message on the bus that cannot be accepted; the text says why, in one line."""
+
+
+class _Wire(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError("must be finite")
+    return v
+
+
+class StateMsg(_Wire):
+    """A broadcast: seq (1, 2, ...), sim time of the trigger, x_hat, the sender's wall time."""
+
+    seq: int = Field(ge=1)
+    t: float = Field(ge=0.0)
+    x_hat: list[float] = Field(min_length=1)
+    wall: float
+
+    @field_validator("t", "wall")
+    @classmethod
+    def _t_finite(cls, v: float) -> float:
+        return _finite(v)
+
+    @field_validator("x_hat")
+    @classmethod
+    def _x_finite(cls, v: list[float]) -> list[float]:
+        for x in v:
+            _finite(x)
+        return v
+
+
+class PlanMsg(_Wire):
+    """Virtual clock: the agent's next event time after it handled ``cause`` (None: none)."""
+
+    cause_agent: str | None  # None: the initial plan, after all initial broadcasts
+    cause_seq: int = Field(ge=0)
+    t_next: float | None
+    wall: float
+
+    @field_validator("t_next")
+    @classmethod
+    def _t_next(cls, v: float | None) -> float | None:
+        return None if v is None else _finite(v)
+
+
+class GrantMsg(_Wire):
+    """Virtual clock: agent ``agent`` fires at sim time ``t`` as its broadcast number ``seq``."""
+
+    step: int = Field(ge=1)
+    agent: str
+    t: float
+    seq: int = Field(ge=2)
+    wall: float
+
+
+class ControlMsg(_Wire):
+    """Start or stop a run; ``t_end`` is the horizon every agent flows to at stop."""
+
+    kind: Literal["start", "stop"]
+    t_end: float
+    wall: float
+
+
+class SummaryMsg(_Wire):
+    """An agent's end-of-run report."""
+
+    pid: int
+    broadcasts: int
+    trigger_times: list[float]
+    final_state: list[float]
+    psi: float
+    saturated_until: float
+    rejected: int
+    received: int
+    received_from: dict[str, int]
+    lateness: list[float]
+    max_rss_kb: int
+    wall: float
+
+
+M = TypeVar("M", bound=_Wire)
+
+
+def encode(msg: _Wire) -> bytes:
+    """msgpack of the model's fields (floats travel as IEEE doubles: exact)."""
+    out: bytes = msgpack.packb(msg.model_dump(), use_bin_type=True)
+    return out
+
+
+def encode_obj(obj: Any) -> bytes:
+    """msgpack of plain data (configs and run descriptions)."""
+    out: bytes = msgpack.packb(obj, use_bin_type=True)
+    return out
+
+
+def decode_obj(payload: bytes) -> Any:
+    """Plain data from msgpack, or BadMessage."""
+    try:
+        return msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several unrelated types on garbage
+        raise BadMessage(f"not msgpack ({exc.__class__.__name__})") from None
+
+
+def decode(model: type[M], payload: bytes) -> M:
+    """Decode and validate ``payload`` as ``model``, or raise BadMessage."""
+    data = decode_obj(payload)
+    if not isinstance(data, dict):
+        raise BadMessage(f"expected a map for {model.__name__}, got {type(data).__name__}")
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"]) or model.__name__
+        raise BadMessage(f"{model.__name__}.{where}: {err['msg']}") from None

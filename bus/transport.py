@@ -1,0 +1,180 @@
+"""The single I/O seam (httpx's transport habit): every shell talks to a :class:`Bus`.
+
+``ZenohBus`` is the real one; ``MemoryBus`` delivers in-process with the same semantics (tests
+replace the network with it); ``bus.faults.FaultyBus`` wraps either to drop or delay messages.
+Handlers run on the bus's threads: they must only hand the message over (e.g. to a queue).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from typing import Any, Protocol
+
+from bus.keys import key_matches
+
+Handler = Callable[[str, bytes], None]
+TokenHandler = Callable[[str, bool], None]
+QueryHandler = Callable[[str], tuple[bool, bytes]]
+
+
+class Bus(Protocol):
+    """What the agent, coordinator and recorder shells need from a network."""
+
+    def publish(self, key: str, payload: bytes) -> None:
+        """Send ``payload`` on ``key``, reliably and blocking under congestion."""
+
+    def subscribe(self, pattern: str, handler: Handler) -> None:
+        """Call ``handler(key, payload)`` for every message on a key matching ``pattern``."""
+
+    def serve(self, pattern: str, handler: QueryHandler) -> None:
+        """Answer queries on ``pattern``: ``handler(key) -> (ok, payload)``."""
+
+    def query(self, key: str, timeout: float) -> tuple[bool, bytes] | None:
+        """Ask ``key``; ``(ok, payload)`` of the first reply, or None if none in time."""
+
+    def declare_token(self, key: str) -> None:
+        """Declare a liveliness token that lives as long as this bus."""
+
+    def watch_tokens(self, pattern: str, handler: TokenHandler) -> None:
+        """``handler(key, alive)`` for tokens matching ``pattern`` (present ones included)."""
+
+    def close(self) -> None:
+        """Release everything (for zenoh: close the session)."""
+
+
+class MemoryBus:
+    """An in-process broker: one per 'network', with a view per node (``node()``)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.RLock()
+        self._subs: list[tuple[str, Handler]] = []
+        self._queryables: list[tuple[str, QueryHandler]] = []
+        self._tokens: set[str] = set()
+        self._token_watchers: list[tuple[str, TokenHandler]] = []
+
+    def node(self) -> MemoryNode:
+        return MemoryNode(self)
+
+    def _publish(self, key: str, payload: bytes) -> None:
+        with self._lock:
+            subs = [h for p, h in self._subs if key_matches(p, key)]
+        for h in subs:
+            h(key, payload)
+
+    def _query(self, key: str) -> tuple[bool, bytes] | None:
+        with self._lock:
+            handlers = [h for p, h in self._queryables if key_matches(p, key)]
+        return handlers[0](key) if handlers else None
+
+    def _set_token(self, key: str, alive: bool) -> None:
+        with self._lock:
+            (self._tokens.add if alive else self._tokens.discard)(key)
+            watchers = [h for p, h in self._token_watchers if key_matches(p, key)]
+        for h in watchers:
+            h(key, alive)
+
+
+class MemoryNode:
+    """One node's view of a :class:`MemoryBus` (its tokens vanish when it closes)."""
+
+    def __init__(self, broker: MemoryBus) -> None:
+        self._broker = broker
+        self._own_tokens: list[str] = []
+        self._closed = False
+
+    def publish(self, key: str, payload: bytes) -> None:
+        if not self._closed:
+            self._broker._publish(key, payload)
+
+    def subscribe(self, pattern: str, handler: Handler) -> None:
+        with self._broker._lock:
+            self._broker._subs.append((pattern, handler))
+
+    def serve(self, pattern: str, handler: QueryHandler) -> None:
+        with self._broker._lock:
+            self._broker._queryables.append((pattern, handler))
+
+    def query(self, key: str, timeout: float) -> tuple[bool, bytes] | None:
+        return self._broker._query(key)
+
+    def declare_token(self, key: str) -> None:
+        self._own_tokens.append(key)
+        self._broker._set_token(key, True)
+
+    def watch_tokens(self, pattern: str, handler: TokenHandler) -> None:
+        with self._broker._lock:
+            self._broker._token_watchers.append((pattern, handler))
+            present = [k for k in self._broker._tokens if key_matches(pattern, k)]
+        for k in present:
+            handler(k, True)
+
+    def close(self) -> None:
+        self._closed = True
+        for k in self._own_tokens:
+            self._broker._set_token(k, False)
+
+
+class ZenohBus:
+    """A :class:`Bus` over a zenoh session (opened by :func:`bus.session.open_session`)."""
+
+    def __init__(self, session: Any) -> None:
+        import zenoh
+
+        self._zenoh = zenoh
+        self.session = session
+        self._publishers: dict[str, Any] = {}
+        self._keep: list[Any] = []  # declared entities live as long as the bus
+        self._lock = threading.Lock()
+
+    def publish(self, key: str, payload: bytes) -> None:
+        with self._lock:
+            pub = self._publishers.get(key)
+            if pub is None:
+                z = self._zenoh
+                pub = self.session.declare_publisher(
+                    key,
+                    congestion_control=z.CongestionControl.BLOCK,
+                    reliability=z.Reliability.RELIABLE,
+                )
+                self._publishers[key] = pub
+        pub.put(payload)
+
+    def subscribe(self, pattern: str, handler: Handler) -> None:
+        def on_sample(sample: Any) -> None:
+            handler(str(sample.key_expr), sample.payload.to_bytes())
+
+        self._keep.append(self.session.declare_subscriber(pattern, on_sample))
+
+    def serve(self, pattern: str, handler: QueryHandler) -> None:
+        def on_query(query: Any) -> None:
+            ok, payload = handler(str(query.key_expr))
+            if ok:
+                query.reply(query.key_expr, payload)
+            else:
+                query.reply_err(payload)
+
+        self._keep.append(self.session.declare_queryable(pattern, on_query))
+
+    def query(self, key: str, timeout: float) -> tuple[bool, bytes] | None:
+        for reply in self.session.get(key, timeout=timeout):
+            if reply.ok is not None:
+                return True, reply.ok.payload.to_bytes()
+            return False, reply.err.payload.to_bytes()
+        return None
+
+    def declare_token(self, key: str) -> None:
+        self._keep.append(self.session.liveliness().declare_token(key))
+
+    def watch_tokens(self, pattern: str, handler: TokenHandler) -> None:
+        z = self._zenoh
+
+        def on_sample(sample: Any) -> None:
+            handler(str(sample.key_expr), sample.kind == z.SampleKind.PUT)
+
+        self._keep.append(self.session.liveliness().declare_subscriber(pattern, on_sample, history=True))
+
+    def close(self) -> None:
+        self._keep.clear()
+        self._publishers.clear()
+        self.session.close()

@@ -1,0 +1,134 @@
+"""The recording as an MCAP file: one channel per key, JSON messages with JSON schemas.
+
+log time = receive time, publish time = the sender's wall time, sequence = seq (broadcasts).
+The run description (topology document, x0, horizon, clock) is stored as metadata, so a
+recording is self-contained; the recorder's verification is stored as metadata at the end.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.reader import NonSeekingReader
+from mcap.writer import CompressionType, Writer
+
+from bus.messages import ControlMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg
+
+SCHEMAS: dict[str, Any] = {
+    "state": StateMsg,
+    "plan": PlanMsg,
+    "clock": GrantMsg,
+    "control": ControlMsg,
+    "summary": SummaryMsg,
+}
+REJECTED_SCHEMA = {
+    "type": "object",
+    "properties": {"error": {"type": "string"}, "size": {"type": "integer"}, "head_hex": {"type": "string"}},
+}
+RUN_METADATA = "etswarm.run"
+VERIFICATION_METADATA = "etswarm.verification"
+
+
+class RecordingWriter:
+    """Writes messages as they come; ``flush()`` closes the current chunk onto the disk."""
+
+    def __init__(self, path: Path, chunk_size: int = 64 * 1024) -> None:
+        self.path = path
+        self._stream: IO[bytes] = path.open("wb")
+        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="etswarm")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+
+    def _schema(self, kind: str) -> int:
+        if kind not in self._schemas:
+            model = SCHEMAS.get(kind)
+            schema = model.model_json_schema() if model is not None else REJECTED_SCHEMA
+            name = f"etswarm.{model.__name__ if model is not None else 'Rejected'}"
+            self._schemas[kind] = self._writer.register_schema(
+                name=name, encoding="jsonschema", data=json.dumps(schema).encode()
+            )
+        return self._schemas[kind]
+
+    def add(
+        self, topic: str, kind: str, data: dict[str, Any], log_ns: int, publish_ns: int, seq: int
+    ) -> None:
+        """One message on ``topic`` (kind: state, plan, clock, control, summary, rejected)."""
+        if topic not in self._channels:
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=self._schema(kind), metadata={"kind": kind}
+            )
+        self._writer.add_message(
+            channel_id=self._channels[topic],
+            log_time=log_ns,
+            data=json.dumps(data).encode(),
+            publish_time=publish_ns,
+            sequence=seq,
+        )
+
+    def metadata(self, name: str, data: dict[str, str]) -> None:
+        self._writer.add_metadata(name=name, data=data)
+
+    def flush(self) -> None:
+        self._writer.flush()  # type: ignore[no-untyped-call]
+
+    def close(self) -> None:
+        self._writer.finish()  # type: ignore[no-untyped-call]
+        self._stream.close()
+
+
+@dataclass
+class Recording:
+    """A recording read back: its run description, messages and verification."""
+
+    run: dict[str, Any]
+    verification: dict[str, Any] | None
+    topic_counts: Counter[str]
+    states: list[tuple[str, dict[str, Any]]]  # (agent, message) in file order
+    control_messages: int
+    rejected: int
+    first_ns: int | None
+    last_ns: int | None
+    summaries: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def broadcasts(self) -> Counter[str]:
+        return Counter(agent for agent, _ in self.states)
+
+
+def read_recording(path: Path) -> Recording:
+    """Read an etswarm MCAP file (complete or cut short by a crash)."""
+    run: dict[str, Any] = {}
+    verification: dict[str, Any] | None = None
+    counts: Counter[str] = Counter()
+    states: list[tuple[str, dict[str, Any]]] = []
+    summaries: dict[str, dict[str, Any]] = {}
+    control = rejected = 0
+    first = last = None
+    with path.open("rb") as f:
+        reader = NonSeekingReader(f)
+        for _schema, channel, message in reader.iter_messages(log_time_order=False):
+            counts[channel.topic] += 1
+            first = message.log_time if first is None else min(first, message.log_time)
+            last = message.log_time if last is None else max(last, message.log_time)
+            kind = channel.metadata.get("kind", "")
+            parts = channel.topic.split("/")
+            if kind == "state":
+                states.append((parts[3], json.loads(message.data)))
+            elif kind in ("plan", "clock", "control"):
+                control += 1
+            elif kind == "summary":
+                summaries[parts[3]] = json.loads(message.data)
+            elif kind == "rejected":
+                rejected += 1
+    with path.open("rb") as f:
+        for record in NonSeekingReader(f).iter_metadata():
+            if record.name == RUN_METADATA:
+                run = {k: json.loads(v) for k, v in record.metadata.items()}
+            elif record.name == VERIFICATION_METADATA:
+                verification = {k: json.loads(v) for k, v in record.metadata.items()}
+    return Recording(run, verification, counts, states, control, rejected, first, last, summaries)

@@ -1,0 +1,163 @@
+"""The recorder shell: subscribes to the whole run and writes it to MCAP as it happens.
+
+Rules:
+
+1. Fetch the run description from ``run`` (retrying until a timeout), open the file, write
+   the description as metadata, subscribe to ``etswarm/<run>/**``, declare
+   ``alive/recorder/<run>``.
+2. Every message is written on its key's channel; a message on a ``state`` key that does not
+   decode is written to ``<key>/rejected`` with the reason, and counted, never as a broadcast.
+3. The file is flushed at least every ``flush_interval`` seconds: a crash loses at most the
+   chunk in progress.
+4. After ``control`` stop, once every agent's summary is in (or ``finish_timeout`` passed),
+   verify per agent that the recorded broadcasts equal its sent count with seqs 1..N, write
+   the verification as metadata, close the file and publish it on ``recorder/report``.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from bus.keys import RunKeys
+from bus.messages import (
+    BadMessage,
+    ControlMsg,
+    GrantMsg,
+    PlanMsg,
+    StateMsg,
+    SummaryMsg,
+    decode,
+    decode_obj,
+    encode_obj,
+)
+from bus.transport import Bus
+from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
+from recorder.verify import verify_counts
+
+_MODELS: dict[str, Any] = {"plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg}
+
+
+class RecorderSetupError(RuntimeError):
+    """The recorder cannot start (no coordinator answered, unwritable file)."""
+
+
+def fetch_run(bus: Bus, keys: RunKeys, timeout: float) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        reply = bus.query(keys.run, timeout=min(1.0, max(deadline - time.monotonic(), 0.05)))
+        if reply is not None and reply[0]:
+            data = decode_obj(reply[1])
+            if isinstance(data, dict) and "agents" in data:
+                return data
+        time.sleep(0.05)
+    raise RecorderSetupError(f"no coordinator for run '{keys.run_id}' answered within {timeout:g} s")
+
+
+class RecorderNode:
+    """Records one run (rules at the top of this module)."""
+
+    def __init__(
+        self,
+        bus: Bus,
+        run_id: str,
+        out: Path,
+        *,
+        run_timeout: float = 10.0,
+        finish_timeout: float = 10.0,
+        flush_interval: float = 0.5,
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
+        self.bus = bus
+        self.keys = RunKeys(run_id)
+        self.out = out
+        self.run_timeout = run_timeout
+        self.finish_timeout = finish_timeout
+        self.flush_interval = flush_interval
+        self.wall = wall_clock
+        self.inbox: queue.Queue[tuple[str, bytes, int]] = queue.Queue()
+        self.rejected = 0
+
+    def run(self) -> dict[str, Any]:
+        keys = self.keys
+        run = fetch_run(self.bus, keys, self.run_timeout)
+        agents = [str(a) for a in run["agents"]]
+        try:
+            writer = RecordingWriter(self.out)
+        except OSError as exc:
+            raise RecorderSetupError(f"cannot write {self.out}: {exc.strerror}") from None
+        writer.metadata(RUN_METADATA, {k: json.dumps(v) for k, v in run.items()})
+        put = self.inbox.put
+        self.bus.subscribe(keys.everything, lambda k, p: put((k, p, time.time_ns())))
+        self.bus.declare_token(keys.alive("recorder", keys.run_id))
+        seqs: dict[str, list[int]] = {a: [] for a in agents}
+        sent: dict[str, int] = {}
+        stopped_at: float | None = None
+        last_flush = time.monotonic()
+        try:
+            while True:
+                now = time.monotonic()
+                if stopped_at is not None and (
+                    len(sent) == len(agents) or now - stopped_at > self.finish_timeout
+                ):
+                    break
+                try:
+                    key, payload, log_ns = self.inbox.get(timeout=self.flush_interval)
+                except queue.Empty:
+                    key = ""
+                if key:
+                    stop = self._record(writer, key, payload, log_ns, seqs, sent)
+                    if stop and stopped_at is None:
+                        stopped_at = time.monotonic()
+                if time.monotonic() - last_flush >= self.flush_interval:
+                    writer.flush()
+                    last_flush = time.monotonic()
+            verification = verify_counts(agents, seqs, sent)
+            verification["rejected"] = self.rejected
+            verification["complete"] = len(sent) == len(agents)
+            writer.metadata(VERIFICATION_METADATA, {k: json.dumps(v) for k, v in verification.items()})
+        finally:
+            writer.close()
+        verification["recording"] = str(self.out)
+        self.bus.publish(keys.recorder_report, encode_obj(verification))
+        return verification
+
+    def _record(
+        self,
+        writer: RecordingWriter,
+        key: str,
+        payload: bytes,
+        log_ns: int,
+        seqs: dict[str, list[int]],
+        sent: dict[str, int],
+    ) -> bool:
+        """Write one message; True when it was the stop."""
+        keys = self.keys
+        where = keys.agent_of(key)
+        kind = where[1] if where else key[len(keys.root) + 1 :].split("/")[0]
+        model: Any = _MODELS.get(kind) if where else {"clock": GrantMsg, "control": ControlMsg}.get(kind)
+        if model is None:
+            return False  # config/run queries, liveliness, the recorder's own report
+        try:
+            msg = decode(model, payload)
+        except BadMessage as exc:
+            self.rejected += 1
+            writer.add(f"{key}/rejected", "rejected",
+                       {"error": str(exc), "size": len(payload), "head_hex": payload[:32].hex()},
+                       log_ns, log_ns, 0)  # fmt: skip
+            return False
+        data = msg.model_dump()
+        wall_ns = int(data.get("wall", 0.0) * 1e9)
+        seq = 0
+        if kind == "state" and where is not None:
+            seq = msg.seq
+            if where[0] in seqs:
+                seqs[where[0]].append(seq)
+        elif kind == "summary" and where is not None:
+            sent[where[0]] = msg.broadcasts
+        writer.add(key, kind, data, log_ns, wall_ns, seq)
+        return kind == "control" and msg.kind == "stop"

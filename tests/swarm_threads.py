@@ -1,0 +1,57 @@
+"""Run a whole virtual-clock swarm in one process over a MemoryBus (threads, no zenoh)."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+from typing import Any
+
+from agents.node import AgentNode, AgentOutcome
+from bus.transport import MemoryBus
+from coordinator.virtual import CoordinatorOutcome, VirtualCoordinator
+from recorder.node import RecorderNode
+from topology import Topology
+from topology.model import FloatArray
+
+
+def run_in_threads(
+    topology: Topology, x0: FloatArray, t_end: float, recording: Path | None = None, run_id: str = "t1"
+) -> tuple[CoordinatorOutcome, dict[str, AgentOutcome], dict[str, Any] | None]:
+    broker = MemoryBus()
+    doc = {"agents": list(topology.agents), "t_end": t_end, "clock": "virtual"}
+    coord = VirtualCoordinator(
+        broker.node(), run_id, topology, x0, t_end, run_document=doc, expect_recorder=recording is not None,
+        join_timeout=10, step_timeout=10,
+    )  # fmt: skip
+    coord.serve()
+    outcomes: dict[str, AgentOutcome] = {}
+    errors: list[BaseException] = []
+    verification: dict[str, Any] = {}
+
+    def agent_main(a: str) -> None:
+        node = broker.node()
+        try:
+            outcomes[a] = AgentNode(node, run_id, a, config_timeout=5).run()
+        except BaseException as exc:  # surfaced by the caller
+            errors.append(exc)
+        finally:
+            node.close()
+
+    def recorder_main() -> None:
+        assert recording is not None
+        try:
+            verification.update(RecorderNode(broker.node(), run_id, recording, finish_timeout=5).run())
+        except BaseException as exc:
+            errors.append(exc)
+
+    threads = [threading.Thread(target=agent_main, args=(a,), daemon=True) for a in topology.agents]
+    if recording is not None:
+        threads.append(threading.Thread(target=recorder_main, daemon=True))
+    for th in threads:
+        th.start()
+    result = coord.run()
+    for th in threads:
+        th.join(timeout=10)
+    if errors:
+        raise errors[0]
+    return result, outcomes, (verification or None)
