@@ -14,8 +14,10 @@ Rules (what the agent does with each message; the law itself is in the core):
    with the broadcast it answers (sender, seq).
 4. A ``clock`` grant naming this agent: fire at the granted time, broadcast, publish the plan
    tagged with its own (id, seq). Grants for others are ignored; malformed ones are counted.
-5. ``control`` stop: flow to the horizon, publish the summary, leave. If the coordinator's
-   token disappears first, leave with an error: nothing waits forever.
+5. ``control`` stop: flow to the horizon and publish the summary; then wait for ``done``
+   (the coordinator holds every summary) before leaving, so that closing the session cannot
+   lose the summary. If the coordinator's token disappears first, leave with an error; the
+   wait for ``done`` is bounded too: nothing waits forever.
 """
 
 from __future__ import annotations
@@ -104,9 +106,11 @@ class AgentNode:
         agent: str,
         *,
         config_timeout: float = 10.0,
+        release_timeout: float = 30.0,
         wall_clock: Callable[[], float] = time.time,
     ) -> None:
         self.bus = bus
+        self.release_timeout = release_timeout
         self.keys = RunKeys(run_id)
         self.agent = agent
         self.config_timeout = config_timeout
@@ -138,11 +142,21 @@ class AgentNode:
         started = False
         held: list[tuple[str, bytes]] = []
         coordinator_seen = False
+        outcome: AgentOutcome | None = None
+        released_by = math.inf
         while True:
-            kind, key, payload = self.inbox.get()
+            try:
+                # A bounded wait keeps the main thread responsive to signals; it never spins.
+                kind, key, payload = self.inbox.get(timeout=0.5)
+            except queue.Empty:
+                if outcome is not None and time.monotonic() > released_by:
+                    return outcome
+                continue
             if kind == "coordinator":
                 if payload:
                     coordinator_seen = True
+                elif outcome is not None:
+                    return outcome
                 elif coordinator_seen:
                     raise CoordinatorLost(f"the coordinator of run '{keys.run_id}' left before the stop")
             elif kind == "control":
@@ -157,8 +171,11 @@ class AgentNode:
                     for k, p in held:
                         self._on_state(core, k, p)
                     held.clear()
-                elif ctl.kind == "stop" and started:
-                    return self._stop(core, ctl.t_end)
+                elif ctl.kind == "stop" and started and outcome is None:
+                    outcome = self._stop(core, ctl.t_end)
+                    released_by = time.monotonic() + self.release_timeout
+                elif ctl.kind == "done" and outcome is not None:
+                    return outcome
             elif kind == "state":
                 if not started:
                     held.append((key, payload))

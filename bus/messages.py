@@ -74,9 +74,10 @@ class GrantMsg(_Wire):
 
 
 class ControlMsg(_Wire):
-    """Start or stop a run; ``t_end`` is the horizon every agent flows to at stop."""
+    """Start or stop a run (``t_end``: the horizon every agent flows to at stop); ``done``
+    releases agents and recorder once the coordinator holds every summary and the report."""
 
-    kind: Literal["start", "stop"]
+    kind: Literal["start", "stop", "done"]
     t_end: float
     wall: float
 

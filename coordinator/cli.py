@@ -63,6 +63,46 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     _protocol_overrides(p)
 
+    p = sub.add_parser("run", help="run the swarm as OS processes over zenoh (virtual clock)")
+    p.add_argument("topology")
+    p.add_argument("--clock", choices=("virtual",), default="virtual", help="virtual (coordinator grants)")
+    _initial_state_options(p)
+    p.add_argument("--out", type=Path, metavar="DIR", help="summary, recording and figures (default out/RUN)")
+    p.add_argument("--json", action="store_true", help="print the run summary as JSON")
+    p.add_argument("--run-id", metavar="RUN", help="run id (default: random)")
+    p.add_argument(
+        "--connect", metavar="ENDPOINT", help="use an existing zenoh router instead of embedding one"
+    )
+    p.add_argument(
+        "--listen", metavar="ENDPOINT", help="embedded router endpoint (default tcp/127.0.0.1:free)"
+    )
+    p.add_argument("--external", action="store_true", help="start no processes: agents and recorder join")
+    p.add_argument("--step-timeout", type=float, default=20.0, metavar="S", help="longest wait for a step")
+    _protocol_overrides(p)
+
+    p = sub.add_parser("agent", help="one agent process (started by `run`, or by hand to join a run)")
+    p.add_argument("--run", required=True, metavar="RUN")
+    p.add_argument("--id", required=True, metavar="ID")
+    p.add_argument("--connect", required=True, metavar="ENDPOINT")
+    p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="wait for the coordinator")
+
+    p = sub.add_parser("record", help="record a run to MCAP (started by `run`)")
+    p.add_argument("--run", required=True, metavar="RUN")
+    p.add_argument("--connect", required=True, metavar="ENDPOINT")
+    p.add_argument("--out", required=True, type=Path, metavar="FILE.mcap")
+    p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="wait for the coordinator")
+
+    p = sub.add_parser("inspect", help="what a recording holds: topics, counts, verification")
+    p.add_argument("recording", type=Path, metavar="FILE.mcap")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("report", help="draw the figures of a run from its recording alone")
+    p.add_argument("recording", type=Path, metavar="FILE.mcap")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR")
+
+    p = sub.add_parser("router", help="a zenoh router for agents on other machines")
+    p.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT")
+
     p = sub.add_parser("generate", help="write a random structurally balanced network as YAML")
     p.add_argument("--agents", type=int, required=True, metavar="N")
     p.add_argument("--seed", type=int, default=0)
@@ -84,6 +124,14 @@ def _load(args: argparse.Namespace) -> Topology:
     from topology.load import load_topology
 
     return load_topology(args.topology, _overrides(args))
+
+
+def _load_with_document(args: argparse.Namespace) -> tuple[Topology, dict[str, Any]]:
+    from topology.load import effective_document, load_document, topology_from_document
+
+    doc, label = load_document(args.topology)
+    doc = effective_document(doc, _overrides(args))
+    return topology_from_document(doc, label), doc
 
 
 def load_x0(args: argparse.Namespace, topology: Topology) -> FloatArray:
@@ -269,7 +317,218 @@ def cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"check": cmd_check, "simulate": cmd_simulate, "generate": cmd_generate}
+class _Progress:
+    """Live progress on a terminal (stderr), at most ten lines a second."""
+
+    def __init__(self, t_end: float) -> None:
+        self.t_end = t_end
+        self.last = 0.0
+        self.shown = False
+
+    def __call__(self, t: float, broadcasts: int) -> None:
+        import time
+
+        now = time.monotonic()
+        if now - self.last >= 0.1:
+            self.last = now
+            self.shown = True
+            print(
+                f"\r  sim t = {t:8.4f} / {self.t_end:g}   broadcasts {broadcasts:7d}", end="", file=sys.stderr
+            )
+
+    def done(self) -> None:
+        if self.shown:
+            print(file=sys.stderr)
+
+
+def _draw_from_recording(recording: Path, out: Path) -> int:
+    """Figures from the recording alone; the number of broadcasts the replay disagreed with."""
+    from recorder.mcap_io import read_recording
+    from recorder.plots import draw_figures
+    from recorder.replay import replay
+    from topology.load import topology_from_document
+
+    rec = read_recording(recording)
+    topology = topology_from_document(rec.run["topology"], str(recording))
+    t_end = float(rec.run["t_end"])
+    rep = replay(topology, rec.states, t_end)
+    times = {r.agent: r.trigger_times for r in rep.reports}
+    t_sf = max((r.saturated_until for r in rep.reports), default=0.0)
+    draw_figures(topology, rep.traces, times, t_end, t_sf, out)
+    return rep.mismatches
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    import signal
+    import uuid
+
+    from coordinator.launch import RunOptions, run_swarm
+    from coordinator.virtual import RunFailed
+
+    topology, document = _load_with_document(args)
+    x0 = load_x0(args, topology)
+    run_id = args.run_id or uuid.uuid4().hex[:8]
+    out = args.out if args.out is not None else Path("out") / run_id
+    _check_out_dir(out)
+    t_end = topology.horizon
+    progress = _Progress(t_end) if sys.stderr.isatty() and not args.json else None
+
+    def on_term(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    opts = RunOptions(
+        out=out, run_id=run_id, connect=args.connect, listen=args.listen, external=args.external,
+        step_timeout=args.step_timeout, progress=progress,
+    )  # fmt: skip
+    try:
+        summary = run_swarm(topology, x0, t_end, document, opts)
+    except RunFailed as exc:
+        if progress:
+            progress.done()
+        print(f"etswarm: error: run {run_id}: {exc}; stopped every process of the run", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        if progress:
+            progress.done()
+        print(f"etswarm: interrupted: stopped every process of run {run_id}", file=sys.stderr)
+        return 130
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if progress:
+        progress.done()
+    _write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    recording = Path(summary["recording"])
+    mismatches = _draw_from_recording(recording, out) if recording.is_file() else None
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_run(summary, None)
+        ok = summary["verification"]["ok"]
+        print(
+            f"recorder: {summary['recorded_broadcasts']} broadcasts recorded, "
+            f"{summary['total_broadcasts']} sent by the agents: {'verified' if ok else 'MISMATCH'}"
+        )
+        print(
+            f"{topology.n} agent processes (pids {', '.join(str(p) for p in summary['processes'].values())})"
+        )
+        print(f"control messages (grants, plans, start/stop): {summary['control_messages']}")
+        print(f"wrote {out}/summary.json, recording {recording} and figures in {out}/")
+        if mismatches:
+            print(f"warning: replaying the recording disagreed with {mismatches} broadcast(s)")
+    if not summary["verification"]["ok"]:
+        print("etswarm: error: the recording does not match the agents' counts", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_agent(args: argparse.Namespace) -> int:
+    from agents.process import agent_main
+
+    return agent_main(args.run, args.id, args.connect, args.timeout)
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from recorder.process import record_main
+
+    return record_main(args.run, args.connect, args.out, args.timeout)
+
+
+def _read_recording(path: Path) -> Any:
+    from recorder.mcap_io import read_recording
+
+    if not path.is_file():
+        raise UsageError(f"{path}: no such file")
+    try:
+        return read_recording(path)
+    except Exception as exc:  # the mcap reader raises several types on foreign files
+        raise UsageError(f"{path}: not an etswarm MCAP recording ({exc.__class__.__name__})") from None
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    rec = _read_recording(args.recording)
+    duration = (rec.last_ns - rec.first_ns) / 1e9 if rec.first_ns is not None else 0.0
+    counts = dict(rec.broadcasts)
+    info = {
+        "recording": str(args.recording),
+        "run_id": rec.run.get("run_id"),
+        "topology": (rec.run.get("topology") or {}).get("name"),
+        "clock": rec.run.get("clock"),
+        "t_end": rec.run.get("t_end"),
+        "duration_s": duration,
+        "messages": sum(rec.topic_counts.values()),
+        "topics": dict(sorted(rec.topic_counts.items())),
+        "broadcasts": {a: counts.get(a, 0) for a in rec.run.get("agents", sorted(counts))},
+        "total_broadcasts": sum(counts.values()),
+        "control_messages": rec.control_messages,
+        "rejected": rec.rejected,
+        "verification": rec.verification,
+    }
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"recording:  {info['recording']}")
+    print(f"run:        {info['run_id']} ({info['topology']}, {info['clock']} clock, t_end {info['t_end']})")
+    print(f"duration:   {duration:.3f} s wall, {info['messages']} messages")
+    print("topics:")
+    for topic, n in info["topics"].items():
+        print(f"  {n:7d}  {topic}")
+    per_agent = ", ".join(f"{a}: {n}" for a, n in info["broadcasts"].items())
+    print(f"broadcasts: {info['total_broadcasts']} ({per_agent})")
+    print(f"control messages: {info['control_messages']}; rejected on the wire: {info['rejected']}")
+    v = rec.verification
+    if v is None:
+        print("verification: none (the recording was cut short)")
+    else:
+        state = "ok" if v["ok"] else "FAILED"
+        print(f"verification: {state} ({v['recorded_broadcasts']} recorded, {v['sent_broadcasts']} sent)")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    _read_recording(args.recording)
+    _check_out_dir(args.out)
+    mismatches = _draw_from_recording(args.recording, args.out)
+    print(f"wrote trajectories.png, inputs.png and triggers.png to {args.out}/")
+    if mismatches:
+        print(f"warning: replaying the recording disagreed with {mismatches} broadcast(s)")
+    return 0
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from bus.session import open_session
+
+    try:
+        session = open_session("router", listen=[args.listen])
+    except Exception as exc:
+        raise UsageError(f"--listen {args.listen}: cannot listen ({str(exc).split(' at ', 1)[0]})") from None
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    print(f"zenoh router listening on {args.listen} (Ctrl-C to stop)", file=sys.stderr)
+    try:
+        while not stop.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        session.close()
+    return 0
+
+
+COMMANDS = {
+    "check": cmd_check,
+    "simulate": cmd_simulate,
+    "generate": cmd_generate,
+    "run": cmd_run,
+    "agent": cmd_agent,
+    "record": cmd_record,
+    "inspect": cmd_inspect,
+    "report": cmd_report,
+    "router": cmd_router,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

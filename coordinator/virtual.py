@@ -10,7 +10,8 @@ Rules:
    before the horizon: grant it on ``clock`` and wait for the fresh plans of the fired agent
    and its neighbours, each tagged with the granted (agent, seq). Plans with another tag
    are stale and ignored; an undecodable one is counted.
-4. Then publish ``control`` stop and collect every agent's summary.
+4. Then publish ``control`` stop, collect every agent's summary (and the recorder's report),
+   and publish ``control`` done: only then may agents and recorder close their sessions.
 5. An agent's token vanishing before its summary, or any wait running past its timeout,
    ends the run with :class:`RunFailed` naming the agent: nothing waits forever.
 """
@@ -173,6 +174,7 @@ class VirtualCoordinator:
                 lambda: f"the recorder sent no verification within {self.step_timeout:g} s",
                 recorder_may_leave=True,
             )
+        self._publish_control("done")
         reports = [self._report(a) for a in topo.agents]
         return CoordinatorOutcome(
             reports=reports,

@@ -11,7 +11,8 @@ Rules:
    chunk in progress.
 4. After ``control`` stop, once every agent's summary is in (or ``finish_timeout`` passed),
    verify per agent that the recorded broadcasts equal its sent count with seqs 1..N, write
-   the verification as metadata, close the file and publish it on ``recorder/report``.
+   the verification as metadata, close the file and publish it on ``recorder/report``; then
+   wait for ``control`` done (bounded) so that closing the session cannot lose the report.
 """
 
 from __future__ import annotations
@@ -124,6 +125,18 @@ class RecorderNode:
             writer.close()
         verification["recording"] = str(self.out)
         self.bus.publish(keys.recorder_report, encode_obj(verification))
+        deadline = time.monotonic() + self.finish_timeout
+        while time.monotonic() < deadline:
+            try:
+                key, payload, _ = self.inbox.get(timeout=0.25)
+            except queue.Empty:
+                continue
+            if key == keys.control:
+                try:
+                    if decode(ControlMsg, payload).kind == "done":
+                        break
+                except BadMessage:
+                    continue
         return verification
 
     def _record(

@@ -69,10 +69,8 @@ def _first_error(exc: ValidationError) -> str:
     return f"{where}: {err['msg']}"
 
 
-def topology_from_document(
-    doc: dict[str, Any], label: str, overrides: dict[str, Any] | None = None
-) -> Topology:
-    """Validate a raw document (with protocol/horizon overrides) and build the Topology."""
+def effective_document(doc: dict[str, Any], overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The document with protocol/horizon overrides applied (the input is not changed)."""
     doc = dict(doc)
     for key, value in (overrides or {}).items():
         if value is None:
@@ -83,6 +81,14 @@ def topology_from_document(
             protocol = dict(doc.get("protocol") or {})
             protocol[key] = value
             doc["protocol"] = protocol
+    return doc
+
+
+def topology_from_document(
+    doc: dict[str, Any], label: str, overrides: dict[str, Any] | None = None
+) -> Topology:
+    """Validate a raw document (with protocol/horizon overrides) and build the Topology."""
+    doc = effective_document(doc, overrides)
     try:
         spec = TopologySpec.model_validate(doc)
     except ValidationError as exc:

@@ -1,0 +1,75 @@
+"""`etswarm agent`: one agent as its own OS process, talking over zenoh (a thin shell).
+
+Exit status: 0 after a completed run, 2 when it cannot join (unknown id, no router, no
+coordinator within the timeout), 1 when the run broke off (coordinator lost).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from types import FrameType
+
+from agents.node import AgentNode, AgentSetupError, CoordinatorLost
+from bus.keys import check_chunk
+
+
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    # Turn SIGTERM into an exception so the zenoh session is closed on the way out.
+    raise SystemExit(128 + signum)
+
+
+def agent_main(run_id: str, agent: str, connect: str, config_timeout: float) -> int:
+    """Run one agent until the coordinator stops it; the exit status is returned."""
+    from bus.session import open_session
+    from bus.transport import ZenohBus
+
+    try:
+        check_chunk("run id", run_id)
+        check_chunk("agent id", agent)
+    except ValueError as exc:
+        print(f"etswarm: error: {exc}", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        session = open_session("client", connect=[connect], connect_timeout_ms=int(config_timeout * 1000))
+    except Exception as exc:  # zenoh.ZError: no router there
+        first = str(exc).split(" at ", 1)[0]
+        print(f"etswarm: error: agent {agent}: cannot reach a router at {connect} ({first})", file=sys.stderr)
+        return 2
+    bus = ZenohBus(session)
+    try:
+        outcome = AgentNode(bus, run_id, agent, config_timeout=config_timeout).run()
+    except AgentSetupError as exc:
+        print(f"etswarm: error: agent {agent}: {exc}", file=sys.stderr)
+        return 2
+    except CoordinatorLost as exc:
+        print(f"etswarm: error: agent {agent}: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        bus.close()
+    rep = outcome.report
+    print(
+        f"agent {agent}: {rep.broadcasts} broadcasts, {rep.received} received, {outcome.rejected} rejected",
+        file=sys.stderr,
+    )
+    for why in outcome.reasons:
+        print(f"agent {agent}: rejected: {why}", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m agents.process --run R --id I --connect E``: the lean entry `run` uses."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="etswarm agent")
+    parser.add_argument("--run", required=True)
+    parser.add_argument("--id", required=True)
+    parser.add_argument("--connect", required=True)
+    parser.add_argument("--timeout", type=float, default=10.0)
+    args = parser.parse_args(argv)
+    return agent_main(args.run, args.id, args.connect, args.timeout)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

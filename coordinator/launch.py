@@ -1,0 +1,200 @@
+"""`etswarm run`: an embedded router, the recorder and one OS process per agent, on the
+virtual clock. The process shell around :class:`coordinator.virtual.VirtualCoordinator`.
+
+Every process it starts is in one process group of its own (the first child leads it) and is
+ended by that group's id on any exit path: success, failure, Ctrl-C or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from bus.keys import check_chunk
+from coordinator.summary import build_summary
+from coordinator.virtual import CoordinatorOutcome, RunFailed, VirtualCoordinator
+from topology.model import FloatArray, Topology
+
+
+@dataclass
+class ProcessGroup:
+    """Child processes sharing one process group, ended together by its id."""
+
+    logs: Path
+    procs: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)
+    pgid: int | None = None
+    _files: list[IO[bytes]] = field(default_factory=list)
+
+    def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
+        self.logs.mkdir(parents=True, exist_ok=True)
+        log = (self.logs / f"{name}.log").open("wb")
+        self._files.append(log)
+        # The first child leads a new group in our session (a child in another session could
+        # not join it); a terminal's Ctrl-C reaches only the foreground group, we end this one.
+        group = 0 if self.pgid is None else self.pgid
+        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log, process_group=group)
+        if self.pgid is None:
+            self.pgid = proc.pid
+        self.procs[name] = proc
+        return proc
+
+    def check_alive(self) -> None:
+        """RunFailed if a child exited early with an error (with the last line of its log)."""
+        for name, proc in self.procs.items():
+            code = proc.poll()
+            if code not in (None, 0):
+                raise RunFailed(f"{name} (pid {proc.pid}) exited with status {code}: {self.last_line(name)}")
+
+    def last_line(self, name: str) -> str:
+        try:
+            lines = (self.logs / f"{name}.log").read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return "(no log)"
+        return lines[-1] if lines else "(empty log)"
+
+    def wait(self, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        for proc in self.procs.values():
+            try:
+                proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
+            except subprocess.TimeoutExpired:
+                return False
+        return True
+
+    def end(self) -> int:
+        """SIGTERM the group, then SIGKILL what is left; the number of processes that needed it."""
+        running = [p for p in self.procs.values() if p.poll() is None]
+        if self.pgid is not None:
+            for sig, grace in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+                try:
+                    os.killpg(self.pgid, sig)
+                except ProcessLookupError:
+                    break
+                if self.wait(grace):
+                    break
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        for f in self._files:
+            f.close()
+        return len(running)
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "coordinator.cli", *args]
+
+
+@dataclass
+class RunOptions:
+    out: Path
+    run_id: str | None = None
+    connect: str | None = None
+    listen: str | None = None
+    external: bool = False
+    join_timeout: float | None = None
+    step_timeout: float = 20.0
+    progress: Callable[[float, int], None] | None = None
+
+
+def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[dict[str, Any]]:
+    """Per directed link j -> i: broadcasts sent by j, delivered to (accepted by) i."""
+    out = []
+    for e in topology.edges:
+        for frm, to in ((e.i, e.j), (e.j, e.i)):
+            a, b = topology.agents[frm], topology.agents[to]
+            sent = outcome.summaries[a].broadcasts
+            delivered = outcome.summaries[b].received_from.get(a, 0)
+            out.append(
+                {
+                    "from": a,
+                    "to": b,
+                    "sent": sent,
+                    "delivered": delivered,
+                    "dropped": sent - delivered,
+                    "delayed": 0,
+                }
+            )
+    return out
+
+
+def run_swarm(
+    topology: Topology, x0: FloatArray, t_end: float, document: dict[str, Any], opts: RunOptions
+) -> dict[str, Any]:
+    """Launch and run one swarm on the virtual clock; the run summary (DESIGN section 3)."""
+    from bus.session import free_tcp_endpoint, open_session
+    from bus.transport import ZenohBus
+
+    run_id = opts.run_id or uuid.uuid4().hex[:8]
+    check_chunk("run id", run_id)
+    for a in topology.agents:
+        check_chunk("agent id", a)
+    opts.out.mkdir(parents=True, exist_ok=True)
+    recording = opts.out / "recording.mcap"
+    if opts.connect is not None:
+        endpoint = opts.connect
+        session = open_session("client", connect=[endpoint])
+    else:
+        endpoint = opts.listen or free_tcp_endpoint()
+        session = open_session("router", listen=[endpoint])
+    connect_to = endpoint.replace("0.0.0.0", "127.0.0.1")
+    bus = ZenohBus(session)
+    run_document = {
+        "run_id": run_id,
+        "clock": "virtual",
+        "topology": document,
+        "agents": list(topology.agents),
+        "x0": {a: x0[i].tolist() for i, a in enumerate(topology.agents)},
+        "t_end": t_end,
+    }
+    join_timeout = opts.join_timeout or (30.0 + 0.5 * topology.n)
+    coordinator = VirtualCoordinator(
+        bus, run_id, topology, x0, t_end,
+        run_document=run_document, expect_recorder=True, join_timeout=join_timeout,
+        step_timeout=opts.step_timeout, progress=opts.progress,
+    )  # fmt: skip
+    group = ProcessGroup(opts.out / "logs")
+    try:
+        coordinator.serve()
+        if not opts.external:
+            group.start(
+                "recorder", _cli("record", "--run", run_id, "--connect", connect_to, "--out", str(recording))
+            )
+            for a in topology.agents:
+                # agents.process is the lean entry point: no YAML, schema or plotting imported.
+                argv = [sys.executable, "-m", "agents.process", "--run", run_id, "--id", a]
+                proc = group.start(f"agent-{a}", [*argv, "--connect", connect_to])
+                coordinator.pids[a] = proc.pid
+            coordinator.watch = group.check_alive
+        outcome = coordinator.run()
+        if not opts.external and not group.wait(15.0):
+            raise RunFailed("processes did not exit after the stop: " + ", ".join(
+                n for n, p in group.procs.items() if p.poll() is None))  # fmt: skip
+    finally:
+        group.end()
+        bus.close()
+    report = outcome.recorder_report or {}
+    return build_summary(
+        topology,
+        "virtual",
+        t_end,
+        outcome.reports,
+        recorded_broadcasts=report.get("recorded_broadcasts"),
+        processes={a: outcome.summaries[a].pid for a in topology.agents},
+        links=links_of(topology, outcome),
+        control_messages=outcome.grants + outcome.plans + outcome.control,
+        recording=str(report.get("recording", recording)),
+        run_id=run_id,
+        verification={"ok": report.get("ok"), "rejected": report.get("rejected")},
+        rejected={a: outcome.summaries[a].rejected for a in topology.agents},
+        wall_seconds=outcome.wall_seconds,
+        max_rss_kb={a: outcome.summaries[a].max_rss_kb for a in topology.agents},
+    )
