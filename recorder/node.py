@@ -5,8 +5,10 @@ Rules:
 1. Fetch the run description from ``run`` (retrying until a timeout), open the file, write
    the description as metadata, subscribe to ``etswarm/<run>/**``, declare
    ``alive/recorder/<run>``.
-2. Every message is written on its key's channel; a message on a ``state`` key that does not
-   decode is written to ``<key>/rejected`` with the reason, and counted, never as a broadcast.
+2. Every message is written on its key's channel. A message on a ``state`` key that a
+   receiver would refuse (does not decode, wrong dimension, non-finite, seq not above the
+   sender's last, sim time before its last) is written to ``<key>/rejected`` with the reason
+   and counted, never as a broadcast.
 3. The file is flushed at least every ``flush_interval`` seconds: a crash loses at most the
    chunk in progress.
 4. After ``control`` stop, once every agent's summary is in (or ``finish_timeout`` passed),
@@ -87,6 +89,8 @@ class RecorderNode:
         keys = self.keys
         run = fetch_run(self.bus, keys, self.run_timeout)
         agents = [str(a) for a in run["agents"]]
+        self.dimension = int((run.get("topology") or {}).get("dimension", 0)) or None
+        self._last: dict[str, tuple[int, float]] = {}
         try:
             writer = RecordingWriter(self.out)
         except OSError as exc:
@@ -139,6 +143,17 @@ class RecorderNode:
                     continue
         return verification
 
+    def _check_state(self, agent: str, msg: StateMsg) -> None:
+        """The receivers' acceptance rules, so that only real broadcasts are counted."""
+        if self.dimension is not None and len(msg.x_hat) != self.dimension:
+            raise BadMessage(f"x_hat has {len(msg.x_hat)} entries, the network has d = {self.dimension}")
+        last_seq, last_t = self._last.get(agent, (0, 0.0))
+        if msg.seq <= last_seq:
+            raise BadMessage(f"seq {msg.seq} not above the last seen, {last_seq}")
+        if msg.t < last_t:
+            raise BadMessage(f"sim time {msg.t!r} before the sender's last, {last_t!r}")
+        self._last[agent] = (msg.seq, msg.t)
+
     def _record(
         self,
         writer: RecordingWriter,
@@ -157,6 +172,8 @@ class RecorderNode:
             return False  # config/run queries, liveliness, the recorder's own report
         try:
             msg = decode(model, payload)
+            if kind == "state" and where is not None:
+                self._check_state(where[0], msg)
         except BadMessage as exc:
             self.rejected += 1
             writer.add(f"{key}/rejected", "rejected",

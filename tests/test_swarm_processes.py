@@ -1,0 +1,192 @@
+"""The networked swarm with real processes over zenoh on loopback (fresh port per test)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import pytest
+
+from bus.keys import RunKeys
+from bus.session import open_session
+from bus.transport import ZenohBus
+from coordinator.simulate import initial_states, simulate
+from coordinator.summary import build_summary
+from tests.procs import CLI, fresh_endpoint, pid_of_agent, processes_of_run, start_run, wait_until
+from topology import load_topology
+
+pytestmark = pytest.mark.slow
+
+
+def _run_json(name: str, tmp_path: Path, *extra: str) -> dict[str, Any]:
+    proc = subprocess.run(
+        [*CLI, "run", name, "--x0-seed", "0", "--json", "--out", str(tmp_path / "run"),
+         "--listen", fresh_endpoint(), *extra],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary: dict[str, Any] = json.loads(proc.stdout)
+    return summary
+
+
+@pytest.mark.parametrize("name", ["paper-g1", "paper-g1-leader", "random-20"])
+def test_networked_run_matches_simulate_bit_for_bit(name: str, tmp_path: Path) -> None:
+    """Processes over zenoh give simulate's trigger times exactly, and every message counted."""
+    summary = _run_json(name, tmp_path)
+    t = load_topology(name)
+    exact = simulate(t, initial_states(t, 0))
+    expected = build_summary(t, "exact", exact.t_end, exact.reports)
+    assert summary["clock"] == "virtual"
+    assert summary["trigger_times"] == expected["trigger_times"]
+    assert summary["final_state"] == expected["final_state"]
+    sent = sum(summary["broadcasts"].values())
+    assert summary["recorded_broadcasts"] == summary["total_broadcasts"] == sent
+    assert summary["verification"]["ok"]
+    pids = list(summary["processes"].values())
+    assert len(pids) == t.n and len(set(pids)) == t.n
+    assert summary["control_messages"] > sent
+    assert all(link["delivered"] == link["sent"] for link in summary["links"])
+    assert len(summary["links"]) == 2 * len(t.edges)
+    out = tmp_path / "run"
+    assert json.loads((out / "summary.json").read_text()) == summary
+    for fig in ("trajectories.png", "inputs.png", "triggers.png"):
+        assert (out / fig).stat().st_size > 1000
+    inspect = subprocess.run([*CLI, "inspect", summary["recording"], "--json"], capture_output=True,
+                             text=True, timeout=60)  # fmt: skip
+    info = json.loads(inspect.stdout)
+    assert info["total_broadcasts"] == sent and info["verification"]["ok"]
+    assert not processes_of_run(summary["run_id"])
+
+
+def test_bad_messages_on_a_state_key_are_rejected_and_counted(tmp_path: Path) -> None:
+    """Garbage, wrong schema, NaN, wrong dimension, old seq, time back: refused, run unharmed."""
+    endpoint, run_id = fresh_endpoint(), "inject1"
+    proc = start_run(["paper-g1", "--x0-seed", "0", "--t-end", "2", "--json", "--listen", endpoint,
+                      "--run-id", run_id], tmp_path / "run")  # fmt: skip
+    keys = RunKeys(run_id)
+    bus = ZenohBus(open_session("client", connect=[endpoint]))
+    seen: list[int] = []
+    try:
+        bus.subscribe(keys.state("1"), lambda k, p: seen.append(msgpack.unpackb(p)["seq"]))
+        wait_until(lambda: len(seen) >= 3, 60, "agent 1's third broadcast")
+        good = {"seq": 1, "t": 0.0, "x_hat": [0.0, 0.0, 0.0], "wall": 0.0}
+        bad = [
+            b"\xff\x00garbage",
+            msgpack.packb([1, 2, 3]),
+            msgpack.packb({"seq": "one", "t": 0.1}),
+            msgpack.packb({**good, "seq": 10**6, "x_hat": [float("nan"), 0.0, 0.0]}),
+            msgpack.packb({**good, "seq": 10**6, "x_hat": [0.0, 0.0]}),
+            msgpack.packb({**good, "seq": 1, "t": 0.5}),  # an old seq
+            msgpack.packb({**good, "seq": 10**6, "t": 0.0}),  # sim time gone back
+        ]
+        for payload in bad:
+            bus.publish(keys.state("1"), payload)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        bus.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    summary = json.loads(out)
+    assert summary["rejected"] == {"1": 0, "2": len(bad), "3": 0, "4": 0, "5": len(bad)}
+    assert summary["verification"] == {"ok": True, "rejected": len(bad)}
+    t = load_topology("paper-g1", {"horizon": 2.0})
+    exact = simulate(t, initial_states(t, 0))
+    assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
+
+
+def _wait_for_agents(endpoint: str, run_id: str, n: int) -> ZenohBus:
+    bus = ZenohBus(open_session("client", connect=[endpoint]))
+    alive: set[str] = set()
+    bus.watch_tokens(
+        RunKeys(run_id).alive("agent", "*"), lambda k, a: alive.add(k) if a else alive.discard(k)
+    )
+    wait_until(lambda: len(alive) == n, 60, f"{n} agents to join")
+    return bus
+
+
+def test_wrong_agent_id_exits_2_with_a_clear_message(tmp_path: Path) -> None:
+    """An id not in the topology is told so by the coordinator: exit 2, one line."""
+    endpoint, run_id = fresh_endpoint(), "wrongid"
+    proc = start_run(["paper-g1", "--t-end", "600", "--listen", endpoint, "--run-id", run_id], tmp_path / "r")
+    try:
+        _wait_for_agents(endpoint, run_id, 5).close()
+        agent = subprocess.run([*CLI, "agent", "--run", run_id, "--id", "99", "--connect", endpoint],
+                               capture_output=True, text=True, timeout=60)  # fmt: skip
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    assert agent.returncode == 2
+    assert agent.stderr.strip().splitlines() == [
+        "etswarm: error: agent 99: agent '99' is not in topology 'paper-g1' (agents: 1, 2, 3, 4, 5)"
+    ]
+
+
+def test_agent_without_coordinator_exits_2_after_its_timeout() -> None:
+    """A router but no coordinator: the agent gives up after --timeout with exit 2."""
+    endpoint = fresh_endpoint()
+    router = subprocess.Popen([*CLI, "router", "--listen", endpoint], stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(0.5)
+        started = time.monotonic()
+        agent = subprocess.run([*CLI, "agent", "--run", "nobody", "--id", "1", "--connect", endpoint,
+                                "--timeout", "2"], capture_output=True, text=True, timeout=60)  # fmt: skip
+        elapsed = time.monotonic() - started
+    finally:
+        router.send_signal(signal.SIGINT)
+        router.communicate(timeout=30)
+    assert agent.returncode == 2 and elapsed < 30
+    assert "no coordinator for run 'nobody' answered within 2 s" in agent.stderr
+    assert len(agent.stderr.strip().splitlines()) == 1
+
+
+def test_agent_without_router_exits_2() -> None:
+    agent = subprocess.run([*CLI, "agent", "--run", "r", "--id", "1", "--connect", fresh_endpoint(),
+                            "--timeout", "1"], capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert agent.returncode == 2
+    assert "cannot reach a router at tcp/127.0.0.1:" in agent.stderr
+
+
+def test_a_killed_agent_ends_the_run_with_a_clear_error(tmp_path: Path) -> None:
+    """SIGKILL one agent mid-run: the run stops within seconds, names it, leaves no process."""
+    endpoint, run_id = fresh_endpoint(), "killed1"
+    proc = start_run(["paper-g1", "--t-end", "600", "--listen", endpoint, "--run-id", run_id], tmp_path / "r")
+    try:
+        _wait_for_agents(endpoint, run_id, 5).close()
+        time.sleep(0.5)
+        victim = pid_of_agent(run_id, "3")
+        assert victim is not None
+        killed_at = time.monotonic()
+        subprocess.run(["kill", "-KILL", str(victim)], check=True)
+        _, err = proc.communicate(timeout=30)
+        elapsed = time.monotonic() - killed_at
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    assert elapsed < 10
+    assert f"agent '3' (pid {victim}) left the run" in err
+    assert err.strip().count("\n") == 0
+    wait_until(lambda: not processes_of_run(run_id), 10, "every process of the run to end")
+
+
+def test_ctrl_c_stops_every_process(tmp_path: Path) -> None:
+    """SIGINT to `etswarm run` (a terminal's Ctrl-C) ends it and all it started, exit 130."""
+    endpoint, run_id = fresh_endpoint(), "ctrlc1"
+    proc = start_run(["paper-g1", "--t-end", "600", "--listen", endpoint, "--run-id", run_id], tmp_path / "r")
+    try:
+        _wait_for_agents(endpoint, run_id, 5).close()
+        assert len(processes_of_run(run_id)) >= 6  # the run, the recorder, five agents
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130
+    assert "interrupted: stopped every process of run ctrlc1" in err
+    wait_until(lambda: not processes_of_run(run_id), 10, "every process of the run to end")
