@@ -3,7 +3,7 @@
 Rules (what the agent does with each message; the law itself is in the core):
 
 1. Fetch its configuration from ``config/<id>`` (only its row of the topology, and x0),
-   subscribe to its neighbours' ``state`` keys, ``clock`` and ``control``, then declare
+   subscribe to its neighbours' ``state`` keys, its ``clock/<id>`` and ``control``, then declare
    ``alive/agent/<id>``: when the coordinator sees the token, the agent is listening.
 2. ``control`` start: broadcast x(0) (seq 1, t = 0). Neighbour states that arrive before
    the start are held and applied right after it.
@@ -12,8 +12,8 @@ Rules (what the agent does with each message; the law itself is in the core):
    counted. Once every neighbour's initial broadcast is in, the agent begins and publishes its
    first ``plan``; after that, every accepted broadcast is answered by a fresh plan tagged
    with the broadcast it answers (sender, seq).
-4. A ``clock`` grant naming this agent: fire at the granted time, broadcast, publish the plan
-   tagged with its own (id, seq). Grants for others are ignored; malformed ones are counted.
+4. A grant on ``clock/<id>``: fire at the granted time, broadcast, publish the plan tagged
+   with its own (id, seq). A grant naming another agent or not fitting is counted as rejected.
 5. ``control`` stop: flow to the horizon and publish the summary; then wait for ``done``
    (the coordinator holds every summary) before leaving, so that closing the session cannot
    lose the summary. If the coordinator's token disappears first, leave with an error; the
@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import math
 import os
-import queue
 import resource
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -115,8 +115,15 @@ class AgentNode:
         self.agent = agent
         self.config_timeout = config_timeout
         self.wall = wall_clock
-        self.inbox: queue.Queue[tuple[str, str, Any]] = queue.Queue()
         self.rejected = 0
+        self._lock = threading.Lock()
+        self._finished = threading.Event()
+        self._error: Exception | None = None
+        self._outcome: AgentOutcome | None = None
+        self._released_by = math.inf
+        self._started = False
+        self._coordinator_seen = False
+        self._held: list[tuple[str, bytes]] = []
         self.reasons: list[str] = []
         self.received_from: dict[str, int] = {}
 
@@ -126,63 +133,81 @@ class AgentNode:
             self.reasons.append(why)
 
     def run(self) -> AgentOutcome:
-        """Join, run until stopped, publish the summary; raises AgentSetupError/CoordinatorLost."""
+        """Join, run until stopped, publish the summary; raises AgentSetupError/CoordinatorLost.
+
+        Messages are handled on the bus's delivery thread, one at a time under a lock (a
+        hand-over to this thread would add a thread switch to every hop of every step); this
+        thread only waits for the end, in bounded waits that keep it responsive to signals.
+        """
         keys = self.keys
         config, x0 = fetch_config(self.bus, keys, self.agent, self.config_timeout)
-        core = AgentCore(config)
+        self._core = AgentCore(config)
+        self._x0 = x0
         self.received_from = {j: 0 for j in config.neighbours}
-        put = self.inbox.put
         for j in config.neighbours:
-            self.bus.subscribe(keys.state(j), lambda k, p: put(("state", k, p)))
-        self.bus.subscribe(keys.clock, lambda k, p: put(("clock", k, p)))
-        self.bus.subscribe(keys.control, lambda k, p: put(("control", k, p)))
-        self.bus.watch_tokens(keys.alive("coordinator", "*"), lambda k, alive: put(("coordinator", k, alive)))
+            self.bus.subscribe(keys.state(j), lambda k, p: self._deliver("state", k, p))
+        self.bus.subscribe(keys.clock(self.agent), lambda k, p: self._deliver("clock", k, p))
+        self.bus.subscribe(keys.control, lambda k, p: self._deliver("control", k, p))
+        self.bus.watch_tokens(
+            keys.alive("coordinator", "*"), lambda k, alive: self._deliver("coordinator", k, alive)
+        )
         self.bus.declare_token(keys.alive("agent", self.agent))
+        while not self._finished.wait(0.5):
+            with self._lock:
+                if self._outcome is not None and time.monotonic() > self._released_by:
+                    break
+        with self._lock:
+            if self._error is not None:
+                raise self._error
+            assert self._outcome is not None
+            return self._outcome
 
-        started = False
-        held: list[tuple[str, bytes]] = []
-        coordinator_seen = False
-        outcome: AgentOutcome | None = None
-        released_by = math.inf
-        while True:
+    def _deliver(self, kind: str, key: str, payload: Any) -> None:
+        with self._lock:
+            if self._finished.is_set():
+                return
             try:
-                # A bounded wait keeps the main thread responsive to signals; it never spins.
-                kind, key, payload = self.inbox.get(timeout=0.5)
-            except queue.Empty:
-                if outcome is not None and time.monotonic() > released_by:
-                    return outcome
-                continue
-            if kind == "coordinator":
-                if payload:
-                    coordinator_seen = True
-                elif outcome is not None:
-                    return outcome
-                elif coordinator_seen:
-                    raise CoordinatorLost(f"the coordinator of run '{keys.run_id}' left before the stop")
-            elif kind == "control":
-                try:
-                    ctl = decode(ControlMsg, payload)
-                except BadMessage as exc:
-                    self._reject(f"control: {exc}")
-                    continue
-                if ctl.kind == "start" and not started:
-                    started = True
-                    self._publish_state(core.start(x0))
-                    for k, p in held:
-                        self._on_state(core, k, p)
-                    held.clear()
-                elif ctl.kind == "stop" and started and outcome is None:
-                    outcome = self._stop(core, ctl.t_end)
-                    released_by = time.monotonic() + self.release_timeout
-                elif ctl.kind == "done" and outcome is not None:
-                    return outcome
-            elif kind == "state":
-                if not started:
-                    held.append((key, payload))
-                else:
-                    self._on_state(core, key, payload)
-            elif kind == "clock" and started:
-                self._on_grant(core, payload)
+                if self._handle(kind, key, payload):
+                    self._finished.set()
+            except Exception as exc:  # surfaced by run(); the agent never dies in a callback
+                self._error = exc
+                self._finished.set()
+
+    def _handle(self, kind: str, key: str, payload: Any) -> bool:
+        """Apply one message (rules at the top of the module); True when the agent is done."""
+        core = self._core
+        if kind == "coordinator":
+            if payload:
+                self._coordinator_seen = True
+            elif self._outcome is not None:
+                return True
+            elif self._coordinator_seen:
+                raise CoordinatorLost(f"the coordinator of run '{self.keys.run_id}' left before the stop")
+        elif kind == "control":
+            try:
+                ctl = decode(ControlMsg, payload)
+            except BadMessage as exc:
+                self._reject(f"control: {exc}")
+                return False
+            if ctl.kind == "start" and not self._started:
+                self._started = True
+                self._publish_state(core.start(self._x0))
+                for k, p in self._held:
+                    self._on_state(core, k, p)
+                self._held.clear()
+            elif ctl.kind == "stop" and self._started and self._outcome is None:
+                self._outcome = self._stop(core, ctl.t_end)
+                self._released_by = time.monotonic() + self.release_timeout
+            elif ctl.kind == "done" and self._outcome is not None:
+                return True
+        elif kind == "state":
+            if not self._started:
+                self._held.append((key, payload))
+            else:
+                self._on_state(core, key, payload)
+        elif kind == "clock" and self._started:
+            self._on_grant(core, payload)
+        return False
 
     # -- message handlers ----------------------------------------------------------------
     def _on_state(self, core: AgentCore, key: str, payload: bytes) -> None:

@@ -5,7 +5,8 @@
     agent/<id>/state     a broadcast at a triggering instant: the message that is counted
     agent/<id>/plan      virtual clock: the agent's next event time
     agent/<id>/summary   end-of-run report from each agent
-    clock                virtual clock: the coordinator's grants
+    clock/<id>           virtual clock: the coordinator's grants to agent <id> (one key per
+                         agent, so that a grant wakes only the agent it names)
     control              start and stop
     config/<id>          queryable: the agent's local configuration
     run                  queryable: the topology and run parameters (for the recorder)
@@ -55,9 +56,8 @@ class RunKeys:
     def summary(self, agent: str) -> str:
         return f"{self.root}/agent/{agent}/summary"
 
-    @property
-    def clock(self) -> str:
-        return f"{self.root}/clock"
+    def clock(self, agent: str) -> str:
+        return f"{self.root}/clock/{agent}"
 
     @property
     def control(self) -> str:

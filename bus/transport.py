@@ -7,6 +7,7 @@ Handlers run on the bus's threads: they must only hand the message over (e.g. to
 
 from __future__ import annotations
 
+import queue
 import threading
 from collections.abc import Callable
 from typing import Any, Protocol
@@ -44,7 +45,12 @@ class Bus(Protocol):
 
 
 class MemoryBus:
-    """An in-process broker: one per 'network', with a view per node (``node()``)."""
+    """An in-process broker: one per 'network', with a view per node (``node()``).
+
+    Like a network, it delivers on a thread of its own, in publication order: a handler that
+    publishes never re-enters another handler on its own stack (nodes handle messages under
+    their own locks, exactly as they do on zenoh's delivery threads).
+    """
 
     def __init__(self) -> None:
         self._lock = threading.RLock()
@@ -52,6 +58,12 @@ class MemoryBus:
         self._queryables: list[tuple[str, QueryHandler]] = []
         self._tokens: set[str] = set()
         self._token_watchers: list[tuple[str, TokenHandler]] = []
+        self._queue: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
+        threading.Thread(target=self._dispatch, name="memory-bus", daemon=True).start()
+
+    def _dispatch(self) -> None:
+        while True:
+            self._queue.get()()
 
     def node(self) -> MemoryNode:
         return MemoryNode(self)
@@ -60,7 +72,7 @@ class MemoryBus:
         with self._lock:
             subs = [h for p, h in self._subs if key_matches(p, key)]
         for h in subs:
-            h(key, payload)
+            self._queue.put(lambda h=h: h(key, payload))  # type: ignore[misc]
 
     def _query(self, key: str) -> tuple[bool, bytes] | None:
         with self._lock:
@@ -72,7 +84,7 @@ class MemoryBus:
             (self._tokens.add if alive else self._tokens.discard)(key)
             watchers = [h for p, h in self._token_watchers if key_matches(p, key)]
         for h in watchers:
-            h(key, alive)
+            self._queue.put(lambda h=h: h(key, alive))  # type: ignore[misc]
 
 
 class MemoryNode:
@@ -107,7 +119,7 @@ class MemoryNode:
             self._broker._token_watchers.append((pattern, handler))
             present = [k for k in self._broker._tokens if key_matches(pattern, k)]
         for k in present:
-            handler(k, True)
+            self._broker._queue.put(lambda k=k: handler(k, True))  # type: ignore[misc]
 
     def close(self) -> None:
         self._closed = True

@@ -7,18 +7,18 @@ Rules:
 2. Wait until every agent's token (and the recorder's, when one is expected) is present,
    then publish ``control`` start.
 3. Wait for every agent's initial plan. Then, as long as the sequencer has an event at or
-   before the horizon: grant it on ``clock`` and wait for the fresh plans of the fired agent
+   before the horizon: grant it on ``clock/<agent>`` and wait for the fresh plans of the fired agent
    and its neighbours, each tagged with the granted (agent, seq). Plans with another tag
    are stale and ignored; an undecodable one is counted.
 4. Then publish ``control`` stop, collect every agent's summary (and the recorder's report),
    and publish ``control`` done: only then may agents and recorder close their sessions.
-5. An agent's token vanishing before its summary, or any wait running past its timeout,
-   ends the run with :class:`RunFailed` naming the agent: nothing waits forever.
+5. An agent's token vanishing before its summary, or any phase making no progress for its
+   timeout, ends the run with :class:`RunFailed` naming the agent: nothing waits forever.
 """
 
 from __future__ import annotations
 
-import queue
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -29,7 +29,17 @@ import numpy as np
 from agents.config import agent_config
 from agents.core import AgentReport
 from bus.keys import RunKeys
-from bus.messages import BadMessage, ControlMsg, GrantMsg, PlanMsg, SummaryMsg, decode, encode, encode_obj
+from bus.messages import (
+    BadMessage,
+    ControlMsg,
+    GrantMsg,
+    PlanMsg,
+    SummaryMsg,
+    decode,
+    decode_obj,
+    encode,
+    encode_obj,
+)
 from bus.transport import Bus
 from coordinator.sequencer import Sequencer
 from topology.model import FloatArray, Topology
@@ -58,7 +68,13 @@ Progress = Callable[[float, int], None]
 
 
 class VirtualCoordinator:
-    """Drives one run on the virtual clock (rules at the top of this module)."""
+    """Drives one run on the virtual clock (rules at the top of this module).
+
+    Messages are handled where the bus delivers them, one at a time under a lock: the plan
+    that completes a step issues the next grant at once, with no hand-over to another
+    thread on the critical path. The calling thread is the watchdog: it waits in bounded
+    steps, runs the process checks and raises RunFailed when a phase makes no progress.
+    """
 
     def __init__(
         self,
@@ -86,8 +102,22 @@ class VirtualCoordinator:
         self.step_timeout = step_timeout
         self.progress = progress
         self.wall = wall_clock
-        self.inbox: queue.Queue[tuple[str, str, Any]] = queue.Queue()
+        self.pids: dict[str, int] = {}
+        self.watch: Callable[[], None] | None = None  # called while waiting (process checks)
         self._index = {a: i for i, a in enumerate(topology.agents)}
+        nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(topology.n)]
+        self._sequencer = Sequencer(nbrs, t_end)
+        self._seq = [1] * topology.n
+        self._lock = threading.Lock()
+        self._finished = threading.Event()
+        self._error: RunFailed | None = None
+        self._phase = "join"  # join -> initial -> steps -> summaries -> report -> done
+        self._progress_at = time.monotonic()
+        self._due: dict[int, tuple[str | None, int]] = {}
+        self._step_started = 0.0
+        self._last_t = 0.0
+        self._step_walls: list[float] = []
+        self._what = ""
         self._alive: set[str] = set()
         self._recorder_alive = False
         self._summaries: dict[str, SummaryMsg] = {}
@@ -95,8 +125,6 @@ class VirtualCoordinator:
         self.plans = 0
         self.bad_plans = 0
         self.control = 0
-        self.pids: dict[str, int] = {}
-        self.watch: Callable[[], None] | None = None  # called while waiting (process checks)
 
     # -- set-up --------------------------------------------------------------------------
     def serve(self) -> None:
@@ -104,11 +132,11 @@ class VirtualCoordinator:
         keys = self.keys
         self.bus.serve(f"{keys.root}/config/*", self._config_reply)
         self.bus.serve(keys.run, lambda _k: (True, encode_obj(self.run_document)))
-        put = self.inbox.put
-        self.bus.subscribe(f"{keys.root}/agent/*/plan", lambda k, p: put(("plan", k, p)))
-        self.bus.subscribe(f"{keys.root}/agent/*/summary", lambda k, p: put(("summary", k, p)))
-        self.bus.subscribe(keys.recorder_report, lambda k, p: put(("recorder", k, p)))
-        self.bus.watch_tokens(f"{keys.root}/alive/*/*", lambda k, alive: put(("token", k, alive)))
+        deliver = self._deliver
+        self.bus.subscribe(f"{keys.root}/agent/*/plan", lambda k, p: deliver("plan", k, p))
+        self.bus.subscribe(f"{keys.root}/agent/*/summary", lambda k, p: deliver("summary", k, p))
+        self.bus.subscribe(keys.recorder_report, lambda k, p: deliver("recorder", k, p))
+        self.bus.watch_tokens(f"{keys.root}/alive/*/*", lambda k, alive: deliver("token", k, alive))
         self.bus.declare_token(keys.alive("coordinator", keys.run_id))
 
     def _config_reply(self, key: str) -> tuple[bool, bytes]:
@@ -122,127 +150,123 @@ class VirtualCoordinator:
         cfg = agent_config(self.topology, i, self.t_end)
         return True, encode_obj({"config": cfg.to_dict(), "x0": self.x0[i].tolist()})
 
-    # -- the run -------------------------------------------------------------------------
+    # -- the run (watchdog) --------------------------------------------------------------
     def run(self) -> CoordinatorOutcome:
-        keys, topo = self.keys, self.topology
         started = time.monotonic()
-        self._wait_for(
-            lambda: len(self._alive) == topo.n and (self._recorder_alive or not self.expect_recorder),
-            self.join_timeout,
-            lambda: (
-                "agents did not join within "
-                f"{self.join_timeout:g} s (joined: {len(self._alive)}/{topo.n}"
-                + ("" if self._recorder_alive or not self.expect_recorder else ", recorder missing")
-                + ")"
-            ),
-        )
-        nbrs = [tuple(j for j, _ in topo.neighbours(i)) for i in range(topo.n)]
-        sequencer = Sequencer(nbrs, self.t_end)
-        self._publish_control("start")
-        seq = [1] * topo.n
-        due: dict[int, tuple[str | None, int]] = {i: (None, 0) for i in range(topo.n)}
-        broadcasts = topo.n
-        step_walls: list[float] = []
-        self._collect_plans(sequencer, due, "the initial plans")
-        while (grant := sequencer.next_grant()) is not None:
-            t, i = grant
-            t0 = time.perf_counter()
-            seq[i] += 1
-            agent = topo.agents[i]
-            msg = GrantMsg(step=sequencer.grants, agent=agent, t=t, seq=seq[i], wall=self.wall())
-            self.bus.publish(keys.clock, encode(msg))
-            due = {j: (agent, seq[i]) for j in sequencer.replanners(i)}
-            self._collect_plans(sequencer, due, f"step {sequencer.grants} (agent {agent} at t = {t!r})")
-            step_walls.append(time.perf_counter() - t0)
-            broadcasts += 1
-            if self.progress is not None:
-                self.progress(t, broadcasts)
-        self._publish_control("stop")
-        self._wait_for(
-            lambda: len(self._summaries) == topo.n,
-            self.step_timeout,
-            lambda: (
-                "no summary within "
-                f"{self.step_timeout:g} s from agent(s) "
-                + ", ".join(a for a in topo.agents if a not in self._summaries)
-            ),
-        )
-        if self.expect_recorder:
-            self._wait_for(
-                lambda: self.recorder_report is not None,
-                self.step_timeout,
-                lambda: f"the recorder sent no verification within {self.step_timeout:g} s",
-                recorder_may_leave=True,
+        with self._lock:
+            self._progress_at = started
+            self._maybe_start()
+        while not self._finished.wait(0.25):
+            if self.watch is not None:
+                try:
+                    self.watch()
+                except RunFailed as exc:
+                    self._fail(exc)
+                    break
+            with self._lock:
+                limit = self.join_timeout if self._phase == "join" else self.step_timeout
+                if time.monotonic() - self._progress_at > limit:
+                    self._error = RunFailed(self._stalled(limit))
+                    self._finished.set()
+        with self._lock:
+            if self._error is not None:
+                raise self._error
+            return CoordinatorOutcome(
+                reports=[self._report(a) for a in self.topology.agents],
+                summaries=dict(self._summaries),
+                grants=self._sequencer.grants,
+                plans=self.plans,
+                control=self.control,
+                bad_plans=self.bad_plans,
+                wall_seconds=time.monotonic() - started,
+                recorder_report=self.recorder_report,
+                step_walls=list(self._step_walls),
             )
-        self._publish_control("done")
-        reports = [self._report(a) for a in topo.agents]
-        return CoordinatorOutcome(
-            reports=reports,
-            summaries=dict(self._summaries),
-            grants=sequencer.grants,
-            plans=self.plans,
-            control=self.control,
-            bad_plans=self.bad_plans,
-            wall_seconds=time.monotonic() - started,
-            recorder_report=self.recorder_report,
-            step_walls=step_walls,
-        )
+
+    def _fail(self, exc: RunFailed) -> None:
+        with self._lock:
+            if self._error is None:
+                self._error = exc
+            self._finished.set()
+
+    def _stalled(self, limit: float) -> str:
+        topo = self.topology
+        if self._phase == "join":
+            missing = [a for a in topo.agents if a not in self._alive]
+            shown = ", ".join(missing[:10]) + (", ..." if len(missing) > 10 else "")
+            extra = "" if self._recorder_alive or not self.expect_recorder else "; the recorder is missing"
+            return f"agents did not join within {limit:g} s (missing: {shown or 'none'}{extra})"
+        if self._phase in ("initial", "steps"):
+            due = ", ".join(topo.agents[i] for i in sorted(self._due))
+            return f"no plan within {limit:g} s for {self._what} from agent(s) {due}"
+        if self._phase == "summaries":
+            silent = ", ".join(a for a in topo.agents if a not in self._summaries)
+            return f"no summary within {limit:g} s from agent(s) {silent}"
+        return f"the recorder sent no verification within {limit:g} s"
+
+    # -- the run (state machine, under the lock) -----------------------------------------
+    def _deliver(self, kind: str, key: str, payload: Any) -> None:
+        with self._lock:
+            if self._finished.is_set():
+                return
+            try:
+                self._handle(kind, key, payload)
+            except RunFailed as exc:
+                self._error = exc
+                self._finished.set()
+
+    def _advance_phase(self, phase: str) -> None:
+        self._phase = phase
+        self._progress_at = time.monotonic()
+
+    def _maybe_start(self) -> None:
+        topo = self.topology
+        if self._phase != "join" or len(self._alive) < topo.n:
+            return
+        if self.expect_recorder and not self._recorder_alive:
+            return
+        self._advance_phase("initial")
+        self._due = {i: (None, 0) for i in range(topo.n)}
+        self._what = "the initial plans"
+        self._publish_control("start")
+
+    def _next_step(self) -> None:
+        """Grant the next event, or stop the run when there is none (rule 3)."""
+        seqr = self._sequencer
+        if self._phase == "steps":
+            self._step_walls.append(time.perf_counter() - self._step_started)
+            if self.progress is not None:
+                self.progress(self._last_t, self.topology.n + seqr.grants)
+        grant = seqr.next_grant()
+        if grant is None:
+            self._advance_phase("summaries")
+            self._publish_control("stop")
+            return
+        t, i = grant
+        self._advance_phase("steps")
+        self._step_started = time.perf_counter()
+        self._last_t = t
+        self._seq[i] += 1
+        agent = self.topology.agents[i]
+        self._due = {j: (agent, self._seq[i]) for j in seqr.replanners(i)}
+        self._what = f"step {seqr.grants} (agent {agent} at t = {t!r})"
+        msg = GrantMsg(step=seqr.grants, agent=agent, t=t, seq=self._seq[i], wall=self.wall())
+        self.bus.publish(self.keys.clock(agent), encode(msg))
 
     def _publish_control(self, kind: str) -> None:
         msg = ControlMsg(kind=kind, t_end=self.t_end, wall=self.wall())  # type: ignore[arg-type]
         self.bus.publish(self.keys.control, encode(msg))
         self.control += 1
 
-    def _collect_plans(self, sequencer: Sequencer, due: dict[int, tuple[str | None, int]], what: str) -> None:
-        agents = self.topology.agents
+    def _maybe_finish(self) -> None:
+        if self._phase == "summaries" and len(self._summaries) == self.topology.n:
+            self._advance_phase("report")
+        if self._phase == "report" and (self.recorder_report is not None or not self.expect_recorder):
+            self._advance_phase("done")
+            self._publish_control("done")
+            self._finished.set()
 
-        def on_plan(agent: str, plan: PlanMsg) -> None:
-            i = self._index.get(agent)
-            if i is None or due.get(i) != (plan.cause_agent, plan.cause_seq):
-                return  # stale or foreign: not the answer to this step
-            del due[i]
-            sequencer.plan(i, float("inf") if plan.t_next is None else plan.t_next)
-
-        self._wait_for(
-            lambda: not due,
-            self.step_timeout,
-            lambda: (
-                f"no plan within {self.step_timeout:g} s for {what} from agent(s) "
-                + ", ".join(agents[i] for i in sorted(due))
-            ),
-            on_plan=on_plan,
-        )
-
-    def _wait_for(
-        self,
-        done: Callable[[], bool],
-        timeout: float,
-        message: Callable[[], str],
-        *,
-        on_plan: Callable[[str, PlanMsg], None] | None = None,
-        recorder_may_leave: bool = False,
-    ) -> None:
-        deadline = time.monotonic() + timeout
-        while not done():
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise RunFailed(message())
-            try:
-                kind, key, payload = self.inbox.get(timeout=min(left, 0.25))
-            except queue.Empty:
-                if self.watch is not None:
-                    self.watch()
-                continue
-            self._handle(kind, key, payload, on_plan, recorder_may_leave)
-
-    def _handle(
-        self,
-        kind: str,
-        key: str,
-        payload: Any,
-        on_plan: Callable[[str, PlanMsg], None] | None,
-        recorder_may_leave: bool,
-    ) -> None:
+    def _handle(self, kind: str, key: str, payload: Any) -> None:
         keys = self.keys
         if kind == "token":
             where = keys.alive_of(key)
@@ -252,27 +276,29 @@ class VirtualCoordinator:
             if role == "agent" and ident in self._index:
                 if payload:
                     self._alive.add(ident)
+                    self._maybe_start()
                 elif ident not in self._summaries:
                     pid = self.pids.get(ident)
                     who = f"agent '{ident}'" + (f" (pid {pid})" if pid else "")
                     raise RunFailed(f"{who} left the run before its summary (liveliness lost)")
             elif role == "recorder":
                 self._recorder_alive = bool(payload)
-                if not payload and self.recorder_report is None and not recorder_may_leave:
-                    raise RunFailed("the recorder left the run (liveliness lost)")
+                if payload:
+                    self._maybe_start()
+                elif self.expect_recorder and self.recorder_report is None:
+                    raise RunFailed("the recorder left the run before its verification (liveliness lost)")
             return
         if kind == "recorder":
             try:
-                from bus.messages import decode_obj
-
                 report = decode_obj(payload)
             except BadMessage:
                 return
             if isinstance(report, dict):
                 self.recorder_report = report
+                self._maybe_finish()
             return
         where = keys.agent_of(key)
-        if where is None:
+        if where is None or where[0] not in self._index:
             return
         agent = where[0]
         if kind == "plan":
@@ -282,13 +308,23 @@ class VirtualCoordinator:
             except BadMessage:
                 self.bad_plans += 1
                 return
-            if on_plan is not None:
-                on_plan(agent, plan)
-        elif kind == "summary" and agent in self._index:
+            i = self._index[agent]
+            if self._phase not in ("initial", "steps") or self._due.get(i) != (
+                plan.cause_agent,
+                plan.cause_seq,
+            ):
+                return  # stale or foreign: not the answer to this step
+            del self._due[i]
+            self._progress_at = time.monotonic()
+            self._sequencer.plan(i, float("inf") if plan.t_next is None else plan.t_next)
+            if not self._due:
+                self._next_step()
+        elif kind == "summary":
             try:
                 self._summaries[agent] = decode(SummaryMsg, payload)
             except BadMessage:
                 return
+            self._maybe_finish()
 
     def _report(self, agent: str) -> AgentReport:
         s = self._summaries[agent]

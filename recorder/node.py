@@ -166,7 +166,7 @@ class RecorderNode:
         """Write one message; True when it was the stop."""
         keys = self.keys
         where = keys.agent_of(key)
-        kind = where[1] if where else key[len(keys.root) + 1 :].split("/")[0]
+        kind = where[1] if where else key[len(keys.root) + 1 :].split("/")[0]  # clock/<id> -> clock
         model: Any = _MODELS.get(kind) if where else {"clock": GrantMsg, "control": ControlMsg}.get(kind)
         if model is None:
             return False  # config/run queries, liveliness, the recorder's own report
