@@ -29,6 +29,9 @@ def session_config(
     cfg.insert_json5("scouting/gossip/enabled", "true" if mode == "router" else "false")
     cfg.insert_json5("listen/endpoints", json.dumps(listen or []))
     cfg.insert_json5("connect/endpoints", json.dumps(connect or []))
+    if mode == "router":
+        # The router stamps every sample with its HLC time: the recorder's receive times.
+        cfg.insert_json5("timestamping/enabled", "true")
     if connect:
         # Clients fail at once if the router is not up yet; wait for it up to the timeout.
         cfg.insert_json5("connect/timeout_ms", str(connect_timeout_ms))

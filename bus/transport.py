@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
 from bus.keys import key_matches
 
 Handler = Callable[[str, bytes], None]
+Received = tuple[str, bytes, int]  # key, payload, receive time (ns since the epoch)
+Drain = Callable[[], list[Received]]
 TokenHandler = Callable[[str, bool], None]
 QueryHandler = Callable[[str], tuple[bool, bytes]]
 
@@ -27,6 +30,10 @@ class Bus(Protocol):
 
     def subscribe(self, pattern: str, handler: Handler) -> None:
         """Call ``handler(key, payload)`` for every message on a key matching ``pattern``."""
+
+    def subscribe_drain(self, pattern: str) -> Drain:
+        """Queue messages on ``pattern`` without a callback each; the returned function takes
+        everything queued so far (for consumers that work in batches, like the recorder)."""
 
     def serve(self, pattern: str, handler: QueryHandler) -> None:
         """Answer queries on ``pattern``: ``handler(key) -> (ok, payload)``."""
@@ -103,6 +110,18 @@ class MemoryNode:
         with self._broker._lock:
             self._broker._subs.append((pattern, handler))
 
+    def subscribe_drain(self, pattern: str) -> Drain:
+        pending: queue.SimpleQueue[Received] = queue.SimpleQueue()
+        self.subscribe(pattern, lambda k, p: pending.put((k, p, time.time_ns())))
+
+        def drain() -> list[Received]:
+            out = []
+            while not pending.empty():
+                out.append(pending.get())
+            return out
+
+        return drain
+
     def serve(self, pattern: str, handler: QueryHandler) -> None:
         with self._broker._lock:
             self._broker._queryables.append((pattern, handler))
@@ -148,6 +167,7 @@ class ZenohBus:
                     key,
                     congestion_control=z.CongestionControl.BLOCK,
                     reliability=z.Reliability.RELIABLE,
+                    express=True,
                 )
                 self._publishers[key] = pub
         pub.put(payload)
@@ -157,6 +177,21 @@ class ZenohBus:
             handler(str(sample.key_expr), sample.payload.to_bytes())
 
         self._keep.append(self.session.declare_subscriber(pattern, on_sample))
+
+    def subscribe_drain(self, pattern: str) -> Drain:
+        # A Rust-side FIFO: no Python callback (and no GIL hand-over) per message.
+        sub = self.session.declare_subscriber(pattern, self._zenoh.handlers.FifoChannel(1 << 20))
+        self._keep.append(sub)
+
+        def drain() -> list[Received]:
+            out = []
+            while (sample := sub.try_recv()) is not None:
+                stamp = sample.timestamp  # the router's HLC time of arrival, when it stamps
+                ns = int(stamp.get_time().timestamp() * 1e9) if stamp is not None else time.time_ns()
+                out.append((str(sample.key_expr), sample.payload.to_bytes(), ns))
+            return out
+
+        return drain
 
     def serve(self, pattern: str, handler: QueryHandler) -> None:
         def on_query(query: Any) -> None:
@@ -172,7 +207,10 @@ class ZenohBus:
         for reply in self.session.get(key, timeout=timeout):
             if reply.ok is not None:
                 return True, reply.ok.payload.to_bytes()
-            return False, reply.err.payload.to_bytes()
+            payload = reply.err.payload.to_bytes()
+            if payload == b"Timeout":  # zenoh's own error reply when nobody answered in time
+                return None
+            return False, payload
         return None
 
     def declare_token(self, key: str) -> None:

@@ -126,6 +126,19 @@ def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[dict[str, 
     return out
 
 
+def timing_of(outcome: CoordinatorOutcome) -> dict[str, float | None]:
+    """Wall-clock figures of a run: joining, stepping, and per broadcast event (grant)."""
+    walls = sorted(outcome.step_walls)
+    return {
+        "join_s": outcome.join_seconds,
+        "steps_s": outcome.steps_seconds,
+        "events": len(walls),
+        "per_event_mean_s": outcome.steps_seconds / len(walls) if walls else None,
+        "per_event_median_s": walls[len(walls) // 2] if walls else None,
+        "per_event_p90_s": walls[int(0.9 * len(walls))] if walls else None,
+    }
+
+
 def run_swarm(
     topology: Topology, x0: FloatArray, t_end: float, document: dict[str, Any], opts: RunOptions
 ) -> dict[str, Any]:
@@ -165,13 +178,13 @@ def run_swarm(
     try:
         coordinator.serve()
         if not opts.external:
-            group.start(
-                "recorder", _cli("record", "--run", run_id, "--connect", connect_to, "--out", str(recording))
-            )
+            record = _cli("record", "--run", run_id, "--connect", connect_to, "--out", str(recording))
+            group.start("recorder", [*record, "--timeout", f"{join_timeout:g}"])
             for a in topology.agents:
                 # agents.process is the lean entry point: no YAML, schema or plotting imported.
                 argv = [sys.executable, "-m", "agents.process", "--run", run_id, "--id", a]
-                proc = group.start(f"agent-{a}", [*argv, "--connect", connect_to])
+                argv += ["--connect", connect_to, "--timeout", f"{join_timeout:g}"]
+                proc = group.start(f"agent-{a}", argv)
                 coordinator.pids[a] = proc.pid
             coordinator.watch = group.check_alive
         outcome = coordinator.run()
@@ -196,5 +209,6 @@ def run_swarm(
         verification={"ok": report.get("ok"), "rejected": report.get("rejected")},
         rejected={a: outcome.summaries[a].rejected for a in topology.agents},
         wall_seconds=outcome.wall_seconds,
+        timing=timing_of(outcome),
         max_rss_kb={a: outcome.summaries[a].max_rss_kb for a in topology.agents},
     )

@@ -62,6 +62,8 @@ class CoordinatorOutcome:
     wall_seconds: float
     recorder_report: dict[str, Any] | None = None
     step_walls: list[float] = field(default_factory=list)
+    join_seconds: float = 0.0
+    steps_seconds: float = 0.0
 
 
 Progress = Callable[[float, int], None]
@@ -125,6 +127,7 @@ class VirtualCoordinator:
         self.plans = 0
         self.bad_plans = 0
         self.control = 0
+        self.joined_at = self.stepped_at = 0.0
 
     # -- set-up --------------------------------------------------------------------------
     def serve(self) -> None:
@@ -181,6 +184,8 @@ class VirtualCoordinator:
                 wall_seconds=time.monotonic() - started,
                 recorder_report=self.recorder_report,
                 step_walls=list(self._step_walls),
+                join_seconds=self.joined_at - started,
+                steps_seconds=self.stepped_at - self.joined_at,
             )
 
     def _fail(self, exc: RunFailed) -> None:
@@ -225,6 +230,7 @@ class VirtualCoordinator:
             return
         if self.expect_recorder and not self._recorder_alive:
             return
+        self.joined_at = time.monotonic()
         self._advance_phase("initial")
         self._due = {i: (None, 0) for i in range(topo.n)}
         self._what = "the initial plans"
@@ -239,6 +245,7 @@ class VirtualCoordinator:
                 self.progress(self._last_t, self.topology.n + seqr.grants)
         grant = seqr.next_grant()
         if grant is None:
+            self.stepped_at = time.monotonic()
             self._advance_phase("summaries")
             self._publish_control("stop")
             return

@@ -20,7 +20,6 @@ Rules:
 from __future__ import annotations
 
 import json
-import queue
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -43,6 +42,13 @@ from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWrite
 from recorder.verify import verify_counts
 
 _MODELS: dict[str, Any] = {"plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg}
+
+
+def _is_done(payload: bytes) -> bool:
+    try:
+        return decode(ControlMsg, payload).kind == "done"
+    except BadMessage:
+        return False
 
 
 class RecorderSetupError(RuntimeError):
@@ -82,7 +88,8 @@ class RecorderNode:
         self.finish_timeout = finish_timeout
         self.flush_interval = flush_interval
         self.wall = wall_clock
-        self.inbox: queue.Queue[tuple[str, bytes, int]] = queue.Queue()
+        self.poll_interval = 0.005
+        self._done = False
         self.rejected = 0
 
     def run(self) -> dict[str, Any]:
@@ -96,8 +103,7 @@ class RecorderNode:
         except OSError as exc:
             raise RecorderSetupError(f"cannot write {self.out}: {exc.strerror}") from None
         writer.metadata(RUN_METADATA, {k: json.dumps(v) for k, v in run.items()})
-        put = self.inbox.put
-        self.bus.subscribe(keys.everything, lambda k, p: put((k, p, time.time_ns())))
+        drain = self.bus.subscribe_drain(keys.everything)
         self.bus.declare_token(keys.alive("recorder", keys.run_id))
         seqs: dict[str, list[int]] = {a: [] for a in agents}
         sent: dict[str, int] = {}
@@ -110,13 +116,14 @@ class RecorderNode:
                     len(sent) == len(agents) or now - stopped_at > self.finish_timeout
                 ):
                     break
-                try:
-                    key, payload, log_ns = self.inbox.get(timeout=self.flush_interval)
-                except queue.Empty:
-                    key = ""
-                if key:
-                    stop = self._record(writer, key, payload, log_ns, seqs, sent)
-                    if stop and stopped_at is None:
+                # Work in batches: whatever arrived since the last look. Off the critical path,
+                # a short sleep when idle costs less than a wake-up per message.
+                batch = drain()
+                if not batch:
+                    time.sleep(self.poll_interval)
+                for key, payload, log_ns in batch:
+                    control = self._record(writer, key, payload, log_ns, seqs, sent)
+                    if control == "stop" and stopped_at is None:
                         stopped_at = time.monotonic()
                 if time.monotonic() - last_flush >= self.flush_interval:
                     writer.flush()
@@ -130,17 +137,11 @@ class RecorderNode:
         verification["recording"] = str(self.out)
         self.bus.publish(keys.recorder_report, encode_obj(verification))
         deadline = time.monotonic() + self.finish_timeout
-        while time.monotonic() < deadline:
-            try:
-                key, payload, _ = self.inbox.get(timeout=0.25)
-            except queue.Empty:
-                continue
-            if key == keys.control:
-                try:
-                    if decode(ControlMsg, payload).kind == "done":
-                        break
-                except BadMessage:
-                    continue
+        while not self._done and time.monotonic() < deadline:
+            for key, payload, _ in drain():
+                if key == keys.control and _is_done(payload):
+                    self._done = True
+            time.sleep(self.poll_interval)
         return verification
 
     def _check_state(self, agent: str, msg: StateMsg) -> None:
@@ -162,14 +163,14 @@ class RecorderNode:
         log_ns: int,
         seqs: dict[str, list[int]],
         sent: dict[str, int],
-    ) -> bool:
-        """Write one message; True when it was the stop."""
+    ) -> str | None:
+        """Write one message; the kind of a control message (start, stop, done), else None."""
         keys = self.keys
         where = keys.agent_of(key)
         kind = where[1] if where else key[len(keys.root) + 1 :].split("/")[0]  # clock/<id> -> clock
         model: Any = _MODELS.get(kind) if where else {"clock": GrantMsg, "control": ControlMsg}.get(kind)
         if model is None:
-            return False  # config/run queries, liveliness, the recorder's own report
+            return None  # config/run queries, liveliness, the recorder's own report
         try:
             msg = decode(model, payload)
             if kind == "state" and where is not None:
@@ -179,7 +180,7 @@ class RecorderNode:
             writer.add(f"{key}/rejected", "rejected",
                        {"error": str(exc), "size": len(payload), "head_hex": payload[:32].hex()},
                        log_ns, log_ns, 0)  # fmt: skip
-            return False
+            return None
         data = msg.model_dump()
         wall_ns = int(data.get("wall", 0.0) * 1e9)
         seq = 0
@@ -190,4 +191,7 @@ class RecorderNode:
         elif kind == "summary" and where is not None:
             sent[where[0]] = msg.broadcasts
         writer.add(key, kind, data, log_ns, wall_ns, seq)
-        return kind == "control" and msg.kind == "stop"
+        if kind != "control":
+            return None
+        self._done = self._done or msg.kind == "done"
+        return str(msg.kind)

@@ -1,0 +1,90 @@
+"""Benchmark of the networked swarm on the virtual clock (prints its figures).
+
+1. A raw zenoh ping-pong between two processes: the one-way latency floor (bench/pingpong.py).
+2. `etswarm run` (router, recorder, one process per agent) on paper-g1 and on a 50-agent
+   network: wall time per broadcast event, and its ratio to 3 one-way latencies (grant,
+   broadcast, plan: the critical path of a step). Target: at most 3.
+3. Peak RSS per agent process (target: at most 60 MB).
+4. A 100-agent run that completes and matches `simulate` bit for bit.
+
+`python bench/runtime.py [--quick]`
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from pingpong import ping  # noqa: E402
+
+from bus.session import free_tcp_endpoint  # noqa: E402
+from coordinator.simulate import initial_states, simulate  # noqa: E402
+from topology import load_topology  # noqa: E402
+
+
+def run(name: str, out: Path, *extra: str) -> dict[str, Any]:
+    proc = subprocess.run(
+        [sys.executable, "-m", "coordinator.cli", "run", name, "--x0-seed", "0", "--json",
+         "--out", str(out), "--listen", free_tcp_endpoint(), *extra],
+        capture_output=True, text=True, timeout=1800, cwd=ROOT,
+    )  # fmt: skip
+    if proc.returncode != 0:
+        raise RuntimeError(f"run {name} failed: {proc.stderr.strip()}")
+    summary: dict[str, Any] = json.loads(proc.stdout)
+    return summary
+
+
+def matches_simulate(name: str, summary: dict[str, Any], t_end: float | None = None) -> bool:
+    t = load_topology(name, {"horizon": t_end} if t_end else None)
+    exact = simulate(t, initial_states(t, 0))
+    return summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="skip the 50- and 100-agent runs")
+    args = parser.parse_args()
+    pp = ping(300)
+    one_way = pp["one_way_s"]
+    rtt = pp["rtt_median_s"]
+    print(f"zenoh ping-pong: round trip {rtt * 1e6:.0f} us median, one way {one_way * 1e6:.0f} us")
+    cases = [("paper-g1", ())] if args.quick else [("paper-g1", ()), ("random-50", ("--t-end", "0.5"))]
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, extra in cases:
+            s = run(name, Path(tmp) / name, *extra)
+            tm = s["timing"]
+            mean, median = tm["per_event_mean_s"], tm["per_event_median_s"]
+            rss = max(s["max_rss_kb"].values()) / 1024
+            same = matches_simulate(name, s, float(extra[1]) if extra else None)
+            print(
+                f"{name} (n = {len(s['agents'])}): {tm['events']} events in {tm['steps_s']:.2f} s "
+                f"(join {tm['join_s']:.1f} s): {mean * 1e3:.2f} ms/event mean, {median * 1e3:.2f} ms median; "
+                f"ratio to 3 one-way latencies {mean / (3 * one_way):.2f} mean, "
+                f"{median / (3 * one_way):.2f} median "
+                f"(target <= 3); peak RSS per agent {rss:.1f} MiB; recorded {s['recorded_broadcasts']} = "
+                f"{s['total_broadcasts']} sent; identical to simulate: {same}"
+            )
+        if not args.quick:
+            s = run("random-100", Path(tmp) / "r100", "--t-end", "0.2")
+            same = matches_simulate("random-100", s, 0.2)
+            tm = s["timing"]
+            print(
+                f"random-100 (n = 100, t_end 0.2): completed, {s['total_broadcasts']} broadcasts, "
+                f"{tm['steps_s']:.1f} s stepping after {tm['join_s']:.1f} s joining, "
+                f"{tm['per_event_mean_s'] * 1e3:.2f} ms/event; verified {s['verification']['ok']}; "
+                f"identical to simulate: {same}; "
+                f"peak RSS per agent {max(s['max_rss_kb'].values()) / 1024:.1f} MiB"
+            )
+
+
+if __name__ == "__main__":
+    main()
