@@ -12,10 +12,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# The paper's leaderless swarm as OS processes over zenoh: counts, verification, recording.
 demo: $(STAMP)
 	$(BIN)/etswarm check paper-g1
-	$(BIN)/etswarm simulate paper-g1 --x0-seed 0 --out out/demo-simulate
-	$(BIN)/etswarm simulate paper-g1-leader --x0-seed 0 --out out/demo-simulate-leader
+	$(BIN)/etswarm run paper-g1 --x0-seed 0 --out out/demo
+	$(BIN)/etswarm inspect out/demo/recording.mcap
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -28,6 +29,7 @@ test: lint typecheck
 
 bench: $(STAMP)
 	$(BIN)/python bench/simulate.py
+	$(BIN)/python bench/runtime.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
