@@ -349,6 +349,8 @@ def _draw_from_recording(recording: Path, out: Path) -> int:
     from topology.load import topology_from_document
 
     rec = read_recording(recording)
+    if "topology" not in rec.run or "t_end" not in rec.run:
+        raise UsageError(f"{recording}: the recording holds no run description (topology, t_end)")
     topology = topology_from_document(rec.run["topology"], str(recording))
     t_end = float(rec.run["t_end"])
     rep = replay(topology, rec.states, t_end)
@@ -462,6 +464,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         "total_broadcasts": sum(counts.values()),
         "control_messages": rec.control_messages,
         "rejected": rec.rejected,
+        "truncated": rec.truncated,
         "verification": rec.verification,
     }
     if args.json:
@@ -478,7 +481,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     print(f"control messages: {info['control_messages']}; rejected on the wire: {info['rejected']}")
     v = rec.verification
     if v is None:
-        print("verification: none (the recording was cut short)")
+        cut = "the file was cut short (no footer)" if rec.truncated else "the recorder did not finish"
+        print(f"verification: none ({cut})")
     else:
         state = "ok" if v["ok"] else "FAILED"
         print(f"verification: {state} ({v['recorded_broadcasts']} recorded, {v['sent_broadcasts']} sent)")

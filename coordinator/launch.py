@@ -126,6 +126,20 @@ def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[dict[str, 
     return out
 
 
+def make_run_document(
+    run_id: str, document: dict[str, Any], topology: Topology, x0: FloatArray, t_end: float
+) -> dict[str, Any]:
+    """What the ``run`` queryable serves: enough for a recording to stand on its own."""
+    return {
+        "run_id": run_id,
+        "clock": "virtual",
+        "topology": document,
+        "agents": list(topology.agents),
+        "x0": {a: x0[i].tolist() for i, a in enumerate(topology.agents)},
+        "t_end": t_end,
+    }
+
+
 def timing_of(outcome: CoordinatorOutcome) -> dict[str, float | None]:
     """Wall-clock figures of a run: joining, stepping, and per broadcast event (grant)."""
     walls = sorted(outcome.step_walls)
@@ -160,14 +174,7 @@ def run_swarm(
         session = open_session("router", listen=[endpoint])
     connect_to = endpoint.replace("0.0.0.0", "127.0.0.1")
     bus = ZenohBus(session)
-    run_document = {
-        "run_id": run_id,
-        "clock": "virtual",
-        "topology": document,
-        "agents": list(topology.agents),
-        "x0": {a: x0[i].tolist() for i, a in enumerate(topology.agents)},
-        "t_end": t_end,
-    }
+    run_document = make_run_document(run_id, document, topology, x0, t_end)
     join_timeout = opts.join_timeout or (30.0 + 0.5 * topology.n)
     coordinator = VirtualCoordinator(
         bus, run_id, topology, x0, t_end,

@@ -9,11 +9,15 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import NonSeekingReader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from bus.messages import ControlMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg
@@ -94,6 +98,7 @@ class Recording:
     first_ns: int | None
     last_ns: int | None
     summaries: dict[str, dict[str, Any]] = field(default_factory=dict)
+    truncated: bool = False  # the file ends without a footer (the recorder crashed)
 
     @property
     def broadcasts(self) -> Counter[str]:
@@ -109,9 +114,16 @@ def read_recording(path: Path) -> Recording:
     summaries: dict[str, dict[str, Any]] = {}
     control = rejected = 0
     first = last = None
+    truncated = False
     with path.open("rb") as f:
         reader = NonSeekingReader(f)
-        for _schema, channel, message in reader.iter_messages(log_time_order=False):
+        try:
+            records = list(reader.iter_messages(log_time_order=False))
+        except (EndOfFile, McapError):
+            # A crash leaves no footer: keep every message up to the last complete record.
+            truncated = True
+            records = list(_messages_until_cut(path))
+        for _schema, channel, message in records:
             counts[channel.topic] += 1
             first = message.log_time if first is None else min(first, message.log_time)
             last = message.log_time if last is None else max(last, message.log_time)
@@ -125,10 +137,38 @@ def read_recording(path: Path) -> Recording:
                 summaries[parts[3]] = json.loads(message.data)
             elif kind == "rejected":
                 rejected += 1
+    for name, data in _metadata(path):
+        if name == RUN_METADATA:
+            run = {k: json.loads(v) for k, v in data.items()}
+        elif name == VERIFICATION_METADATA:
+            verification = {k: json.loads(v) for k, v in data.items()}
+    return Recording(run, verification, counts, states, control, rejected, first, last, summaries, truncated)
+
+
+def _records(path: Path) -> Iterator[Any]:
+    """Every complete record in file order, stopping quietly where a crash cut the file."""
     with path.open("rb") as f:
-        for record in NonSeekingReader(f).iter_metadata():
-            if record.name == RUN_METADATA:
-                run = {k: json.loads(v) for k, v in record.metadata.items()}
-            elif record.name == VERIFICATION_METADATA:
-                verification = {k: json.loads(v) for k, v in record.metadata.items()}
-    return Recording(run, verification, counts, states, control, rejected, first, last, summaries)
+        reader = StreamReader(f, skip_magic=False, emit_chunks=False)
+        try:
+            yield from reader.records
+        except (EndOfFile, McapError):
+            return
+
+
+def _messages_until_cut(path: Path) -> Iterator[tuple[Schema | None, Channel, Message]]:
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    for record in _records(path):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Message) and record.channel_id in channels:
+            channel = channels[record.channel_id]
+            yield schemas.get(channel.schema_id), channel, record
+
+
+def _metadata(path: Path) -> Iterator[tuple[str, dict[str, str]]]:
+    for record in _records(path):
+        if isinstance(record, Metadata):
+            yield record.name, dict(record.metadata)

@@ -8,9 +8,11 @@ from typing import Any
 
 from agents.node import AgentNode, AgentOutcome
 from bus.transport import MemoryBus
+from coordinator.launch import make_run_document
 from coordinator.virtual import CoordinatorOutcome, VirtualCoordinator
 from recorder.node import RecorderNode
 from topology import Topology
+from topology.load import effective_document, load_document
 from topology.model import FloatArray
 
 
@@ -18,7 +20,8 @@ def run_in_threads(
     topology: Topology, x0: FloatArray, t_end: float, recording: Path | None = None, run_id: str = "t1"
 ) -> tuple[CoordinatorOutcome, dict[str, AgentOutcome], dict[str, Any] | None]:
     broker = MemoryBus()
-    doc = {"agents": list(topology.agents), "t_end": t_end, "clock": "virtual"}
+    document, _ = load_document(topology.source)
+    doc = make_run_document(run_id, effective_document(document, {"horizon": t_end}), topology, x0, t_end)
     coord = VirtualCoordinator(
         broker.node(), run_id, topology, x0, t_end, run_document=doc, expect_recorder=recording is not None,
         join_timeout=10, step_timeout=10,

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
 
 from coordinator.simulate import initial_states, simulate
-from recorder.mcap_io import read_recording
+from recorder.mcap_io import RecordingWriter, read_recording
+from recorder.replay import replay
 from tests.swarm_threads import run_in_threads
 from topology import load_topology
 
@@ -31,3 +33,55 @@ def test_virtual_clock_gives_the_exact_event_log(name: str, tmp_path: Path) -> N
     rec = read_recording(tmp_path / "rec.mcap")
     assert sum(rec.broadcasts.values()) == total
     assert rec.verification is not None and rec.verification["ok"]
+
+
+def test_report_and_inspect_work_from_the_recording_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`etswarm report` redraws the figures from the MCAP file; `inspect` counts what is in it."""
+    from coordinator.cli import main
+
+    t = load_topology("paper-g1-leader")
+    rec_path = tmp_path / "rec.mcap"
+    result, _, _ = run_in_threads(t, initial_states(t, 2), 1.5, rec_path)
+    assert main(["report", str(rec_path), "--out", str(tmp_path / "fig")]) == 0
+    out = capsys.readouterr().out
+    assert "warning" not in out  # the replay agreed with every recorded broadcast
+    for name in ("trajectories.png", "inputs.png", "triggers.png"):
+        assert (tmp_path / "fig" / name).read_bytes()[:4] == b"\x89PNG"
+    assert main(["inspect", str(rec_path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["total_broadcasts"] == sum(r.broadcasts for r in result.reports)
+    assert info["broadcasts"] == {r.agent: r.broadcasts for r in result.reports}
+    assert info["control_messages"] > 0 and info["verification"]["ok"]
+    assert info["topology"] == "paper-g1-leader" and info["clock"] == "virtual"
+
+
+def test_replay_of_a_recording_reproduces_the_run() -> None:
+    """The broadcasts alone, replayed through the law, give every agent's final state exactly."""
+    t = load_topology("paper-g1")
+    exact = simulate(t, initial_states(t, 0), 1.0)
+    states = [(b.agent, {"seq": b.seq, "t": b.t, "x_hat": b.x_hat.tolist()}) for b in exact.broadcasts]
+    rep = replay(t, states, 1.0)
+    assert rep.mismatches == 0
+    assert [r.final_state for r in rep.reports] == [r.final_state for r in exact.reports]
+
+
+def test_a_recording_cut_short_keeps_every_flushed_message(tmp_path: Path) -> None:
+    """A crash after a flush loses nothing before it: the unfinished file still reads."""
+    path = tmp_path / "crash.mcap"
+    writer = RecordingWriter(path, chunk_size=1 << 20)
+    for k in range(1, 51):
+        msg = {"seq": k, "t": 0.01 * k, "x_hat": [0.0, 1.0, 2.0], "wall": 0.0}
+        writer.add("etswarm/r/agent/1/state", "state", msg, k, k, k)
+    writer.flush()
+    writer.add(
+        "etswarm/r/agent/1/state", "state", {"seq": 51, "t": 1.0, "x_hat": [0, 0, 0], "wall": 0}, 51, 51, 51
+    )
+    crashed = tmp_path / "copy.mcap"
+    crashed.write_bytes(path.read_bytes())  # the file as a crash would leave it: no footer
+    writer.close()
+    rec = read_recording(crashed)
+    assert rec.truncated
+    assert [m["seq"] for _, m in rec.states] == list(range(1, 51))
+    assert rec.verification is None
