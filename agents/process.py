@@ -6,23 +6,15 @@ coordinator within the timeout), 1 when the run broke off (coordinator lost).
 
 from __future__ import annotations
 
-import signal
 import sys
-from types import FrameType
 
 from agents.node import AgentNode, AgentSetupError, CoordinatorLost
 from bus.keys import check_chunk
 
 
-def _terminate(signum: int, frame: FrameType | None) -> None:
-    # Turn SIGTERM into an exception so the zenoh session is closed on the way out.
-    raise SystemExit(128 + signum)
-
-
 def agent_main(run_id: str, agent: str, connect: str, config_timeout: float) -> int:
     """Run one agent until the coordinator stops it; the exit status is returned."""
-    from bus.session import open_session
-    from bus.transport import ZenohBus
+    from bus.session import RouterUnreachable, connect_bus, exit_on_sigterm
 
     try:
         check_chunk("run id", run_id)
@@ -30,14 +22,12 @@ def agent_main(run_id: str, agent: str, connect: str, config_timeout: float) -> 
     except ValueError as exc:
         print(f"etswarm: error: {exc}", file=sys.stderr)
         return 2
-    signal.signal(signal.SIGTERM, _terminate)
+    exit_on_sigterm()
     try:
-        session = open_session("client", connect=[connect], connect_timeout_ms=int(config_timeout * 1000))
-    except Exception as exc:  # zenoh.ZError: no router there
-        first = str(exc).split(" at ", 1)[0]
-        print(f"etswarm: error: agent {agent}: cannot reach a router at {connect} ({first})", file=sys.stderr)
+        bus = connect_bus(connect, config_timeout)
+    except RouterUnreachable as exc:
+        print(f"etswarm: error: agent {agent}: {exc}", file=sys.stderr)
         return 2
-    bus = ZenohBus(session)
     try:
         outcome = AgentNode(bus, run_id, agent, config_timeout=config_timeout).run()
     except AgentSetupError as exc:

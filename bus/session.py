@@ -60,3 +60,33 @@ def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
         s.bind((host, 0))
         port = s.getsockname()[1]
     return f"tcp/{host}:{port}"
+
+
+class RouterUnreachable(RuntimeError):
+    """No zenoh router answered at the endpoint within the timeout."""
+
+
+def zenoh_error_text(exc: BaseException) -> str:
+    """The first clause of a zenoh error, without the Rust source location it ends with."""
+    return str(exc).split(" at ", 1)[0]
+
+
+def connect_bus(connect: str, timeout_s: float) -> Any:
+    """A :class:`bus.transport.ZenohBus` on a client session to the router at ``connect``."""
+    from bus.transport import ZenohBus
+
+    try:
+        session = open_session("client", connect=[connect], connect_timeout_ms=int(timeout_s * 1000))
+    except Exception as exc:  # zenoh.ZError is the only kind raised here
+        raise RouterUnreachable(f"cannot reach a router at {connect} ({zenoh_error_text(exc)})") from None
+    return ZenohBus(session)
+
+
+def exit_on_sigterm() -> None:
+    """Turn SIGTERM into SystemExit, so that ``finally`` blocks close the zenoh session."""
+    import signal
+
+    def handler(signum: int, frame: object) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, handler)

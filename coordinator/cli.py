@@ -414,7 +414,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(
             f"{topology.n} agent processes (pids {', '.join(str(p) for p in summary['processes'].values())})"
         )
-        print(f"control messages (grants, plans, start/stop): {summary['control_messages']}")
+        print(f"control messages (grants, plans, start/stop/done): {summary['control_messages']}")
         print(f"wrote {out}/summary.json, recording {recording} and figures in {out}/")
         if mismatches:
             print(f"warning: replaying the recording disagreed with {mismatches} broadcast(s)")
@@ -503,12 +503,12 @@ def cmd_router(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from bus.session import open_session
+    from bus.session import open_session, zenoh_error_text
 
     try:
         session = open_session("router", listen=[args.listen])
     except Exception as exc:
-        raise UsageError(f"--listen {args.listen}: cannot listen ({str(exc).split(' at ', 1)[0]})") from None
+        raise UsageError(f"--listen {args.listen}: cannot listen ({zenoh_error_text(exc)})") from None
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     print(f"zenoh router listening on {args.listen} (Ctrl-C to stop)", file=sys.stderr)

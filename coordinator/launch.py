@@ -157,23 +157,28 @@ def run_swarm(
     topology: Topology, x0: FloatArray, t_end: float, document: dict[str, Any], opts: RunOptions
 ) -> dict[str, Any]:
     """Launch and run one swarm on the virtual clock; the run summary (DESIGN section 3)."""
-    from bus.session import free_tcp_endpoint, open_session
+    from bus.session import RouterUnreachable, connect_bus, free_tcp_endpoint, open_session, zenoh_error_text
     from bus.transport import ZenohBus
 
     run_id = opts.run_id or uuid.uuid4().hex[:8]
     check_chunk("run id", run_id)
     for a in topology.agents:
         check_chunk("agent id", a)
-    opts.out.mkdir(parents=True, exist_ok=True)
     recording = opts.out / "recording.mcap"
     if opts.connect is not None:
         endpoint = opts.connect
-        session = open_session("client", connect=[endpoint])
+        try:
+            bus = connect_bus(endpoint, 10.0)
+        except RouterUnreachable as exc:
+            raise ValueError(f"--connect: {exc}") from None
     else:
         endpoint = opts.listen or free_tcp_endpoint()
-        session = open_session("router", listen=[endpoint])
+        try:
+            bus = ZenohBus(open_session("router", listen=[endpoint]))
+        except Exception as exc:  # zenoh.ZError: a bad endpoint, or the port is taken
+            raise ValueError(f"--listen {endpoint}: cannot listen ({zenoh_error_text(exc)})") from None
     connect_to = endpoint.replace("0.0.0.0", "127.0.0.1")
-    bus = ZenohBus(session)
+    opts.out.mkdir(parents=True, exist_ok=True)
     run_document = make_run_document(run_id, document, topology, x0, t_end)
     join_timeout = opts.join_timeout or (30.0 + 0.5 * topology.n)
     coordinator = VirtualCoordinator(

@@ -2,22 +2,15 @@
 
 from __future__ import annotations
 
-import signal
 import sys
 from pathlib import Path
-from types import FrameType
 
 from bus.keys import check_chunk
 from recorder.node import RecorderNode, RecorderSetupError
 
 
-def _terminate(signum: int, frame: FrameType | None) -> None:
-    raise SystemExit(128 + signum)
-
-
 def record_main(run_id: str, connect: str, out: Path, timeout: float) -> int:
-    from bus.session import open_session
-    from bus.transport import ZenohBus
+    from bus.session import RouterUnreachable, connect_bus, exit_on_sigterm
 
     try:
         check_chunk("run id", run_id)
@@ -27,14 +20,12 @@ def record_main(run_id: str, connect: str, out: Path, timeout: float) -> int:
     if out.exists() and out.is_dir():
         print(f"etswarm: error: --out {out}: is a directory", file=sys.stderr)
         return 2
-    signal.signal(signal.SIGTERM, _terminate)
+    exit_on_sigterm()
     try:
-        session = open_session("client", connect=[connect], connect_timeout_ms=int(timeout * 1000))
-    except Exception as exc:
-        first = str(exc).split(" at ", 1)[0]
-        print(f"etswarm: error: recorder: cannot reach a router at {connect} ({first})", file=sys.stderr)
+        bus = connect_bus(connect, timeout)
+    except RouterUnreachable as exc:
+        print(f"etswarm: error: recorder: {exc}", file=sys.stderr)
         return 2
-    bus = ZenohBus(session)
     try:
         verification = RecorderNode(bus, run_id, out, run_timeout=timeout).run()
     except RecorderSetupError as exc:

@@ -190,3 +190,20 @@ def test_ctrl_c_stops_every_process(tmp_path: Path) -> None:
     assert proc.returncode == 130
     assert "interrupted: stopped every process of run ctrlc1" in err
     wait_until(lambda: not processes_of_run(run_id), 10, "every process of the run to end")
+
+
+def test_a_taken_port_is_a_one_line_error_and_writes_nothing(tmp_path: Path) -> None:
+    """--listen on a port in use: exit 2, one line naming the endpoint, no output directory."""
+    endpoint = fresh_endpoint()
+    router = subprocess.Popen([*CLI, "router", "--listen", endpoint], stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(0.5)
+        proc = subprocess.run([*CLI, "run", "paper-g1", "--listen", endpoint, "--out", str(tmp_path / "o")],
+                              capture_output=True, text=True, timeout=60)  # fmt: skip
+    finally:
+        router.send_signal(signal.SIGINT)
+        router.wait(timeout=30)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]
+    assert f"--listen {endpoint}: cannot listen" in proc.stderr and "Address already in use" in proc.stderr
+    assert not (tmp_path / "o").exists()
