@@ -40,6 +40,7 @@ def test_check_json_shares_names_with_the_summary(capsys: pytest.CaptureFixture[
 
 
 def test_check_prints_a_readable_table(capsys: pytest.CaptureFixture[str]) -> None:
+    """The human-readable check names the bipartition, the gain symbol and input edges."""
     assert main(["check", "paper-g1-leader"]) == 0
     out = capsys.readouterr().out
     assert "V1 = {1, 2, 5}, V2 = {3, 4}" in out and "omega" in out and "w1->1" in out
@@ -105,6 +106,7 @@ def test_protocol_overrides_apply(capsys: pytest.CaptureFixture[str]) -> None:
 def test_bad_topology_files_exit_2_with_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], mutate: object, expected: str
 ) -> None:
+    """check and simulate both refuse a bad file: exit 2, one stderr line naming file and item."""
     doc = paper_doc()
     mutate(doc)  # type: ignore[operator]
     path = tmp_path / "bad.yaml"
@@ -128,6 +130,7 @@ def test_bad_topology_files_exit_2_with_one_line(
 def test_bad_arguments_exit_2_with_one_line(
     capsys: pytest.CaptureFixture[str], argv: list[str], expected: str
 ) -> None:
+    """Bad flags and overrides: exit 2, one stderr line, nothing on stdout."""
     assert expected in _bad(capsys, argv)
 
 
@@ -143,6 +146,7 @@ def test_bad_arguments_exit_2_with_one_line(
 def test_bad_x0_files_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], content: str, expected: str
 ) -> None:
+    """A bad --x0 file is named on one line with exit 2, and nothing is written."""
     path = tmp_path / "x0.json"
     path.write_text(content)
     out = tmp_path / "out"
@@ -151,6 +155,7 @@ def test_bad_x0_files_exit_2(
 
 
 def test_generate_writes_a_loadable_network(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """generate writes YAML that check then accepts with the requested size."""
     path = tmp_path / "net.yaml"
     assert main(["generate", "--agents", "12", "--seed", "4", "--out", str(path)]) == 0
     capsys.readouterr()

@@ -94,6 +94,7 @@ def test_bad_messages_are_rejected_and_counted(sender: str, seq: int, x_hat: lis
 
 
 def test_time_never_goes_back() -> None:
+    """Driving the core backwards in time is a shell bug and raises ProtocolViolation."""
     a, b = _pair()
     a.start(np.array([0.3, 0.4]))
     _link(b.start(np.array([0.0, 0.0])), a)

@@ -146,6 +146,7 @@ def test_agent_without_coordinator_exits_2_after_its_timeout() -> None:
 
 
 def test_agent_without_router_exits_2() -> None:
+    """No router at the endpoint: the agent exits 2 naming the endpoint."""
     agent = subprocess.run([*CLI, "agent", "--run", "r", "--id", "1", "--connect", fresh_endpoint(),
                             "--timeout", "1"], capture_output=True, text=True, timeout=60)  # fmt: skip
     assert agent.returncode == 2

@@ -96,12 +96,14 @@ def test_wrong_shape_names_the_edge() -> None:
 
 
 def test_non_finite_entry_names_the_edge() -> None:
+    """A NaN entry in a weight names the edge."""
     doc = paper_doc()
     _edge(doc, 0)["weight"][0][0] = float("nan")
     assert "edge 1-2: weight has a non-finite entry" in _err(doc)
 
 
 def test_asymmetric_weight_names_the_edge() -> None:
+    """A weight with A != A^T beyond 1e-9 relative names the edge."""
     doc = paper_doc()
     _edge(doc, 2)["weight"][0][1] = -1.4
     assert "edge 1-5: weight is not symmetric" in _err(doc)
@@ -115,6 +117,7 @@ def test_tiny_asymmetry_within_tolerance_is_accepted() -> None:
 
 
 def test_indefinite_weight_gives_its_eigenvalues() -> None:
+    """An indefinite weight is refused with its eigenvalues in the message."""
     doc = paper_doc()
     _edge(doc, 0)["weight"] = [[1, 0, 0], [0, -1, 0], [0, 0, 2]]
     msg = _err(doc)
@@ -122,24 +125,28 @@ def test_indefinite_weight_gives_its_eigenvalues() -> None:
 
 
 def test_self_loop_is_rejected() -> None:
+    """An edge from an agent to itself is refused."""
     doc = paper_doc()
     _edge(doc, 0)["between"] = ["3", "3"]
     assert "edge 3-3: self-loop" in _err(doc)
 
 
 def test_duplicate_edge_is_rejected() -> None:
+    """The same pair listed twice (in either order) is refused, naming both spellings."""
     doc = paper_doc()
     doc["edges"].append({"between": ["2", "1"], "weight": _edge(doc, 0)["weight"]})
     assert "edge 2-1: duplicate edge (already given as 1-2)" in _err(doc)
 
 
 def test_unknown_agent_is_named() -> None:
+    """An edge to an agent not in the list names that agent."""
     doc = paper_doc()
     _edge(doc, 3)["between"] = ["2", "9"]
     assert "edge 2-9: unknown agent '9'" in _err(doc)
 
 
 def test_disconnected_network_names_the_unreachable_agents() -> None:
+    """A network in two pieces names the agents cut off from the first."""
     doc = paper_doc()
     doc["agents"].append("6")
     assert "network is disconnected: agent(s) 6 not reachable from agent 1" in _err(doc)
@@ -169,6 +176,7 @@ def test_assumption1_violation_is_detected() -> None:
 
 
 def test_assumption2_needs_positive_definite_input_weights() -> None:
+    """A rank-1 sum of input weights violates Assumption 2, with its eigenvalues."""
     doc = paper_doc(leader=True)
     doc["input_edges"] = doc["input_edges"][:1]
     doc["inputs"] = {"w1": doc["inputs"]["w1"]}
@@ -177,6 +185,7 @@ def test_assumption2_needs_positive_definite_input_weights() -> None:
 
 
 def test_assumption2_needs_one_leader_value() -> None:
+    """Inputs that differ after the gauge violate the paper's homogeneous leader value."""
     doc = paper_doc(leader=True)
     doc["inputs"]["w2"] = [0.1, 0.4, 0.6]
     assert "Assumption 2 violated: inputs w1 and w2 differ after the gauge" in _err(doc)
@@ -203,16 +212,19 @@ def test_input_edges_enter_the_balance_check() -> None:
     ],
 )
 def test_parameters_outside_the_papers_conditions(key: str, value: float, expected: str) -> None:
+    """Each of the paper's parameter conditions is enforced with a message naming it."""
     assert expected in _err(paper_doc(), **{key: value})
 
 
 def test_schema_errors_name_the_field() -> None:
+    """A missing field is named by its path in the document."""
     doc = paper_doc()
     del doc["protocol"]["rho"]
     assert "protocol.rho: Field required" in _err(doc)
 
 
 def test_unknown_file_or_name(tmp_path: Path) -> None:
+    """A path that is neither a file nor a built-in name is refused."""
     with pytest.raises(TopologyError, match="no such file or built-in topology"):
         load_topology(str(tmp_path / "missing.yaml"))
 
@@ -226,6 +238,7 @@ def test_load_by_path_round_trips_the_builtin(tmp_path: Path) -> None:
 
 
 def test_invalid_yaml_is_one_line(tmp_path: Path) -> None:
+    """Unparseable YAML is a one-line error, not a traceback."""
     path = tmp_path / "broken.yaml"
     path.write_text("name: [unclosed\n")
     with pytest.raises(TopologyError, match="not valid YAML"):
