@@ -66,7 +66,7 @@ def test_networked_run_matches_simulate_bit_for_bit(name: str, tmp_path: Path) -
 def test_bad_messages_on_a_state_key_are_rejected_and_counted(tmp_path: Path) -> None:
     """Garbage, wrong schema, NaN, wrong dimension, old seq, time back: refused, run unharmed."""
     endpoint, run_id = fresh_endpoint(), "inject1"
-    proc = start_run(["paper-g1", "--x0-seed", "0", "--t-end", "2", "--json", "--listen", endpoint,
+    proc = start_run(["paper-g1", "--x0-seed", "0", "--t-end", "4", "--json", "--listen", endpoint,
                       "--run-id", run_id], tmp_path / "run")  # fmt: skip
     keys = RunKeys(run_id)
     bus = ZenohBus(open_session("client", connect=[endpoint]))
@@ -95,7 +95,7 @@ def test_bad_messages_on_a_state_key_are_rejected_and_counted(tmp_path: Path) ->
     summary = json.loads(out)
     assert summary["rejected"] == {"1": 0, "2": len(bad), "3": 0, "4": 0, "5": len(bad)}
     assert summary["verification"] == {"ok": True, "rejected": len(bad)}
-    t = load_topology("paper-g1", {"horizon": 2.0})
+    t = load_topology("paper-g1", {"horizon": 4.0})
     exact = simulate(t, initial_states(t, 0))
     assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
 
