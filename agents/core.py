@@ -147,11 +147,6 @@ class AgentCore:
         """The planned trigger instant (``math.inf``: none before the horizon)."""
         return self._plan
 
-    def state_at(self, t: float) -> tuple[FloatArray, float]:
-        """``(x(t), psi(t))`` for ``t >= t_ref`` without changing the core."""
-        tau = t - self.t_ref
-        return self.x + self._s * tau, self._interval.psi(tau)
-
     # -- inputs --------------------------------------------------------------------------
     def start(self, x0: FloatArray) -> Broadcast:
         """Take x(0) and return the broadcast at t = 0 (rule 1)."""
