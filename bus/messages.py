@@ -68,9 +68,14 @@ class GrantMsg(_Wire):
 
     step: int = Field(ge=1)
     agent: str
-    t: float
+    t: float = Field(ge=0.0)
     seq: int = Field(ge=2)
     wall: float
+
+    @field_validator("t")
+    @classmethod
+    def _t_finite(cls, v: float) -> float:
+        return _finite(v)
 
 
 class ControlMsg(_Wire):
@@ -78,8 +83,13 @@ class ControlMsg(_Wire):
     releases agents and recorder once the coordinator holds every summary and the report."""
 
     kind: Literal["start", "stop", "done"]
-    t_end: float
+    t_end: float = Field(gt=0.0)
     wall: float
+
+    @field_validator("t_end")
+    @classmethod
+    def _t_end_finite(cls, v: float) -> float:
+        return _finite(v)
 
 
 class SummaryMsg(_Wire):

@@ -1,0 +1,90 @@
+"""Key expressions and wire messages: exact round trips, and every bad payload refused."""
+
+from __future__ import annotations
+
+import math
+
+import msgpack
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from bus.keys import RunKeys, check_chunk, key_matches
+from bus.messages import BadMessage, ControlMsg, GrantMsg, PlanMsg, StateMsg, decode, encode
+
+
+def test_keys_put_the_sender_in_the_key() -> None:
+    """Every per-agent key names the agent; agent_of reads it back."""
+    k = RunKeys("r1")
+    assert k.state("3") == "etswarm/r1/agent/3/state"
+    assert k.clock("3") == "etswarm/r1/clock/3"
+    assert k.agent_of(k.plan("a-b")) == ("a-b", "plan")
+    assert k.alive_of(k.alive("agent", "7")) == ("agent", "7")
+    assert k.agent_of("etswarm/other/agent/3/state") is None
+
+
+@pytest.mark.parametrize("bad", ["a/b", "x*", "$x", "a b", "", "q?", "h#"])
+def test_ids_that_would_break_a_key_expression_are_refused(bad: str) -> None:
+    """An id with a separator, wildcard or selector character cannot name a key chunk."""
+    with pytest.raises(ValueError, match="cannot be used in a key expression"):
+        check_chunk("agent id", bad)
+
+
+@pytest.mark.parametrize(
+    ("pattern", "key", "expected"),
+    [
+        ("a/*/c", "a/b/c", True),
+        ("a/*/c", "a/b/x/c", False),
+        ("a/**", "a/b/x/c", True),
+        ("a/**/c", "a/c", True),
+        ("a/b", "a/b/c", False),
+    ],
+)
+def test_memory_bus_matches_like_zenoh(pattern: str, key: str, expected: bool) -> None:
+    """The MemoryBus matcher follows zenoh's * (one chunk) and ** (any chunks)."""
+    assert key_matches(pattern, key) is expected
+
+
+@given(
+    st.integers(1, 2**40),
+    st.floats(0, 1e6, allow_nan=False),
+    st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=1, max_size=6),
+)
+def test_state_round_trips_bit_for_bit(seq: int, t: float, x_hat: list[float]) -> None:
+    """msgpack carries doubles exactly: what was broadcast is what arrives."""
+    msg = StateMsg(seq=seq, t=t, x_hat=x_hat, wall=1.5)
+    back = decode(StateMsg, encode(msg))
+    assert back == msg
+    assert [math.copysign(1, v) for v in back.x_hat] == [math.copysign(1, v) for v in x_hat]
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [
+        b"\xc1",  # never valid msgpack
+        b"\x93\x01\x02",  # truncated array
+        msgpack.packb([1, 2, 3]),
+        msgpack.packb({"seq": 1}),
+        msgpack.packb({"seq": 0, "t": 0.0, "x_hat": [0.0], "wall": 0.0}),
+        msgpack.packb({"seq": 1, "t": -1.0, "x_hat": [0.0], "wall": 0.0}),
+        msgpack.packb({"seq": 1, "t": 0.0, "x_hat": [], "wall": 0.0}),
+        msgpack.packb({"seq": 1, "t": 0.0, "x_hat": [float("nan")], "wall": 0.0}),
+        msgpack.packb({"seq": 1, "t": float("inf"), "x_hat": [0.0], "wall": 0.0}),
+        msgpack.packb({"seq": 1, "t": 0.0, "x_hat": [0.0], "wall": 0.0, "extra": 1}),
+        msgpack.packb({"seq": "1", "t": 0.0, "x_hat": ["a"], "wall": 0.0}),
+    ],
+)
+def test_bad_state_payloads_raise_bad_message(payload: bytes) -> None:
+    """Garbage, wrong shape, wrong types, NaN/inf, negative time, unknown fields: refused."""
+    with pytest.raises(BadMessage):
+        decode(StateMsg, payload)
+
+
+def test_control_and_grant_times_must_be_finite() -> None:
+    """A NaN horizon or grant time would poison the law: refused at the edge."""
+    with pytest.raises(BadMessage):
+        decode(ControlMsg, msgpack.packb({"kind": "stop", "t_end": float("nan"), "wall": 0.0}))
+    with pytest.raises(BadMessage):
+        decode(GrantMsg, msgpack.packb({"step": 1, "agent": "1", "t": float("inf"), "seq": 2, "wall": 0.0}))
+    plan = PlanMsg(cause_agent=None, cause_seq=0, t_next=None, wall=0.0)
+    assert decode(PlanMsg, encode(plan)) == plan
