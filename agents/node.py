@@ -50,6 +50,18 @@ from bus.messages import (
 from bus.transport import Bus
 
 
+def _rss_anon_kb() -> int:
+    """Anonymous resident memory (kB): what this process adds beyond the shared libraries."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("RssAnon:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
 class AgentSetupError(RuntimeError):
     """The agent cannot join the run (unknown id, no coordinator, bad configuration)."""
 
@@ -286,6 +298,7 @@ class AgentNode:
             received_from=self.received_from,
             lateness=[],
             max_rss_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+            rss_anon_kb=_rss_anon_kb(),
             wall=self.wall(),
         )
         self.bus.publish(self.keys.summary(self.agent), encode(msg))

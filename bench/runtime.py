@@ -64,13 +64,15 @@ def main() -> None:
             tm = s["timing"]
             mean, median = tm["per_event_mean_s"], tm["per_event_median_s"]
             rss = max(s["max_rss_kb"].values()) / 1024
+            anon = max(s["rss_anon_kb"].values()) / 1024
             same = matches_simulate(name, s, float(extra[1]) if extra else None)
             print(
                 f"{name} (n = {len(s['agents'])}): {tm['events']} events in {tm['steps_s']:.2f} s "
                 f"(join {tm['join_s']:.1f} s): {mean * 1e3:.2f} ms/event mean, {median * 1e3:.2f} ms median; "
                 f"ratio to 3 one-way latencies {mean / (3 * one_way):.2f} mean, "
                 f"{median / (3 * one_way):.2f} median "
-                f"(target <= 3); peak RSS per agent {rss:.1f} MiB; recorded {s['recorded_broadcasts']} = "
+                f"(target <= 3); peak RSS per agent {rss:.1f} MiB ({anon:.1f} MiB its own, the rest shared "
+                f"library pages); recorded {s['recorded_broadcasts']} = "
                 f"{s['total_broadcasts']} sent; identical to simulate: {same}"
             )
         if not args.quick:

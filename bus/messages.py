@@ -106,6 +106,7 @@ class SummaryMsg(_Wire):
     received_from: dict[str, int]
     lateness: list[float]
     max_rss_kb: int
+    rss_anon_kb: int  # the process's own memory, without shared library pages
     wall: float
 
 

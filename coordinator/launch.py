@@ -223,4 +223,5 @@ def run_swarm(
         wall_seconds=outcome.wall_seconds,
         timing=timing_of(outcome),
         max_rss_kb={a: outcome.summaries[a].max_rss_kb for a in topology.agents},
+        rss_anon_kb={a: outcome.summaries[a].rss_anon_kb for a in topology.agents},
     )
