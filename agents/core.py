@@ -125,6 +125,7 @@ class AgentCore:
         self._saturated = False
         self._interval = self._make_interval()
         self._plan = math.inf
+        self._plan_from: float | None = None
 
     # -- queries -------------------------------------------------------------------------
     @property
@@ -144,7 +145,15 @@ class AgentCore:
 
     @property
     def next_event_time(self) -> float:
-        """The planned trigger instant (``math.inf``: none before the horizon)."""
+        """The planned trigger instant (``math.inf``: none before the horizon).
+
+        Computed on first read after the input changed, so that a shell can send a broadcast
+        before paying for the plan that follows it (the plan is the same either way).
+        """
+        if self._plan_from is not None:
+            planned = trigger_time(self._interval, self._plan_from, self.config.t_end)
+            self._plan = math.inf if planned is None else planned
+            self._plan_from = None
         return self._plan
 
     # -- inputs --------------------------------------------------------------------------
@@ -209,6 +218,7 @@ class AgentCore:
         self._running = False
         self._finished = True
         self._plan = math.inf
+        self._plan_from = None
         return AgentReport(
             agent=self.agent,
             broadcasts=self.seq,
@@ -262,8 +272,7 @@ class AgentCore:
         self._interval = self._make_interval(u, s)
         if self.trace is not None:
             self.trace.append((t, self.x.copy(), self.u_hat.copy()))
-        planned = trigger_time(self._interval, t, self.config.t_end)
-        self._plan = math.inf if planned is None else planned
+        self._plan_from = t  # the plan is due; see next_event_time
 
     def _make_interval(self, u: list[float] | None = None, s: list[float] | None = None) -> Interval:
         p = self.config.protocol
