@@ -3,17 +3,36 @@
 This is what the coordinator hands each agent (in-process, or over the config queryable):
 its neighbours with the signed weights A_ij, its input edges B_il with the values w_l, its
 gain and the protocol. The agent core derives everything else from it, so the in-process and
-the distributed agents compute with the very same floats.
+the distributed agents compute with the very same floats. Plain tuples of floats: an agent
+process needs no numpy.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+from topology.protocol import Protocol
 
-from topology.model import FloatArray, Protocol, Topology
+if TYPE_CHECKING:
+    from topology.model import Topology
+
+Vector = tuple[float, ...]
+Matrix = tuple[Vector, ...]
+
+
+def _matrix(rows: Any, d: int) -> Matrix:
+    m = tuple(tuple(float(v) for v in row) for row in rows)
+    if len(m) != d or any(len(r) != d for r in m):
+        raise ValueError(f"a weight must be {d}x{d}")
+    return m
+
+
+def _vector(values: Any, d: int) -> Vector:
+    v = tuple(float(x) for x in values)
+    if len(v) != d:
+        raise ValueError(f"a vector must have {d} entries")
+    return v
 
 
 @dataclass(frozen=True)
@@ -24,25 +43,25 @@ class AgentConfig:
     ----------
     neighbours : tuple of str, length k
         Neighbour ids, in the topology's edge order.
-    weights : ndarray, shape (k, d, d)
+    weights : tuple of k matrices (d x d, as tuples of rows)
         Signed A_ij for each neighbour.
     signs : tuple of int, length k
         sgn(A_ij).
-    input_weights : ndarray, shape (m_i, d, d)
+    input_weights : tuple of m_i matrices
         Signed B_il for each input edge into this agent (empty when it is a follower).
     input_signs : tuple of int, length m_i
-    input_values : ndarray, shape (m_i, d)
+    input_values : tuple of m_i vectors (length d)
         w_l for each input edge.
     """
 
     agent: str
     dimension: int
     neighbours: tuple[str, ...]
-    weights: FloatArray
+    weights: tuple[Matrix, ...]
     signs: tuple[int, ...]
-    input_weights: FloatArray
+    input_weights: tuple[Matrix, ...]
     input_signs: tuple[int, ...]
-    input_values: FloatArray
+    input_values: tuple[Vector, ...]
     gain: float
     protocol: Protocol
     t_end: float
@@ -54,11 +73,11 @@ class AgentConfig:
             "agent": self.agent,
             "dimension": self.dimension,
             "neighbours": list(self.neighbours),
-            "weights": self.weights.tolist(),
+            "weights": [[list(r) for r in m] for m in self.weights],
             "signs": list(self.signs),
-            "input_weights": self.input_weights.tolist(),
+            "input_weights": [[list(r) for r in m] for m in self.input_weights],
             "input_signs": list(self.input_signs),
-            "input_values": self.input_values.tolist(),
+            "input_values": [list(v) for v in self.input_values],
             "gain": self.gain,
             "protocol": {
                 "saturation": p.saturation,
@@ -74,19 +93,27 @@ class AgentConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> AgentConfig:
-        """Inverse of :meth:`to_dict` (the caller validates the shape of ``data``)."""
+        """Inverse of :meth:`to_dict`; ValueError/KeyError/TypeError on a malformed one."""
         d = int(data["dimension"])
-        k = len(data["neighbours"])
-        m = len(data["input_signs"])
+        neighbours = tuple(str(j) for j in data["neighbours"])
+        weights = tuple(_matrix(m, d) for m in data["weights"])
+        signs = tuple(int(s) for s in data["signs"])
+        input_weights = tuple(_matrix(m, d) for m in data["input_weights"])
+        input_signs = tuple(int(s) for s in data["input_signs"])
+        input_values = tuple(_vector(v, d) for v in data["input_values"])
+        if not len(neighbours) == len(weights) == len(signs):
+            raise ValueError("neighbours, weights and signs differ in length")
+        if not len(input_weights) == len(input_signs) == len(input_values):
+            raise ValueError("input weights, signs and values differ in length")
         return cls(
             agent=str(data["agent"]),
             dimension=d,
-            neighbours=tuple(str(j) for j in data["neighbours"]),
-            weights=np.array(data["weights"], dtype=np.float64).reshape(k, d, d),
-            signs=tuple(int(s) for s in data["signs"]),
-            input_weights=np.array(data["input_weights"], dtype=np.float64).reshape(m, d, d),
-            input_signs=tuple(int(s) for s in data["input_signs"]),
-            input_values=np.array(data["input_values"], dtype=np.float64).reshape(m, d),
+            neighbours=neighbours,
+            weights=weights,
+            signs=signs,
+            input_weights=input_weights,
+            input_signs=input_signs,
+            input_values=input_values,
             gain=float(data["gain"]),
             protocol=Protocol(**data["protocol"]),
             t_end=float(data["t_end"]),
@@ -102,13 +129,11 @@ def agent_config(topology: Topology, i: int, t_end: float | None = None) -> Agen
         agent=topology.agents[i],
         dimension=d,
         neighbours=tuple(topology.agents[j] for j, _ in nbs),
-        weights=np.array([e.weight for _, e in nbs], dtype=np.float64).reshape(len(nbs), d, d),
+        weights=tuple(_matrix(e.weight.tolist(), d) for _, e in nbs),
         signs=tuple(e.sign for _, e in nbs),
-        input_weights=np.array([e.weight for e in ins], dtype=np.float64).reshape(len(ins), d, d),
+        input_weights=tuple(_matrix(e.weight.tolist(), d) for e in ins),
         input_signs=tuple(e.sign for e in ins),
-        input_values=np.array([topology.input_values[e.input] for e in ins], dtype=np.float64).reshape(
-            len(ins), d
-        ),
+        input_values=tuple(_vector(topology.input_values[e.input].tolist(), d) for e in ins),
         gain=float(topology.gains[i]),
         protocol=topology.protocol,
         t_end=float(topology.horizon if t_end is None else t_end),

@@ -25,13 +25,17 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from operator import mul
 
-import numpy as np
-
-from agents.config import AgentConfig
+from agents.config import AgentConfig, Matrix, Vector
 from agents.law import Interval, trigger_time
-from topology.model import FloatArray
+
+TracePoint = tuple[float, Vector, Vector]  # (t, x, u_hat) at an input change
+
+# Vectors are tuples of floats: an agent process imports no numpy, and for d of a few
+# entries plain floats are as fast as arrays (and faster in a process that just woke up).
 
 
 @dataclass(frozen=True)
@@ -41,7 +45,7 @@ class Broadcast:
     agent: str
     seq: int
     t: float
-    x_hat: FloatArray
+    x_hat: Vector
 
 
 @dataclass
@@ -75,6 +79,34 @@ class _Neighbour:
     present: bool = False
 
 
+def _scaled(m: Matrix, k: float) -> Matrix:
+    return tuple(tuple(k * v for v in row) for row in m)
+
+
+def _summed(ms: Iterable[Matrix], d: int) -> Matrix:
+    total = [[0.0] * d for _ in range(d)]
+    for m in ms:
+        for r in range(d):
+            for c in range(d):
+                total[r][c] += m[r][c]
+    return tuple(tuple(row) for row in total)
+
+
+def _matvec(m: Matrix, v: Vector) -> list[float]:
+    return [sum(map(mul, row, v)) for row in m]
+
+
+def _finite_vector(values: Iterable[float], d: int) -> Vector | None:
+    """``values`` as a tuple of d finite floats, or None."""
+    try:
+        out = tuple(map(float, values))
+    except (TypeError, ValueError):
+        return None
+    if len(out) != d or not all(map(math.isfinite, out)):
+        return None
+    return out
+
+
 @dataclass
 class AgentCore:
     """The state machine of one agent (rules at the top of this module).
@@ -84,15 +116,15 @@ class AgentCore:
 
     config: AgentConfig
     t_ref: float = 0.0
-    x: FloatArray = field(init=False)
-    x_hat: FloatArray = field(init=False)
+    x: Vector = field(init=False)
+    x_hat: Vector = field(init=False)
     psi: float = field(init=False)
     seq: int = 0
     rejected: int = 0
     received: int = 0
     trigger_times: list[float] = field(default_factory=list)
     saturated_until: float = 0.0
-    trace: list[tuple[float, FloatArray, FloatArray]] | None = None
+    trace: list[TracePoint] | None = None
     _started: bool = False
     _running: bool = False
     _finished: bool = False
@@ -100,28 +132,31 @@ class AgentCore:
     def __post_init__(self) -> None:
         c = self.config
         d = c.dimension
-        self.x = np.zeros(d)
-        self.x_hat = np.zeros(d)
+        zeros = (0.0,) * d
+        self.x = zeros
+        self.x_hat = zeros
         self.psi = c.protocol.psi0
         self._nb = {j: _Neighbour(k) for k, j in enumerate(c.neighbours)}
-        self._abs = c.weights * np.asarray(c.signs, dtype=np.float64).reshape(-1, 1, 1)
-        abs_in = c.input_weights * np.asarray(c.input_signs, dtype=np.float64).reshape(-1, 1, 1)
-        self._abs_in_sum = abs_in.sum(axis=0) if len(c.input_signs) else np.zeros((d, d))
-        # u_hat = sum_l B_il w_l - (sum_j |A_ij| + sum_l |B_il|) x_hat_i + sum_j A_ij x_hat_j
-        self._drive = (
-            np.einsum("lij,lj->i", c.input_weights, c.input_values) if len(c.input_signs) else np.zeros(d)
+        self._abs = tuple(_scaled(w, float(s)) for w, s in zip(c.weights, c.signs, strict=True))
+        self._abs_in_sum = _summed(
+            (_scaled(w, float(s)) for w, s in zip(c.input_weights, c.input_signs, strict=True)), d
         )
-        k = len(c.neighbours)
-        # u_hat = drive + [-(sum_j |A_ij| + sum_l |B_il|) | A_i1 ... A_ik] @ [x_hat_i; x_hat_j...]:
-        # one matrix-vector product per replan (the hot path of every shell).
-        self._gather = np.zeros((d, (k + 1) * d))
-        self._gather[:, :d] = -(self._abs.sum(axis=0) + self._abs_in_sum)
-        self._gather[:, d:] = c.weights.transpose(1, 0, 2).reshape(d, k * d)
-        self._stack = np.zeros((k + 1) * d)
-        self._missing = k
-        self._present = np.zeros(k, dtype=bool)
-        self.u_hat = np.zeros(d)
-        self._s = np.zeros(d)
+        # u_hat = sum_l B_il w_l - (sum_j |A_ij| + sum_l |B_il|) x_hat_i + sum_j A_ij x_hat_j
+        drive = [0.0] * d
+        for w, v in zip(c.input_weights, c.input_values, strict=True):
+            drive = [a + b for a, b in zip(drive, _matvec(w, v), strict=True)]
+        self._drive = tuple(drive)
+        # ... = drive + [-(sum_j |A_ij| + sum_l |B_il|) | A_i1 ... A_ik] . [x_hat_i; x_hat_j ...]:
+        # one row-times-stack product per component and replan (the hot path of every shell).
+        degree = _summed([*self._abs, self._abs_in_sum], d)
+        self._gather = tuple(
+            tuple(-v for v in degree[r]) + tuple(v for w in c.weights for v in w[r]) for r in range(d)
+        )
+        self._stack = [0.0] * ((len(c.neighbours) + 1) * d)
+        self._missing = len(c.neighbours)
+        self._present = [False] * len(c.neighbours)
+        self.u_hat = zeros
+        self._s = zeros
         self._saturated = False
         self._interval = self._make_interval()
         self._plan = math.inf
@@ -157,15 +192,15 @@ class AgentCore:
         return self._plan
 
     # -- inputs --------------------------------------------------------------------------
-    def start(self, x0: FloatArray) -> Broadcast:
+    def start(self, x0: Iterable[float]) -> Broadcast:
         """Take x(0) and return the broadcast at t = 0 (rule 1)."""
         if self._started:
             raise ProtocolViolation(f"agent {self.agent}: started twice")
-        x0 = np.asarray(x0, dtype=np.float64)
-        if x0.shape != (self.config.dimension,) or not np.all(np.isfinite(x0)):
+        values = _finite_vector(x0, self.config.dimension)
+        if values is None:
             raise ProtocolViolation(f"agent {self.agent}: x0 must be {self.config.dimension} finite floats")
         self._started = True
-        self.x = x0.copy()
+        self.x = values
         return self._broadcast(0.0)
 
     def begin(self) -> None:
@@ -174,22 +209,17 @@ class AgentCore:
         self._running = True
         self._set_input(self.t_ref)
 
-    def receive(self, t: float, sender: str, seq: int, x_hat: FloatArray) -> bool:
+    def receive(self, t: float, sender: str, seq: int, x_hat: Iterable[float]) -> bool:
         """Apply a neighbour's broadcast at local time ``t`` (rule 2); False if rejected."""
         self._require_started()
         nb = self._nb.get(sender)
-        values = np.asarray(x_hat, dtype=np.float64)
-        if (
-            nb is None
-            or seq <= nb.seq
-            or values.shape != (self.config.dimension,)
-            or not all(map(math.isfinite, values.tolist()))
-        ):
+        d = self.config.dimension
+        values = _finite_vector(x_hat, d) if nb is not None and seq > nb.seq else None
+        if nb is None or values is None:
             self.rejected += 1
             return False
         self._advance(t)
         nb.seq = seq
-        d = self.config.dimension
         self._stack[(nb.index + 1) * d : (nb.index + 2) * d] = values
         if not self._present[nb.index]:
             self._present[nb.index] = True
@@ -223,7 +253,7 @@ class AgentCore:
             agent=self.agent,
             broadcasts=self.seq,
             trigger_times=list(self.trigger_times),
-            final_state=self.x.tolist(),
+            final_state=list(self.x),
             psi=self.psi,
             saturated_until=self.saturated_until,
             rejected=self.rejected,
@@ -237,9 +267,9 @@ class AgentCore:
 
     def _broadcast(self, t: float) -> Broadcast:
         self.seq += 1
-        self.x_hat = self.x.copy()
+        self.x_hat = self.x
         self.trigger_times.append(t)
-        return Broadcast(self.agent, self.seq, t, self.x_hat.copy())
+        return Broadcast(self.agent, self.seq, t, self.x_hat)
 
     def _advance(self, t: float) -> None:
         if t < self.t_ref:
@@ -247,52 +277,42 @@ class AgentCore:
         tau = t - self.t_ref
         if tau > 0.0:
             self.psi = self._interval.psi(tau)
-            self.x = self.x + self._s * tau
+            self.x = tuple([x + s * tau for x, s in zip(self.x, self._s, strict=False)])
             self.t_ref = t
 
     def _set_input(self, t: float) -> None:
-        """Recompute u_hat from the copies held (eqs. 7 / 17) and plan the next trigger."""
+        """Recompute u_hat from the copies held (eqs. 7 / 17) and mark the plan due."""
         if self._saturated:
             self.saturated_until = t
         d = self.config.dimension
-        self._stack[:d] = self.x_hat
+        stack = self._stack
+        stack[:d] = self.x_hat
         if self._missing == 0:
-            self.u_hat = self._drive + self._gather @ self._stack
+            u = [dr + sum(map(mul, row, stack)) for dr, row in zip(self._drive, self._gather, strict=False)]
         else:
             # Only under faults: leave out every neighbour not heard from yet (both its terms).
-            cols = np.concatenate([np.ones(d, dtype=bool), np.repeat(self._present, d)])
-            degree = self._abs[self._present].sum(axis=0) + self._abs_in_sum
-            pull = self._gather[:, d:][:, cols[d:]] @ self._stack[d:][cols[d:]]
-            self.u_hat = self._drive - degree @ self.x_hat + pull
+            present = [k for k, here in enumerate(self._present) if here]
+            degree = _summed([*(self._abs[k] for k in present), self._abs_in_sum], d)
+            u = [dr - sum(map(mul, row, self.x_hat)) for dr, row in zip(self._drive, degree, strict=True)]
+            for k in present:
+                pull = _matvec(self.config.weights[k], tuple(stack[(k + 1) * d : (k + 2) * d]))
+                u = [a + b for a, b in zip(u, pull, strict=True)]
         level = self.config.protocol.saturation
-        u = self.u_hat.tolist()
         s = [level if v > level else -level if v < -level else v for v in u]
         self._saturated = s != u
-        self._s = np.array(s)
-        self._interval = self._make_interval(u, s)
+        self.u_hat = tuple(u)
+        self._s = tuple(s)
+        self._interval = self._make_interval()
         if self.trace is not None:
-            self.trace.append((t, self.x.copy(), self.u_hat.copy()))
+            self.trace.append((t, self.x, self.u_hat))
         self._plan_from = t  # the plan is due; see next_event_time
 
-    def _make_interval(self, u: list[float] | None = None, s: list[float] | None = None) -> Interval:
+    def _make_interval(self) -> Interval:
         p = self.config.protocol
-        u = self.u_hat.tolist() if u is None else u
-        s = self._s.tolist() if s is None else s
-        e0 = (self.x_hat - self.x).tolist()
-        a = b = c = g = 0.0
-        for sk, ek, uk in zip(s, e0, u, strict=True):
-            a += sk * sk
-            b += ek * sk
-            c += ek * ek
-            g += uk * sk
-        return Interval(
-            a=a,
-            b=-2.0 * b,
-            c=c,
-            g=p.rho * g,
-            psi0=self.psi,
-            gain=self.config.gain,
-            theta=p.theta,
-            beta=p.beta,
-            delta=p.delta,
-        )
+        s = self._s
+        e = [xh - xk for xh, xk in zip(self.x_hat, self.x, strict=False)]
+        a = sum(map(mul, s, s))
+        b = sum(map(mul, e, s))
+        c = sum(map(mul, e, e))
+        g = sum(map(mul, self.u_hat, s))
+        return Interval(a, -2.0 * b, c, p.rho * g, self.psi, self.config.gain, p.theta, p.beta, p.delta)

@@ -27,11 +27,13 @@ the float just below ``t``: exact to floating point.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-import numpy as np
-from numpy.typing import NDArray
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+    FloatArray = NDArray[np.float64]
 
 _F = [1.0 / math.factorial(k) for k in range(24)]
 
@@ -55,6 +57,8 @@ def _phi3_series(z: float) -> float:
 
 def sat(u: FloatArray, level: float) -> FloatArray:
     """``sat_D(u)``: clip each component of ``u`` to ``[-level, level]`` (paper, eq. 1)."""
+    import numpy as np  # only callers holding arrays use this; agents do not import numpy
+
     return np.clip(u, -level, level)
 
 
@@ -106,15 +110,24 @@ class Interval:
         return (self.a * tau + self.b) * tau + self.c
 
     def psi(self, tau: float) -> float:
-        """psi(tau), the closed-form solution of eq. (10)."""
-        ez, p1, p2, p3 = phi123(-self.beta * tau)
+        """psi(tau), the closed-form solution of eq. (10) (phi123 inlined: the hottest line)."""
+        z = -self.beta * tau
+        if -1.0 < z < 1.0:
+            p3 = _phi3_series(z)
+            p2 = 0.5 + z * p3
+            p1 = 1.0 + z * p2
+        else:
+            p1 = math.expm1(z) / z
+            p2 = (p1 - 1.0) / z
+            p3 = (p2 - 0.5) / z
         w = self.gain
-        forced = (self.g - w * self.c) * p1 - w * self.b * tau * p2 - 2.0 * w * self.a * tau * tau * p3
-        return self.psi0 * ez + self.delta * tau * forced
+        forced = (self.g - w * self.c) * p1 - w * tau * (self.b * p2 + 2.0 * self.a * tau * p3)
+        return self.psi0 * math.exp(z) + self.delta * tau * forced
 
     def trigger(self, tau: float) -> float:
         """``F(tau) = theta (varpi ||e||^2 - g) - psi(tau)``; the agent fires once F > 0."""
-        return self.theta * (self.gain * self.error_sq(tau) - self.g) - self.psi(tau)
+        esq = (self.a * tau + self.b) * tau + self.c
+        return self.theta * (self.gain * esq - self.g) - self.psi(tau)
 
     def trigger_derivatives(self, tau: float) -> tuple[float, float, float]:
         """``(F, F', F'')`` at ``tau``."""

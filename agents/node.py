@@ -31,8 +31,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from agents.config import AgentConfig
 from agents.core import AgentCore, AgentReport
 from bus.keys import RunKeys
@@ -80,7 +78,7 @@ class AgentOutcome:
     reasons: list[str] = field(default_factory=list)
 
 
-def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> tuple[AgentConfig, np.ndarray]:
+def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> tuple[AgentConfig, list[float]]:
     """Ask the coordinator for this agent's configuration and x0, retrying until ``timeout``."""
     deadline = time.monotonic() + timeout
     while True:
@@ -100,8 +98,8 @@ def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> tuple[A
         try:
             data = decode_obj(payload)
             config = AgentConfig.from_dict(data["config"])
-            x0 = np.array(data["x0"], dtype=np.float64)
-            if config.agent != agent or x0.shape != (config.dimension,):
+            x0 = [float(v) for v in data["x0"]]
+            if config.agent != agent or len(x0) != config.dimension:
                 raise ValueError("configuration is for another agent or has a wrong x0")
         except (BadMessage, KeyError, TypeError, ValueError) as exc:
             raise AgentSetupError(f"bad configuration from the coordinator: {exc}") from None
@@ -236,7 +234,7 @@ class AgentNode:
         if msg.t < core.t_ref or msg.t > core.config.t_end:
             self._reject(f"state from {sender}: sim time {msg.t!r} outside [{core.t_ref!r}, t_end]")
             return
-        if not core.receive(msg.t, sender, msg.seq, np.array(msg.x_hat)):
+        if not core.receive(msg.t, sender, msg.seq, msg.x_hat):
             # The core counted it (old seq or wrong dimension); keep the reason only.
             if len(self.reasons) < 20:
                 self.reasons.append(f"state from {sender}: seq {msg.seq}, dimension {len(msg.x_hat)}")
@@ -270,7 +268,7 @@ class AgentNode:
 
     # -- publications --------------------------------------------------------------------
     def _publish_state(self, b: Any) -> None:
-        msg = StateMsg(seq=b.seq, t=b.t, x_hat=b.x_hat.tolist(), wall=self.wall())
+        msg = StateMsg(seq=b.seq, t=b.t, x_hat=list(b.x_hat), wall=self.wall())
         self.bus.publish(self.keys.state(self.agent), encode(msg))
 
     def _publish_plan(self, core: AgentCore, cause: str | None, seq: int) -> None:

@@ -18,7 +18,11 @@ from topology import load_topology
 
 
 def events_per_second(n: int, horizon: float, repeats: int) -> tuple[float, int, float]:
-    """(events/s, events, seconds) of the best of ``repeats`` runs on random-n (mean degree 4)."""
+    """(events/s, events, seconds) of the best of ``repeats`` runs on random-n (mean degree 4).
+
+    The best of several runs, because this machine is shared: the slower runs measure the
+    neighbours, not the code.
+    """
     topology = load_topology(f"random-{n}-1", {"horizon": horizon})
     x0 = initial_states(topology, 0)
     best = float("inf")
@@ -71,7 +75,7 @@ def main() -> None:
     rates = {}
     print("simulate (exact clock), random balanced networks, mean degree 4, d = 3, gain local")
     for n, horizon in sizes:
-        rate, events, seconds = events_per_second(n, horizon, repeats=1 if n >= 1000 else 3)
+        rate, events, seconds = events_per_second(n, horizon, repeats=3)
         rates[n] = rate
         print(
             f"  n = {n:5d}: {events:7d} events in {seconds:6.2f} s = {rate:8.0f} events/s, "

@@ -275,7 +275,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from recorder.plots import draw_figures
 
         events = [
-            {"t": b.t, "agent": b.agent, "seq": b.seq, "x_hat": b.x_hat.tolist()} for b in result.broadcasts
+            {"t": b.t, "agent": b.agent, "seq": b.seq, "x_hat": list(b.x_hat)} for b in result.broadcasts
         ]
         write_run_outputs(args.out, summary, events)
         draw_figures(

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents.config import agent_config
-from agents.core import AgentCore, AgentReport, Broadcast
+from agents.core import AgentCore, AgentReport, Broadcast, TracePoint
 from coordinator.sequencer import Sequencer
 from topology.model import FloatArray, Topology
 
@@ -24,7 +24,7 @@ class SimulationResult:
     t_end: float
     broadcasts: list[Broadcast]
     reports: list[AgentReport]
-    traces: list[list[tuple[float, FloatArray, FloatArray]]] = field(default_factory=list)
+    traces: list[list[TracePoint]] = field(default_factory=list)
 
 
 def initial_states(topology: Topology, seed: int) -> FloatArray:

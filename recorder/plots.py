@@ -15,9 +15,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from agents.core import TracePoint
 from topology.model import FloatArray, Topology
 
-Trace = Sequence[tuple[float, FloatArray, FloatArray]]
+Trace = Sequence[TracePoint]
 
 
 def states_on_grid(traces: Sequence[Trace], grid: FloatArray, saturation: float) -> FloatArray:

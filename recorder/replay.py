@@ -11,17 +11,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from agents.config import agent_config
-from agents.core import AgentCore, AgentReport
-from topology.model import FloatArray, Topology
+from agents.core import AgentCore, AgentReport, TracePoint
+from topology.model import Topology
 
 
 @dataclass
 class Replay:
     reports: list[AgentReport]
-    traces: list[list[tuple[float, FloatArray, FloatArray]]]
+    traces: list[list[TracePoint]]
     mismatches: int
 
 
@@ -38,10 +36,10 @@ def replay(topology: Topology, states: Sequence[tuple[str, dict[str, Any]]], t_e
         if a not in initial:
             raise ValueError(f"the recording has no initial broadcast of agent {a}")
     for a in topology.agents:
-        cores[index[a]].start(np.array(initial[a]["x_hat"]))
+        cores[index[a]].start(initial[a]["x_hat"])
     for a in topology.agents:
         for j in nbrs[index[a]]:
-            cores[j].receive(0.0, a, 1, np.array(initial[a]["x_hat"]))
+            cores[j].receive(0.0, a, 1, initial[a]["x_hat"])
     for core in cores:
         core.begin()
     mismatches = 0
@@ -50,9 +48,9 @@ def replay(topology: Topology, states: Sequence[tuple[str, dict[str, Any]]], t_e
             continue
         i = index[a]
         b = cores[i].fire(t)
-        if b.x_hat.tolist() != m["x_hat"] or b.seq != m["seq"]:
+        if list(b.x_hat) != m["x_hat"] or b.seq != m["seq"]:
             mismatches += 1
         for j in nbrs[i]:
-            cores[j].receive(t, a, m["seq"], np.array(m["x_hat"]))
+            cores[j].receive(t, a, m["seq"], m["x_hat"])
     reports = [core.finish(max(t_end, core.t_ref)) for core in cores]
     return Replay(reports, [core.trace or [] for core in cores], mismatches)

@@ -58,7 +58,7 @@ def test_every_agent_broadcasts_at_time_zero() -> None:
     """start() is the paper's t_1 = 0 broadcast of x(0), seq 1."""
     a, _ = _pair()
     out = a.start(np.array([0.3, 0.4]))
-    assert (out.t, out.seq, out.x_hat.tolist()) == (0.0, 1, [0.3, 0.4])
+    assert (out.t, out.seq, out.x_hat) == (0.0, 1, (0.3, 0.4))
 
 
 def test_no_motion_and_no_plan_before_begin() -> None:
@@ -86,11 +86,11 @@ def test_bad_messages_are_rejected_and_counted(sender: str, seq: int, x_hat: lis
     a.start(np.array([0.3, 0.4]))
     _link(b.start(np.array([0.0, 0.0])), a)
     a.begin()
-    before = (a.next_event_time, a.x.copy(), a.received)
+    before = (a.next_event_time, a.x, a.received)
     assert not a.receive(0.1, sender, seq, np.array(x_hat))
     assert a.rejected == 1
     assert (a.next_event_time, a.received) == (before[0], before[2])
-    np.testing.assert_array_equal(a.x, before[1])
+    assert a.x == before[1]
 
 
 def test_time_never_goes_back() -> None:
@@ -122,9 +122,9 @@ def test_missing_neighbour_is_left_out_until_it_arrives() -> None:
     a, b = _pair()
     a.start(np.array([0.3, 0.4]))
     a.begin()
-    np.testing.assert_array_equal(a.u_hat, [0.0, 0.0])
+    assert a.u_hat == (0.0, 0.0)
     _link(b.start(np.array([0.0, 0.0])), a)
-    assert np.any(a.u_hat != 0.0)
+    assert any(v != 0.0 for v in a.u_hat)
 
 
 def test_config_round_trips_exactly() -> None:

@@ -74,8 +74,8 @@ def test_runs_are_deterministic() -> None:
     """The same topology and x0 give the same event log bit for bit."""
     _, a = _run("paper-g1-leader", seed=3)
     _, b = _run("paper-g1-leader", seed=3)
-    assert [(x.t, x.agent, x.seq, x.x_hat.tobytes()) for x in a.broadcasts] == [
-        (x.t, x.agent, x.seq, x.x_hat.tobytes()) for x in b.broadcasts
+    assert [(x.t, x.agent, x.seq, x.x_hat) for x in a.broadcasts] == [
+        (x.t, x.agent, x.seq, x.x_hat) for x in b.broadcasts
     ]
 
 
@@ -117,9 +117,13 @@ def _brute_force(topology: Topology, x0: np.ndarray, t_end: float, h: float) -> 
         c = cfgs[i]
         u = np.zeros(d)
         for k, j in enumerate(nb[i]):
-            u -= c.signs[k] * c.weights[k] @ (x_hat[i] - c.signs[k] * x_hat[j])
+            u -= c.signs[k] * np.asarray(c.weights[k]) @ (x_hat[i] - c.signs[k] * x_hat[j])
         for k in range(len(c.input_signs)):
-            u -= c.input_signs[k] * c.input_weights[k] @ (x_hat[i] - c.input_signs[k] * c.input_values[k])
+            u -= (
+                c.input_signs[k]
+                * np.asarray(c.input_weights[k])
+                @ (x_hat[i] - c.input_signs[k] * np.asarray(c.input_values[k]))
+            )
         return u
 
     steps = round(t_end / h)

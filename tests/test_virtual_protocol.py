@@ -61,7 +61,7 @@ def test_replay_of_a_recording_reproduces_the_run() -> None:
     """The broadcasts alone, replayed through the law, give every agent's final state exactly."""
     t = load_topology("paper-g1")
     exact = simulate(t, initial_states(t, 0), 1.0)
-    states = [(b.agent, {"seq": b.seq, "t": b.t, "x_hat": b.x_hat.tolist()}) for b in exact.broadcasts]
+    states = [(b.agent, {"seq": b.seq, "t": b.t, "x_hat": list(b.x_hat)}) for b in exact.broadcasts]
     rep = replay(t, states, 1.0)
     assert rep.mismatches == 0
     assert [r.final_state for r in rep.reports] == [r.final_state for r in exact.reports]
