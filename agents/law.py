@@ -190,24 +190,27 @@ def _quadratic_step(f: float, d: float, dd: float) -> float | None:
 
 
 def _newton(iv: Interval, lo: float, hi: float, x: float, known: tuple[float, float] | None = None) -> float:
-    """A zero of F in [lo, hi] (F(lo) <= 0 < F(hi)) by Newton's method kept inside the bracket.
+    """A zero of F in [lo, hi] (F(lo) <= 0 < F(hi)) by Halley's method kept inside the bracket.
 
-    ``known`` is ``(F(x), F'(x))`` when the caller has it. Stops once the step is below a
-    few ulps; the callers settle the last ulp.
+    ``known`` is ``(F(x), F'(x))`` when the caller has it. Halley's error cubes each step, so
+    once a step is below 1e-6 of x the next iterate is within a few ulps: it is returned
+    without being evaluated, and :func:`trigger_time` settles the last ulps exactly.
     """
     for _ in range(100):
-        fx, dx = iv.trigger_slope(x) if known is None else known
-        known = None
+        if known is None:
+            fx, dx, ddx = iv.trigger_derivatives(x)
+        else:
+            (fx, dx), ddx = known, iv.trigger_derivatives(x)[2]
+            known = None
         if fx > 0.0:
             hi = x
         else:
             lo = x
-        nxt = x - fx / dx if dx > 0.0 else 0.5 * (lo + hi)
+        denom = 2.0 * dx * dx - fx * ddx
+        nxt = x - 2.0 * fx * dx / denom if dx > 0.0 and denom > 0.0 else 0.5 * (lo + hi)
         if not lo <= nxt <= hi:
             nxt = 0.5 * (lo + hi)
-        # Newton's error squares each step: once a step is below 1e-9 of x the next iterate
-        # is within an ulp or two, and the callers settle the last ulp by stepping.
-        if abs(nxt - x) <= 1e-9 * abs(x) or hi - lo <= 4e-16 * hi:
+        if abs(nxt - x) <= 1e-6 * abs(x) or hi - lo <= 4e-16 * hi:
             return nxt
         x = nxt
     return hi
@@ -290,14 +293,39 @@ def trigger_time(iv: Interval, t_ref: float, t_end: float) -> float | None:
         return None
     if tau == 0.0:
         return t_ref
-    t = t_ref + tau
-    for _ in range(64):
-        if iv.trigger(t - t_ref) > 0.0:
-            break
-        t = math.nextafter(t, math.inf)
-    for _ in range(64):
-        below = math.nextafter(t, -math.inf)
-        if below <= t_ref or iv.trigger(below - t_ref) <= 0.0:
-            break
-        t = below
+    t = _settle(iv, t_ref, t_ref + tau, t_end)
     return t if t <= t_end else None
+
+
+def _settle(iv: Interval, t_ref: float, t: float, t_end: float) -> float:
+    """The float boundary near ``t``: F > 0 at the result, not at the float below it.
+
+    Usually one or two evaluations (the estimate is within an ulp or two); otherwise the
+    bracket is widened by doubling steps and closed by bisection over the floats.
+    """
+
+    def positive(u: float) -> bool:
+        return iv.trigger(u - t_ref) > 0.0
+
+    if positive(t):
+        hi, step = t, math.ulp(t)
+        lo = math.nextafter(t, -math.inf)
+        while lo > t_ref and positive(lo):
+            hi, lo, step = lo, lo - step, 2.0 * step
+        lo = max(lo, t_ref)
+    else:
+        lo, step = t, math.ulp(t)
+        hi = math.nextafter(t, math.inf)
+        while not positive(hi):
+            if hi > t_end:  # no crossing after all (rounding at a tangency): past the horizon
+                return hi
+            lo, hi, step = hi, hi + step, 2.0 * step
+    while math.nextafter(lo, math.inf) < hi:
+        mid = lo + 0.5 * (hi - lo)
+        if mid <= lo or mid >= hi:
+            mid = math.nextafter(lo, math.inf)
+        if positive(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from agents.law import Interval, first_crossing, phi123, sat, trigger_time
+from agents.law import Interval, _settle, first_crossing, phi123, sat, trigger_time
 from tests.strategies import humped_intervals, intervals
 
 
@@ -149,3 +149,19 @@ def test_trigger_time_is_exact_to_the_float(iv: Interval, t_ref: float) -> None:
         return
     assert iv.trigger(t - t_ref) > 0.0
     assert iv.trigger(math.nextafter(t, -math.inf) - t_ref) <= 0.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(intervals(), st.floats(0.0, 5.0), st.sampled_from([-1e-6, -1e-12, 1e-12, 1e-6]))
+def test_settling_finds_the_same_float_from_a_rough_estimate(iv: Interval, t_ref: float, off: float) -> None:
+    """From an estimate many ulps off, settling still lands on the float where F turns positive."""
+    t = trigger_time(iv, t_ref, t_ref + 3.0)
+    if t is None or t == t_ref:
+        return
+    rough = t + off * max(t - t_ref, 1e-300)
+    if rough <= t_ref:
+        return
+    settled = _settle(iv, t_ref, rough, t_ref + 3.0)
+    assert iv.trigger(settled - t_ref) > 0.0
+    below = math.nextafter(settled, -math.inf)
+    assert below <= t_ref or iv.trigger(below - t_ref) <= 0.0
