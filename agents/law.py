@@ -17,8 +17,8 @@ and ``tau`` the time since the last such event everything is explicit:
 * the trigger function of eq. (9), ``F(tau) = theta (varpi ||e||^2 - g) - psi(tau)``, is a
   quadratic minus a multiple of ``e^(-beta tau)``, so ``F''`` is monotone: F has at most three
   roots. :func:`first_crossing` splits at the zero of F'' and the zeros of F', giving pieces on
-  which F is monotone and convex or concave, where Newton's method from the right end converges
-  monotonically; it never steps in time.
+  which F is monotone and convex or concave; Halley's method, kept inside the bracket, finds the
+  root and :func:`trigger_time` settles the last ulps. It never steps in time.
 
 The event time returned is a float ``t`` with ``F(t - t_ref) > 0`` and ``F`` not positive at
 the float just below ``t``: exact to floating point.
@@ -154,7 +154,7 @@ class Interval:
         )
 
     def trigger_slope(self, tau: float) -> tuple[float, float]:
-        """``(F, F')`` at ``tau`` (what Newton's method needs)."""
+        """``(F, F')`` at ``tau`` (for the zero of F' on a concave piece)."""
         w, delta, theta = self.gain, self.delta, self.theta
         esq = (self.a * tau + self.b) * tau + self.c
         psi = self.psi(tau)
@@ -189,19 +189,18 @@ def _quadratic_step(f: float, d: float, dd: float) -> float | None:
     return min(cands) if cands else None
 
 
-def _newton(iv: Interval, lo: float, hi: float, x: float, known: tuple[float, float] | None = None) -> float:
+def _halley(
+    iv: Interval, lo: float, hi: float, x: float, known: tuple[float, float, float] | None = None
+) -> float:
     """A zero of F in [lo, hi] (F(lo) <= 0 < F(hi)) by Halley's method kept inside the bracket.
 
-    ``known`` is ``(F(x), F'(x))`` when the caller has it. Halley's error cubes each step, so
+    ``known`` is ``(F(x), F'(x), F''(x))`` when the caller has it. Halley's error cubes each step, so
     once a step is below 1e-6 of x the next iterate is within a few ulps: it is returned
     without being evaluated, and :func:`trigger_time` settles the last ulps exactly.
     """
     for _ in range(100):
-        if known is None:
-            fx, dx, ddx = iv.trigger_derivatives(x)
-        else:
-            (fx, dx), ddx = known, iv.trigger_derivatives(x)[2]
-            known = None
+        fx, dx, ddx = iv.trigger_derivatives(x) if known is None else known
+        known = None
         if fx > 0.0:
             hi = x
         else:
@@ -247,17 +246,17 @@ def _crossing(iv: Interval, horizon: float) -> float | None:
             step = _quadratic_step(f_lo, d_lo, dd_lo)
             if step is not None and lo + step < hi:
                 guess = lo + step
-                at_guess = iv.trigger_slope(guess)
+                at_guess = iv.trigger_derivatives(guess)
                 if at_guess[0] > 0.0:
-                    return _newton(iv, lo, guess, guess, at_guess)
+                    return _halley(iv, lo, guess, guess, at_guess)
             f_hi = iv.trigger(hi)
             if f_hi > 0.0:
-                return _newton(iv, lo, hi, hi)
+                return _halley(iv, lo, hi, hi)
         elif d_lo > 0.0:
             # Concave piece, F' decreasing: F rises to a maximum (where F' = 0), then falls.
             top = hi if iv.trigger_slope(hi)[1] >= 0.0 else _slope_zero(iv, lo, hi)
             if iv.trigger(top) > 0.0:
-                return _newton(iv, lo, top, lo)
+                return _halley(iv, lo, top, lo)
         if hi == horizon:
             break
         lo = hi
@@ -275,11 +274,8 @@ def first_crossing(iv: Interval, horizon: float) -> float | None:
     tau = _crossing(iv, horizon)
     if tau is None or tau == 0.0:
         return tau
-    for _ in range(64):
-        if iv.trigger(tau) > 0.0:
-            break
-        tau = math.nextafter(tau, math.inf)
-    return tau
+    tau = _settle(iv, 0.0, tau, horizon)
+    return tau if tau <= horizon else None
 
 
 def trigger_time(iv: Interval, t_ref: float, t_end: float) -> float | None:
