@@ -208,3 +208,23 @@ def test_a_taken_port_is_a_one_line_error_and_writes_nothing(tmp_path: Path) -> 
     assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]
     assert f"--listen {endpoint}: cannot listen" in proc.stderr and "Address already in use" in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_run_through_an_existing_router_launches_its_processes_there(tmp_path: Path) -> None:
+    """--connect: the coordinator is a client of an outside router; the swarm runs through it."""
+    endpoint = fresh_endpoint()
+    router = subprocess.Popen([*CLI, "router", "--listen", endpoint], stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(0.5)
+        proc = subprocess.run([*CLI, "run", "paper-g1-leader", "--connect", endpoint, "--t-end", "1",
+                               "--json", "--out", str(tmp_path / "o")],
+                              capture_output=True, text=True, timeout=120)  # fmt: skip
+    finally:
+        router.send_signal(signal.SIGINT)
+        router.wait(timeout=30)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["verification"]["ok"]
+    t = load_topology("paper-g1-leader", {"horizon": 1.0})
+    exact = simulate(t, initial_states(t, 0))
+    assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
