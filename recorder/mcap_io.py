@@ -15,8 +15,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from mcap.exceptions import EndOfFile, McapError
-from mcap.reader import NonSeekingReader
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, Footer, Message, Metadata
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -106,7 +105,7 @@ class Recording:
 
 
 def read_recording(path: Path) -> Recording:
-    """Read an etswarm MCAP file (complete or cut short by a crash)."""
+    """Read an etswarm MCAP file (complete, or cut short by a crash: no footer), in one pass."""
     run: dict[str, Any] = {}
     verification: dict[str, Any] | None = None
     counts: Counter[str] = Counter()
@@ -114,61 +113,43 @@ def read_recording(path: Path) -> Recording:
     summaries: dict[str, dict[str, Any]] = {}
     control = rejected = 0
     first = last = None
-    truncated = False
-    with path.open("rb") as f:
-        reader = NonSeekingReader(f)
-        try:
-            records = list(reader.iter_messages(log_time_order=False))
-        except (EndOfFile, McapError):
-            # A crash leaves no footer: keep every message up to the last complete record.
-            truncated = True
-            records = list(_messages_until_cut(path))
-        for _schema, channel, message in records:
+    footer = False
+    channels: dict[int, Channel] = {}
+    for record in _records(path):
+        if isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Metadata):
+            data = {k: json.loads(v) for k, v in record.metadata.items()}
+            if record.name == RUN_METADATA:
+                run = data
+            elif record.name == VERIFICATION_METADATA:
+                verification = data
+        elif isinstance(record, Footer):
+            footer = True
+        elif isinstance(record, Message) and record.channel_id in channels:
+            channel = channels[record.channel_id]
             counts[channel.topic] += 1
-            first = message.log_time if first is None else min(first, message.log_time)
-            last = message.log_time if last is None else max(last, message.log_time)
+            first = record.log_time if first is None else min(first, record.log_time)
+            last = record.log_time if last is None else max(last, record.log_time)
             kind = channel.metadata.get("kind", "")
             parts = channel.topic.split("/")
             if kind == "state":
-                states.append((parts[3], json.loads(message.data)))
+                states.append((parts[3], json.loads(record.data)))
             elif kind in ("plan", "clock", "control"):
                 control += 1
             elif kind == "summary":
-                summaries[parts[3]] = json.loads(message.data)
+                summaries[parts[3]] = json.loads(record.data)
             elif kind == "rejected":
                 rejected += 1
-    for name, data in _metadata(path):
-        if name == RUN_METADATA:
-            run = {k: json.loads(v) for k, v in data.items()}
-        elif name == VERIFICATION_METADATA:
-            verification = {k: json.loads(v) for k, v in data.items()}
-    return Recording(run, verification, counts, states, control, rejected, first, last, summaries, truncated)
+    return Recording(run, verification, counts, states, control, rejected, first, last, summaries, not footer)
 
 
 def _records(path: Path) -> Iterator[Any]:
-    """Every complete record in file order, stopping quietly where a crash cut the file."""
+    """Every complete record in file order (chunks opened), stopping quietly where a crash cut
+    the file: a recording cut short keeps every message up to its last complete record."""
     with path.open("rb") as f:
         reader = StreamReader(f, skip_magic=False, emit_chunks=False)
         try:
             yield from reader.records
         except (EndOfFile, McapError):
             return
-
-
-def _messages_until_cut(path: Path) -> Iterator[tuple[Schema | None, Channel, Message]]:
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    for record in _records(path):
-        if isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel):
-            channels[record.id] = record
-        elif isinstance(record, Message) and record.channel_id in channels:
-            channel = channels[record.channel_id]
-            yield schemas.get(channel.schema_id), channel, record
-
-
-def _metadata(path: Path) -> Iterator[tuple[str, dict[str, str]]]:
-    for record in _records(path):
-        if isinstance(record, Metadata):
-            yield record.name, dict(record.metadata)

@@ -41,7 +41,9 @@ from bus.transport import Bus
 from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
 from recorder.verify import verify_counts
 
-_MODELS: dict[str, Any] = {"plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg}
+# The message model of each kind of key: agent/<id>/<kind>, and the run's own clock/control.
+_AGENT_MODELS: dict[str, Any] = {"plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg}
+_RUN_MODELS: dict[str, Any] = {"clock": GrantMsg, "control": ControlMsg}
 
 
 def _is_done(payload: bytes) -> bool:
@@ -168,7 +170,7 @@ class RecorderNode:
         keys = self.keys
         where = keys.agent_of(key)
         kind = where[1] if where else key[len(keys.root) + 1 :].split("/")[0]  # clock/<id> -> clock
-        model: Any = _MODELS.get(kind) if where else {"clock": GrantMsg, "control": ControlMsg}.get(kind)
+        model: Any = (_AGENT_MODELS if where else _RUN_MODELS).get(kind)
         if model is None:
             return None  # config/run queries, liveliness, the recorder's own report
         try:
