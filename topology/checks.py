@@ -88,12 +88,10 @@ def _check_protocol(p: Protocol) -> None:
             raise TopologyError(f"protocol.{name} must be finite")
 
 
-def _balance(
-    labels: Sequence[str], links: Sequence[tuple[int, int, int]], n_agents: int
-) -> NDArray[np.int64]:
+def _balance(labels: Sequence[str], links: Sequence[tuple[int, int, int]]) -> NDArray[np.int64]:
     """Gauge signs for every node by BFS from node 0; name an odd cycle if there is none.
 
-    ``links`` are (u, v, sign) over node indices; nodes beyond ``n_agents`` are input nodes.
+    ``links`` are (u, v, sign) over node indices (agents first, then input nodes).
     """
     adj: list[list[tuple[int, int]]] = [[] for _ in labels]
     for u, v, s in links:
@@ -138,37 +136,28 @@ def _cycle(parent: list[int], u: int, v: int) -> list[int]:
     return [*up_u, *up_v[::-1]]
 
 
-def _check_connected(agents: Sequence[str], edges: Sequence[Edge]) -> None:
-    adj: list[list[int]] = [[] for _ in agents]
-    for e in edges:
-        adj[e.i].append(e.j)
-        adj[e.j].append(e.i)
+def _reachable(n: int, pairs: Sequence[tuple[int, int]]) -> set[int]:
+    """The nodes reachable from node 0 over the undirected ``pairs``."""
+    adj: list[list[int]] = [[] for _ in range(n)]
+    for i, j in pairs:
+        adj[i].append(j)
+        adj[j].append(i)
     seen = {0}
     queue = deque([0])
     while queue:
-        u = queue.popleft()
-        for v in adj[u]:
+        for v in adj[queue.popleft()]:
             if v not in seen:
                 seen.add(v)
                 queue.append(v)
+    return seen
+
+
+def _check_connected(agents: Sequence[str], edges: Sequence[Edge]) -> None:
+    seen = _reachable(len(agents), [(e.i, e.j) for e in edges])
     missing = [agents[k] for k in range(len(agents)) if k not in seen]
     if missing:
         shown = ", ".join(missing[:5]) + (", ..." if len(missing) > 5 else "")
         raise TopologyError(f"network is disconnected: agent(s) {shown} not reachable from agent {agents[0]}")
-
-
-def _connected_by(n: int, pairs: Sequence[tuple[int, int]]) -> bool:
-    root = list(range(n))
-
-    def find(k: int) -> int:
-        while root[k] != k:
-            root[k] = root[root[k]]
-            k = root[k]
-        return k
-
-    for i, j in pairs:
-        root[find(i)] = find(j)
-    return len({find(k) for k in range(n)}) == 1
 
 
 def gauged_laplacian(n: int, d: int, edges: Sequence[Edge]) -> FloatArray:
@@ -187,7 +176,7 @@ def gauged_laplacian(n: int, d: int, edges: Sequence[Edge]) -> FloatArray:
 def _check_assumption1(n: int, d: int, edges: Sequence[Edge]) -> None:
     # Definite edges spanning the network already pin null(D* L D*) to range(1 (x) I_d), and that
     # test is linear in the edges; only networks that lean on semi-definite edges need the spectrum.
-    if _connected_by(n, [(e.i, e.j) for e in edges if e.definite]):
+    if len(_reachable(n, [(e.i, e.j) for e in edges if e.definite])) == n:
         return
     eig = np.linalg.eigvalsh(gauged_laplacian(n, d, edges))
     tol = EIG_RTOL * max(float(eig[-1]), 1.0) * n
@@ -264,7 +253,7 @@ def build_topology(spec: TopologySpec, source: str = "") -> Topology:
     labels = [*agents, *inputs]
     links = [(e.i, e.j, e.sign) for e in edges]
     links += [(e.agent, n + e.input, e.sign) for e in input_edges]
-    sigma_all = _balance(labels, links, n)
+    sigma_all = _balance(labels, links)
     sigma = np.asarray(sigma_all[:n], dtype=np.int64)
     input_sigma = np.asarray(sigma_all[n:], dtype=np.int64)
     _check_assumption1(n, d, edges)
@@ -288,7 +277,7 @@ def build_topology(spec: TopologySpec, source: str = "") -> Topology:
     for e in edges:
         neighbours[e.i].append((e.j, e))
         neighbours[e.j].append((e.i, e))
-    gains = compute_gains(n, protocol.gain, edges, input_edges, neighbours)
+    gains = compute_gains(n, protocol.gain, input_edges, neighbours)
     return Topology(
         name=spec.name,
         dimension=d,

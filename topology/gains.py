@@ -20,12 +20,10 @@ from topology.model import Edge, FloatArray, GainRule, InputEdge
 def compute_gains(
     n: int,
     rule: GainRule,
-    edges: Sequence[Edge],
     input_edges: Sequence[InputEdge],
     neighbours: Sequence[Sequence[tuple[int, Edge]]],
 ) -> FloatArray:
     """Gains for every agent, shape (n,); ``rule`` is ``"paper"`` or ``"local"``."""
-    del edges  # the neighbour lists carry every edge; kept for a uniform signature
     lam_in = np.zeros(n)
     for ie in input_edges:
         lam_in[ie.agent] += ie.lam
