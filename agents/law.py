@@ -62,17 +62,6 @@ def sat(u: FloatArray, level: float) -> FloatArray:
     return np.clip(u, -level, level)
 
 
-def phi123(z: float) -> tuple[float, float, float, float]:
-    """``(e^z, phi_1(z), phi_2(z), phi_3(z))`` accurate to a few ulps for ``z <= 0``."""
-    if -1.0 < z < 1.0:
-        p3 = _phi3_series(z)
-        p2 = 0.5 + z * p3
-        return math.exp(z), 1.0 + z * p2, p2, p3
-    p1 = math.expm1(z) / z
-    p2 = (p1 - 1.0) / z
-    return math.exp(z), p1, p2, (p2 - 0.5) / z
-
-
 class Interval:
     """The trigger function of one agent over one inter-event interval.
 
@@ -110,7 +99,7 @@ class Interval:
         return (self.a * tau + self.b) * tau + self.c
 
     def psi(self, tau: float) -> float:
-        """psi(tau), the closed-form solution of eq. (10) (phi123 inlined: the hottest line)."""
+        """psi(tau), the closed-form solution of eq. (10) (the phi_k computed inline: the hottest line)."""
         z = -self.beta * tau
         if -1.0 < z < 1.0:
             p3 = _phi3_series(z)

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from agents.law import Interval, _settle, first_crossing, phi123, sat, trigger_time
+from agents.law import Interval, _settle, first_crossing, sat, trigger_time
 from tests.strategies import humped_intervals, intervals
 
 
@@ -19,26 +19,33 @@ def test_sat_clips_each_component() -> None:
     assert sat(np.array([-2.0, 0.1, 0.7]), 0.5).tolist() == [-0.5, 0.1, 0.5]
 
 
-@pytest.mark.parametrize("z", [0.0, -1e-8, -0.05, -0.0999, -0.1, -0.5, -0.999, -1.0, -3.0, -12.0])
-def test_phi_functions_match_their_definition(z: float) -> None:
-    """phi_k agrees with its series / closed form to near machine precision on both branches."""
-    ez, p1, p2, p3 = phi123(z)
-    from fractions import Fraction
+def _exact_psi(iv: Interval, tau: float) -> tuple[float, float]:
+    """psi(tau) in exact rational arithmetic (phi_k by 300 series terms), and its scale."""
+    from fractions import Fraction as Q
 
-    zf = Fraction(z)
-    # Reference from 300 exact series terms (converges for these |z|, rationals are exact).
-    terms = [Fraction(1)]
-    for m in range(1, 300):
-        terms.append(terms[-1] * zf / m)
-    exp_ref = float(sum(terms))
+    z = Q(-iv.beta) * Q(tau)
     fact = [math.factorial(k) for k in range(310)]
 
-    def phi(k: int) -> float:
-        return float(sum(zf**m / fact[m + k] for m in range(300)))
+    def phi(k: int) -> Q:
+        return sum((z**m / fact[m + k] for m in range(300)), Q(0))
 
-    assert ez == pytest.approx(exp_ref, rel=1e-15, abs=1e-300)
-    for got, k in ((p1, 1), (p2, 2), (p3, 3)):
-        assert got == pytest.approx(phi(k), rel=4e-15)
+    ez = sum((z**m / fact[m] for m in range(300)), Q(0))
+    a, b, c, g, w, t = (Q(v) for v in (iv.a, iv.b, iv.c, iv.g, iv.gain, tau))
+    terms = [
+        Q(iv.psi0) * ez,
+        Q(iv.delta) * t * (g - w * c) * phi(1),
+        -Q(iv.delta) * t * w * t * b * phi(2),
+        -Q(iv.delta) * t * w * t * 2 * a * t * phi(3),
+    ]
+    return float(sum(terms, Q(0))), float(sum(abs(x) for x in terms))
+
+
+@pytest.mark.parametrize("tau", [0.0, 1e-8, 0.005, 0.0999, 0.1, 0.5, 0.999, 1.0, 3.0, 12.0])
+def test_psi_matches_exact_rational_arithmetic(tau: float) -> None:
+    """The closed form agrees with exact arithmetic to a few ulps on every series/expm1 branch."""
+    iv = Interval(a=0.61, b=-0.013, c=4e-4, g=0.37, psi0=0.5, gain=6624.36, theta=0.5, beta=1.0, delta=1.0)
+    ref, scale = _exact_psi(iv, tau)
+    assert abs(iv.psi(tau) - ref) <= 8e-16 * scale
 
 
 @settings(max_examples=60, deadline=None)
