@@ -7,6 +7,7 @@ Every bad input ends with one line on stderr (``etswarm: error: ...``) and exit 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Sequence
@@ -207,7 +208,7 @@ def check_report(topology: Topology) -> dict[str, Any]:
         "assumption2": assumption2,
         "gain_rule": topology.protocol.gain,
         "gains": {a: float(g) for a, g in zip(agents, topology.gains, strict=True)},
-        "protocol": vars(topology.protocol) | {},
+        "protocol": dataclasses.asdict(topology.protocol),
         "horizon": topology.horizon,
         "n": n,
     }
