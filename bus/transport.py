@@ -176,7 +176,10 @@ class ZenohBus:
         def on_sample(sample: Any) -> None:
             handler(str(sample.key_expr), sample.payload.to_bytes())
 
-        self._keep.append(self.session.declare_subscriber(pattern, on_sample))
+        # indirect=False: run the handler on zenoh's receiving thread. The default hands every
+        # sample to a separate Python thread, one more wake-up on each hop of a step.
+        callback = self._zenoh.handlers.Callback(on_sample, indirect=False)
+        self._keep.append(self.session.declare_subscriber(pattern, callback))
 
     def subscribe_drain(self, pattern: str) -> Drain:
         # A Rust-side FIFO: no Python callback (and no GIL hand-over) per message.
