@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import os
-import resource
 import threading
 import time
 from collections.abc import Callable
@@ -48,16 +47,24 @@ from bus.messages import (
 from bus.transport import Bus
 
 
-def _rss_anon_kb() -> int:
-    """Anonymous resident memory (kB): what this process adds beyond the shared libraries."""
+def process_memory_kb() -> tuple[int, int]:
+    """(peak resident, anonymous resident) memory of this process image, in kB.
+
+    The peak is the kernel's high-water mark of this image (VmHWM). Not ``ru_maxrss``: Linux
+    carries that across exec, so a process spawned by a large parent reports the parent's
+    size (every agent showed the coordinator's 59 MiB). Anonymous memory (RssAnon) is what
+    the process adds beyond pages of shared libraries.
+    """
+    found = {"VmHWM:": 0, "RssAnon:": 0}
     try:
         with open("/proc/self/status") as f:
             for line in f:
-                if line.startswith("RssAnon:"):
-                    return int(line.split()[1])
+                name = line.split(None, 1)[0] if line.strip() else ""
+                if name in found:
+                    found[name] = int(line.split()[1])
     except OSError:
         pass
-    return 0
+    return found["VmHWM:"], found["RssAnon:"]
 
 
 class AgentSetupError(RuntimeError):
@@ -284,6 +291,7 @@ class AgentNode:
     def _stop(self, core: AgentCore, t_end: float) -> AgentOutcome:
         report = core.finish(max(t_end, core.t_ref))
         total_rejected = self.rejected + core.rejected
+        peak_kb, anon_kb = process_memory_kb()
         msg = SummaryMsg(
             pid=os.getpid(),
             broadcasts=report.broadcasts,
@@ -295,8 +303,8 @@ class AgentNode:
             received=report.received,
             received_from=self.received_from,
             lateness=[],
-            max_rss_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-            rss_anon_kb=_rss_anon_kb(),
+            max_rss_kb=peak_kb,
+            rss_anon_kb=anon_kb,
             wall=self.wall(),
         )
         self.bus.publish(self.keys.summary(self.agent), encode(msg))

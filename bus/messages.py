@@ -105,7 +105,7 @@ class SummaryMsg(_Wire):
     received: int
     received_from: dict[str, int]
     lateness: list[float]
-    max_rss_kb: int
+    max_rss_kb: int  # peak resident memory of the agent process (VmHWM)
     rss_anon_kb: int  # the process's own memory, without shared library pages
     wall: float
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -85,3 +87,15 @@ def test_a_recording_cut_short_keeps_every_flushed_message(tmp_path: Path) -> No
     assert rec.truncated
     assert [m["seq"] for _, m in rec.states] == list(range(1, 51))
     assert rec.verification is None
+
+
+def test_an_agent_reports_its_own_peak_memory_not_its_parents() -> None:
+    """Peak RSS in a summary is the agent image's own, even when a big process spawned it."""
+    ballast = b"\x01" * (400 << 20)  # a 400 MiB parent; ru_maxrss would pass it to the child
+    probe = "from agents.node import process_memory_kb; print(*process_memory_kb())"
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True, timeout=60
+    ).stdout
+    del ballast
+    peak_kb, anon_kb = map(int, out.split())
+    assert 0 < anon_kb <= peak_kb < (200 << 10)
