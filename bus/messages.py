@@ -7,11 +7,10 @@ time not before the receiver's) are the receiver's; they raise or count the same
 
 from __future__ import annotations
 
-import math
 from typing import Any, Literal, TypeVar
 
 import msgpack
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 
 class BadMessage(ValueError):
@@ -19,13 +18,9 @@ class BadMessage(ValueError):
 
 
 class _Wire(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
-
-
-def _finite(v: float) -> float:
-    if not math.isfinite(v):
-        raise ValueError("must be finite")
-    return v
+    # allow_inf_nan=False: every float must be finite, checked inside pydantic-core (a Python
+    # validator per field cost a call back into Python on every message of every step).
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False)
 
 
 class StateMsg(_Wire):
@@ -36,18 +31,6 @@ class StateMsg(_Wire):
     x_hat: list[float] = Field(min_length=1)
     wall: float
 
-    @field_validator("t", "wall")
-    @classmethod
-    def _t_finite(cls, v: float) -> float:
-        return _finite(v)
-
-    @field_validator("x_hat")
-    @classmethod
-    def _x_finite(cls, v: list[float]) -> list[float]:
-        for x in v:
-            _finite(x)
-        return v
-
 
 class PlanMsg(_Wire):
     """Virtual clock: the agent's next event time after it handled ``cause`` (None: none)."""
@@ -56,11 +39,6 @@ class PlanMsg(_Wire):
     cause_seq: int = Field(ge=0)
     t_next: float | None
     wall: float
-
-    @field_validator("t_next")
-    @classmethod
-    def _t_next(cls, v: float | None) -> float | None:
-        return None if v is None else _finite(v)
 
 
 class GrantMsg(_Wire):
@@ -72,11 +50,6 @@ class GrantMsg(_Wire):
     seq: int = Field(ge=2)
     wall: float
 
-    @field_validator("t")
-    @classmethod
-    def _t_finite(cls, v: float) -> float:
-        return _finite(v)
-
 
 class ControlMsg(_Wire):
     """Start or stop a run (``t_end``: the horizon every agent flows to at stop); ``done``
@@ -85,11 +58,6 @@ class ControlMsg(_Wire):
     kind: Literal["start", "stop", "done"]
     t_end: float = Field(gt=0.0)
     wall: float
-
-    @field_validator("t_end")
-    @classmethod
-    def _t_end_finite(cls, v: float) -> float:
-        return _finite(v)
 
 
 class SummaryMsg(_Wire):
@@ -108,6 +76,8 @@ class SummaryMsg(_Wire):
     max_rss_kb: int  # peak resident memory of the agent process (VmHWM)
     rss_anon_kb: int  # the process's own memory, without shared library pages
     wall: float
+    handled: int = 0  # state and clock messages handled, and the CPU time they took
+    handler_cpu_s: float = 0.0
 
 
 M = TypeVar("M", bound=_Wire)
