@@ -22,6 +22,7 @@ Rules (what the agent does with each message; the law itself is in the core):
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import threading
@@ -143,6 +144,8 @@ class AgentNode:
         self._held: list[tuple[str, bytes]] = []
         self.reasons: list[str] = []
         self.received_from: dict[str, int] = {}
+        self.handler_cpu_s = 0.0  # CPU time spent handling state and clock messages
+        self.handled = 0
 
     def _reject(self, why: str) -> None:
         self.rejected += 1
@@ -168,6 +171,8 @@ class AgentNode:
         self.bus.watch_tokens(
             keys.alive("coordinator", "*"), lambda k, alive: self._deliver("coordinator", k, alive)
         )
+        gc.collect()
+        gc.freeze()  # setup objects live to the end: the collector need not walk them again
         self.bus.declare_token(keys.alive("agent", self.agent))
         while not self._finished.wait(0.5):
             with self._lock:
@@ -183,12 +188,16 @@ class AgentNode:
         with self._lock:
             if self._finished.is_set():
                 return
+            cpu_before = time.thread_time()
             try:
                 if self._handle(kind, key, payload):
                     self._finished.set()
             except Exception as exc:  # surfaced by run(); the agent never dies in a callback
                 self._error = exc
                 self._finished.set()
+            if kind in ("state", "clock"):  # the messages of the steps, for the benchmark
+                self.handler_cpu_s += time.thread_time() - cpu_before
+                self.handled += 1
 
     def _handle(self, kind: str, key: str, payload: Any) -> bool:
         """Apply one message (rules at the top of the module); True when the agent is done."""
@@ -303,6 +312,8 @@ class AgentNode:
             received=report.received,
             received_from=self.received_from,
             lateness=[],
+            handled=self.handled,
+            handler_cpu_s=self.handler_cpu_s,
             max_rss_kb=peak_kb,
             rss_anon_kb=anon_kb,
             wall=self.wall(),

@@ -143,6 +143,8 @@ def make_run_document(
 def timing_of(outcome: CoordinatorOutcome) -> dict[str, float | None]:
     """Wall-clock figures of a run: joining, stepping, and per broadcast event (grant)."""
     walls = sorted(outcome.step_walls)
+    handled = sum(s.handled for s in outcome.summaries.values())
+    cpu = sum(s.handler_cpu_s for s in outcome.summaries.values())
     return {
         "join_s": outcome.join_seconds,
         "steps_s": outcome.steps_seconds,
@@ -150,6 +152,8 @@ def timing_of(outcome: CoordinatorOutcome) -> dict[str, float | None]:
         "per_event_mean_s": outcome.steps_seconds / len(walls) if walls else None,
         "per_event_median_s": walls[len(walls) // 2] if walls else None,
         "per_event_p90_s": walls[int(0.9 * len(walls))] if walls else None,
+        # CPU time an agent spends on one state or clock message (decode, law, publish)
+        "agent_handler_cpu_mean_s": cpu / handled if handled else None,
     }
 
 
