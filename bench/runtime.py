@@ -4,8 +4,10 @@
 2. `etswarm run` (router, recorder, one process per agent) on paper-g1 and on a 50-agent
    network: wall time per broadcast event, and its ratio to 3 one-way latencies (grant,
    broadcast, plan: the critical path of a step). Target: at most 3.
-3. Peak RSS per agent process (target: at most 60 MB).
-4. A 100-agent run that completes and matches `simulate` bit for bit.
+3. Where the time goes: CPU time of the whole swarm (all its processes) per event while it
+   steps, and the floor that puts under the wall time per event on this machine's cores.
+4. Peak RSS per agent process (target: at most 60 MB).
+5. A 100-agent run that completes and matches `simulate` bit for bit.
 
 `python bench/runtime.py [--quick]`
 """
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -57,7 +60,7 @@ def main() -> None:
     one_way = pp["one_way_s"]
     rtt = pp["rtt_median_s"]
     print(f"zenoh ping-pong: round trip {rtt * 1e6:.0f} us median, one way {one_way * 1e6:.0f} us")
-    cases = [("paper-g1", ())] if args.quick else [("paper-g1", ()), ("random-50", ("--t-end", "0.5"))]
+    cases = [("paper-g1", ())] if args.quick else [("paper-g1", ()), ("random-50", ("--t-end", "2.0"))]
     with tempfile.TemporaryDirectory() as tmp:
         for name, extra in cases:
             s = run(name, Path(tmp) / name, *extra)
@@ -73,7 +76,15 @@ def main() -> None:
                 f"{median / (3 * one_way):.2f} median "
                 f"(target <= 3); peak RSS per agent {rss:.1f} MiB ({anon:.1f} MiB its own, the rest shared "
                 f"library pages); recorded {s['recorded_broadcasts']} = "
-                f"{s['total_broadcasts']} sent; identical to simulate: {same}"
+                f"{s['total_broadcasts']} sent; identical to simulate: {same}; "
+                f"agent handler CPU {tm['agent_handler_cpu_mean_s'] * 1e6:.0f} us per message"
+            )
+            cpu = tm["swarm_cpu_per_event_s"]
+            cores = len(os.sched_getaffinity(0))
+            print(
+                f"{name}: CPU of the whole swarm while stepping {cpu * 1e3:.2f} ms per event; on "
+                f"{cores} cores the wall time per event cannot go below {cpu / cores * 1e3:.2f} ms "
+                f"= {cpu / cores / (3 * one_way):.2f} x 3 one-way latencies"
             )
         if not args.quick:
             s = run("random-100", Path(tmp) / "r100", "--t-end", "0.2")

@@ -46,6 +46,19 @@ class ProcessGroup:
         self.procs[name] = proc
         return proc
 
+    def cpu_seconds(self) -> float:
+        """CPU time (user + system) used so far by this process and every child still running."""
+        ticks = os.sysconf("SC_CLK_TCK")
+        total = sum(os.times()[:2])
+        for proc in self.procs.values():
+            try:
+                with open(f"/proc/{proc.pid}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue  # already gone: not part of the swarm's steps any more
+            total += (int(fields[11]) + int(fields[12])) / ticks  # utime, stime
+        return total
+
     def check_alive(self) -> None:
         """RunFailed if a child exited early with an error (with the last line of its log)."""
         for name, proc in self.procs.items():
@@ -145,6 +158,7 @@ def timing_of(outcome: CoordinatorOutcome) -> dict[str, float | None]:
     walls = sorted(outcome.step_walls)
     handled = sum(s.handled for s in outcome.summaries.values())
     cpu = sum(s.handler_cpu_s for s in outcome.summaries.values())
+    swarm_cpu = outcome.steps_cpu_seconds
     return {
         "join_s": outcome.join_seconds,
         "steps_s": outcome.steps_seconds,
@@ -154,6 +168,8 @@ def timing_of(outcome: CoordinatorOutcome) -> dict[str, float | None]:
         "per_event_p90_s": walls[int(0.9 * len(walls))] if walls else None,
         # CPU time an agent spends on one state or clock message (decode, law, publish)
         "agent_handler_cpu_mean_s": cpu / handled if handled else None,
+        # CPU time of the whole swarm (router and coordinator, recorder, agents) per event
+        "swarm_cpu_per_event_s": swarm_cpu / len(walls) if walls and swarm_cpu is not None else None,
     }
 
 
@@ -203,6 +219,7 @@ def run_swarm(
                 proc = group.start(f"agent-{a}", argv)
                 coordinator.pids[a] = proc.pid
             coordinator.watch = group.check_alive
+            coordinator.cpu_probe = group.cpu_seconds
         outcome = coordinator.run()
         if not opts.external and not group.wait(15.0):
             raise RunFailed("processes did not exit after the stop: " + ", ".join(

@@ -64,6 +64,7 @@ class CoordinatorOutcome:
     step_walls: list[float] = field(default_factory=list)
     join_seconds: float = 0.0
     steps_seconds: float = 0.0
+    steps_cpu_seconds: float | None = None  # CPU of every process of the swarm while stepping
 
 
 Progress = Callable[[float, int], None]
@@ -106,6 +107,8 @@ class VirtualCoordinator:
         self.wall = wall_clock
         self.pids: dict[str, int] = {}
         self.watch: Callable[[], None] | None = None  # called while waiting (process checks)
+        self.cpu_probe: Callable[[], float] | None = None  # CPU seconds of the swarm so far
+        self.steps_cpu_seconds: float | None = None
         self._index = {a: i for i, a in enumerate(topology.agents)}
         nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(topology.n)]
         self._sequencer = Sequencer(nbrs, t_end)
@@ -186,6 +189,7 @@ class VirtualCoordinator:
                 step_walls=list(self._step_walls),
                 join_seconds=self.joined_at - started,
                 steps_seconds=self.stepped_at - self.joined_at,
+                steps_cpu_seconds=self.steps_cpu_seconds,
             )
 
     def _fail(self, exc: RunFailed) -> None:
@@ -231,6 +235,8 @@ class VirtualCoordinator:
         if self.expect_recorder and not self._recorder_alive:
             return
         self.joined_at = time.monotonic()
+        if self.cpu_probe is not None:
+            self.steps_cpu_seconds = -self.cpu_probe()
         self._advance_phase("initial")
         self._due = {i: (None, 0) for i in range(topo.n)}
         self._what = "the initial plans"
@@ -246,6 +252,8 @@ class VirtualCoordinator:
         grant = seqr.next_grant()
         if grant is None:
             self.stepped_at = time.monotonic()
+            if self.cpu_probe is not None and self.steps_cpu_seconds is not None:
+                self.steps_cpu_seconds += self.cpu_probe()
             self._advance_phase("summaries")
             self._publish_control("stop")
             return

@@ -54,6 +54,7 @@ def test_networked_run_matches_simulate_bit_for_bit(name: str, tmp_path: Path) -
     assert len(summary["links"]) == 2 * len(t.edges)
     assert summary["timing"]["events"] == sent - t.n  # one grant per broadcast after t = 0
     assert summary["timing"]["agent_handler_cpu_mean_s"] > 0
+    assert summary["timing"]["swarm_cpu_per_event_s"] > 0
     assert all(0 < summary["rss_anon_kb"][a] <= summary["max_rss_kb"][a] for a in t.agents)
     out = tmp_path / "run"
     assert json.loads((out / "summary.json").read_text()) == summary
