@@ -354,7 +354,10 @@ def _draw_from_recording(recording: Path, out: Path) -> int:
         raise UsageError(f"{recording}: the recording holds no run description (topology, t_end)")
     topology = topology_from_document(rec.run["topology"], str(recording))
     t_end = float(rec.run["t_end"])
-    rep = replay(topology, rec.states, t_end)
+    try:
+        rep = replay(topology, rec.states, t_end)
+    except ValueError as exc:  # e.g. a file cut short before every initial broadcast
+        raise UsageError(f"{recording}: cannot replay the broadcasts: {exc}") from None
     times = {r.agent: r.trigger_times for r in rep.reports}
     t_sf = max((r.saturated_until for r in rep.reports), default=0.0)
     draw_figures(topology, rep.traces, times, t_end, t_sf, out)
@@ -402,7 +405,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         progress.done()
     _write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     recording = Path(summary["recording"])
-    mismatches = _draw_from_recording(recording, out) if recording.is_file() else None
+    try:
+        mismatches = _draw_from_recording(recording, out) if recording.is_file() else None
+    except UsageError as exc:  # the run itself is over and summarised: say so, and go on
+        print(f"etswarm: warning: no figures: {exc}", file=sys.stderr)
+        mismatches = None
     if args.json:
         print(json.dumps(summary))
     else:

@@ -99,3 +99,27 @@ def test_an_agent_reports_its_own_peak_memory_not_its_parents() -> None:
     del ballast
     peak_kb, anon_kb = map(int, out.split())
     assert 0 < anon_kb <= peak_kb < (200 << 10)
+
+
+def test_report_of_a_recording_without_every_initial_broadcast_is_a_one_line_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A recording cut before some agent's first broadcast: exit 2 naming file and agent, no figures."""
+    from coordinator.cli import main
+    from coordinator.launch import make_run_document
+    from recorder.mcap_io import RUN_METADATA
+    from topology.load import load_document
+
+    t = load_topology("paper-g1")
+    document, _ = load_document(t.source)
+    run = make_run_document("r", document, t, initial_states(t, 0), 1.0)
+    path = tmp_path / "cut.mcap"
+    writer = RecordingWriter(path)
+    writer.metadata(RUN_METADATA, {k: json.dumps(v) for k, v in run.items()})
+    first = {"seq": 1, "t": 0.0, "x_hat": [0.0, 0.0, 0.0], "wall": 0.0}
+    writer.add("etswarm/r/agent/1/state", "state", first, 1, 1, 1)
+    writer.close()
+    assert main(["report", str(path), "--out", str(tmp_path / "fig")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and str(path) in err and "initial broadcast of agent 2" in err
+    assert not list((tmp_path / "fig").glob("*.png"))
