@@ -109,6 +109,7 @@ class VirtualCoordinator:
         self.watch: Callable[[], None] | None = None  # called while waiting (process checks)
         self.cpu_probe: Callable[[], float] | None = None  # CPU seconds of the swarm so far
         self.steps_cpu_seconds: float | None = None
+        self._cpu_at_join = 0.0
         self._index = {a: i for i, a in enumerate(topology.agents)}
         nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(topology.n)]
         self._sequencer = Sequencer(nbrs, t_end)
@@ -236,7 +237,7 @@ class VirtualCoordinator:
             return
         self.joined_at = time.monotonic()
         if self.cpu_probe is not None:
-            self.steps_cpu_seconds = -self.cpu_probe()
+            self._cpu_at_join = self.cpu_probe()
         self._advance_phase("initial")
         self._due = {i: (None, 0) for i in range(topo.n)}
         self._what = "the initial plans"
@@ -252,8 +253,8 @@ class VirtualCoordinator:
         grant = seqr.next_grant()
         if grant is None:
             self.stepped_at = time.monotonic()
-            if self.cpu_probe is not None and self.steps_cpu_seconds is not None:
-                self.steps_cpu_seconds += self.cpu_probe()
+            if self.cpu_probe is not None:
+                self.steps_cpu_seconds = self.cpu_probe() - self._cpu_at_join
             self._advance_phase("summaries")
             self._publish_control("stop")
             return
