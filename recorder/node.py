@@ -13,8 +13,9 @@ Rules:
    chunk in progress.
 4. After ``control`` stop, once every agent's summary is in (or ``finish_timeout`` passed),
    verify per agent that the recorded broadcasts equal its sent count with seqs 1..N, write
-   the verification as metadata, close the file and publish it on ``recorder/report``; then
-   wait for ``control`` done (bounded) so that closing the session cannot lose the report.
+   the verification as metadata and publish it on ``recorder/report``; then go on recording
+   until ``control`` done (bounded), so that the file holds every message of the run and
+   closing the session cannot lose the report. Then close the file.
 """
 
 from __future__ import annotations
@@ -44,13 +45,6 @@ from recorder.verify import verify_counts
 # The message model of each kind of key: agent/<id>/<kind>, and the run's own clock/control.
 _AGENT_MODELS: dict[str, Any] = {"plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg}
 _RUN_MODELS: dict[str, Any] = {"clock": GrantMsg, "control": ControlMsg}
-
-
-def _is_done(payload: bytes) -> bool:
-    try:
-        return decode(ControlMsg, payload).kind == "done"
-    except BadMessage:
-        return False
 
 
 class RecorderSetupError(RuntimeError):
@@ -134,16 +128,17 @@ class RecorderNode:
             verification["rejected"] = self.rejected
             verification["complete"] = len(sent) == len(agents)
             writer.metadata(VERIFICATION_METADATA, {k: json.dumps(v) for k, v in verification.items()})
+            writer.flush()
+            verification["recording"] = str(self.out)
+            self.bus.publish(keys.recorder_report, encode_obj(verification))
+            # Keep recording until ``done``: it is a message of the run like any other.
+            deadline = time.monotonic() + self.finish_timeout
+            while not self._done and time.monotonic() < deadline:
+                for key, payload, log_ns in drain():
+                    self._record(writer, key, payload, log_ns, seqs, sent)
+                time.sleep(self.poll_interval)
         finally:
             writer.close()
-        verification["recording"] = str(self.out)
-        self.bus.publish(keys.recorder_report, encode_obj(verification))
-        deadline = time.monotonic() + self.finish_timeout
-        while not self._done and time.monotonic() < deadline:
-            for key, payload, _ in drain():
-                if key == keys.control and _is_done(payload):
-                    self._done = True
-            time.sleep(self.poll_interval)
         return verification
 
     def _check_state(self, agent: str, msg: StateMsg) -> None:

@@ -64,6 +64,7 @@ def test_networked_run_matches_simulate_bit_for_bit(name: str, tmp_path: Path) -
                              text=True, timeout=60)  # fmt: skip
     info = json.loads(inspect.stdout)
     assert info["total_broadcasts"] == sent and info["verification"]["ok"]
+    assert info["control_messages"] == summary["control_messages"]  # the file holds every message
     assert not processes_of_run(summary["run_id"])
 
 
