@@ -60,9 +60,9 @@ def process_memory_kb() -> tuple[int, int]:
     try:
         with open("/proc/self/status") as f:
             for line in f:
-                name = line.split(None, 1)[0] if line.strip() else ""
-                if name in found:
-                    found[name] = int(line.split()[1])
+                parts = line.split()  # e.g. ["VmHWM:", "44016", "kB"]
+                if parts and parts[0] in found:
+                    found[parts[0]] = int(parts[1])
     except OSError:
         pass
     return found["VmHWM:"], found["RssAnon:"]

@@ -168,7 +168,8 @@ def timing_of(outcome: CoordinatorOutcome) -> dict[str, float | None]:
         "per_event_p90_s": walls[int(0.9 * len(walls))] if walls else None,
         # CPU time an agent spends on one state or clock message (decode, law, publish)
         "agent_handler_cpu_mean_s": cpu / handled if handled else None,
-        # CPU time of the whole swarm (router and coordinator, recorder, agents) per event
+        # CPU time of the whole swarm per event: this process (coordinator, and the router unless
+        # --connect), the recorder and the agents
         "swarm_cpu_per_event_s": swarm_cpu / len(walls) if walls and swarm_cpu is not None else None,
     }
 
