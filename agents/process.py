@@ -9,24 +9,14 @@ from __future__ import annotations
 import sys
 
 from agents.node import AgentNode, AgentSetupError, CoordinatorLost
-from bus.keys import check_chunk
 
 
 def agent_main(run_id: str, agent: str, connect: str, config_timeout: float) -> int:
     """Run one agent until the coordinator stops it; the exit status is returned."""
-    from bus.session import RouterUnreachable, connect_bus, exit_on_sigterm
+    from bus.session import join_as
 
-    try:
-        check_chunk("run id", run_id)
-        check_chunk("agent id", agent)
-    except ValueError as exc:
-        print(f"etswarm: error: {exc}", file=sys.stderr)
-        return 2
-    exit_on_sigterm()
-    try:
-        bus = connect_bus(connect, config_timeout)
-    except RouterUnreachable as exc:
-        print(f"etswarm: error: agent {agent}: {exc}", file=sys.stderr)
+    bus = join_as(f"agent {agent}", connect, config_timeout, {"run id": run_id, "agent id": agent})
+    if bus is None:
         return 2
     try:
         outcome = AgentNode(bus, run_id, agent, config_timeout=config_timeout).run()

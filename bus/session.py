@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import socket
+import sys
 from typing import Any, Literal
 
 Mode = Literal["router", "peer", "client"]
@@ -80,6 +81,27 @@ def connect_bus(connect: str, timeout_s: float) -> Any:
     except Exception as exc:  # zenoh.ZError is the only kind raised here
         raise RouterUnreachable(f"cannot reach a router at {connect} ({zenoh_error_text(exc)})") from None
     return ZenohBus(session)
+
+
+def join_as(who: str, connect: str, timeout_s: float, ids: dict[str, str]) -> Any | None:
+    """The start of a process shell: check the ids that go into keys, exit on SIGTERM, join.
+
+    Returns the bus, or None after a one-line error on stderr (the shell then exits 2).
+    """
+    from bus.keys import check_chunk
+
+    try:
+        for what, value in ids.items():
+            check_chunk(what, value)
+    except ValueError as exc:
+        print(f"etswarm: error: {exc}", file=sys.stderr)
+        return None
+    exit_on_sigterm()
+    try:
+        return connect_bus(connect, timeout_s)
+    except RouterUnreachable as exc:
+        print(f"etswarm: error: {who}: {exc}", file=sys.stderr)
+        return None
 
 
 def exit_on_sigterm() -> None:

@@ -5,26 +5,17 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bus.keys import check_chunk
 from recorder.node import RecorderNode, RecorderSetupError
 
 
 def record_main(run_id: str, connect: str, out: Path, timeout: float) -> int:
-    from bus.session import RouterUnreachable, connect_bus, exit_on_sigterm
+    from bus.session import join_as
 
-    try:
-        check_chunk("run id", run_id)
-    except ValueError as exc:
-        print(f"etswarm: error: {exc}", file=sys.stderr)
-        return 2
     if out.exists() and out.is_dir():
         print(f"etswarm: error: --out {out}: is a directory", file=sys.stderr)
         return 2
-    exit_on_sigterm()
-    try:
-        bus = connect_bus(connect, timeout)
-    except RouterUnreachable as exc:
-        print(f"etswarm: error: recorder: {exc}", file=sys.stderr)
+    bus = join_as("recorder", connect, timeout, {"run id": run_id})
+    if bus is None:
         return 2
     try:
         verification = RecorderNode(bus, run_id, out, run_timeout=timeout).run()
