@@ -45,7 +45,7 @@ from bus.messages import (
     decode_obj,
     encode,
 )
-from bus.transport import Bus
+from bus.transport import Bus, ask
 
 
 def process_memory_kb() -> tuple[int, int]:
@@ -88,30 +88,24 @@ class AgentOutcome:
 
 def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> tuple[AgentConfig, list[float]]:
     """Ask the coordinator for this agent's configuration and x0, retrying until ``timeout``."""
-    deadline = time.monotonic() + timeout
-    while True:
-        left = deadline - time.monotonic()
-        if left <= 0:
-            raise AgentSetupError(
-                f"no coordinator for run '{keys.run_id}' answered within {timeout:g} s "
-                f"(asked {keys.config(agent)})"
-            )
-        reply = bus.query(keys.config(agent), timeout=min(1.0, max(left, 0.05)))
-        if reply is None:
-            time.sleep(min(0.1, max(left, 0.0)))
-            continue
-        ok, payload = reply
-        if not ok:
-            raise AgentSetupError(payload.decode("utf-8", "replace"))
-        try:
-            data = decode_obj(payload)
-            config = AgentConfig.from_dict(data["config"])
-            x0 = [float(v) for v in data["x0"]]
-            if config.agent != agent or len(x0) != config.dimension:
-                raise ValueError("configuration is for another agent or has a wrong x0")
-        except (BadMessage, KeyError, TypeError, ValueError) as exc:
-            raise AgentSetupError(f"bad configuration from the coordinator: {exc}") from None
-        return config, x0
+    reply = ask(bus, keys.config(agent), timeout)
+    if reply is None:
+        raise AgentSetupError(
+            f"no coordinator for run '{keys.run_id}' answered within {timeout:g} s "
+            f"(asked {keys.config(agent)})"
+        )
+    ok, payload = reply
+    if not ok:
+        raise AgentSetupError(payload.decode("utf-8", "replace"))
+    try:
+        data = decode_obj(payload)
+        config = AgentConfig.from_dict(data["config"])
+        x0 = [float(v) for v in data["x0"]]
+        if config.agent != agent or len(x0) != config.dimension:
+            raise ValueError("configuration is for another agent or has a wrong x0")
+    except (BadMessage, KeyError, TypeError, ValueError) as exc:
+        raise AgentSetupError(f"bad configuration from the coordinator: {exc}") from None
+    return config, x0
 
 
 class AgentNode:

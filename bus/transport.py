@@ -51,6 +51,21 @@ class Bus(Protocol):
         """Release everything (for zenoh: close the session)."""
 
 
+def ask(bus: Bus, key: str, timeout: float) -> tuple[bool, bytes] | None:
+    """Query ``key`` until somebody answers or ``timeout`` passes: (ok, payload), or None.
+
+    A queryable that is not declared yet (its process still starting) answers nothing, so an
+    empty answer is retried; an error reply is an answer.
+    """
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        reply = bus.query(key, timeout=min(1.0, max(left, 0.05)))
+        if reply is not None:
+            return reply
+        time.sleep(min(0.1, max(deadline - time.monotonic(), 0.0)))
+    return None
+
+
 class MemoryBus:
     """An in-process broker: one per 'network', with a view per node (``node()``).
 

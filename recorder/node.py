@@ -38,7 +38,7 @@ from bus.messages import (
     decode_obj,
     encode_obj,
 )
-from bus.transport import Bus
+from bus.transport import Bus, ask
 from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
 from recorder.verify import verify_counts
 
@@ -52,15 +52,17 @@ class RecorderSetupError(RuntimeError):
 
 
 def fetch_run(bus: Bus, keys: RunKeys, timeout: float) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        reply = bus.query(keys.run, timeout=min(1.0, max(deadline - time.monotonic(), 0.05)))
-        if reply is not None and reply[0]:
-            data = decode_obj(reply[1])
-            if isinstance(data, dict) and "agents" in data:
-                return data
-        time.sleep(0.05)
-    raise RecorderSetupError(f"no coordinator for run '{keys.run_id}' answered within {timeout:g} s")
+    """The run description from the coordinator's ``run`` queryable, retrying until ``timeout``."""
+    reply = ask(bus, keys.run, timeout)
+    if reply is None:
+        raise RecorderSetupError(f"no coordinator for run '{keys.run_id}' answered within {timeout:g} s")
+    try:
+        data = decode_obj(reply[1]) if reply[0] else None
+    except BadMessage:
+        data = None
+    if not isinstance(data, dict) or "agents" not in data:
+        raise RecorderSetupError(f"bad run description from the coordinator of run '{keys.run_id}'")
+    return data
 
 
 class RecorderNode:
