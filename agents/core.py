@@ -4,11 +4,13 @@ Rules (the core enforces them; the shells only move bytes and clocks):
 
 1. ``start(x0)`` happens once and returns the broadcast of x(0) at t = 0 (the paper's
    t_1 = 0). Until ``begin()`` the agent does not move (its input is zero) and has no plan.
-2. ``receive(t, sender, seq, x_hat)`` applies a neighbour's broadcast at local time t:
-   the state flows in closed form to t, the neighbour's copy is replaced, and the input and
-   the plan are recomputed. A message from a non-neighbour, with a wrong dimension,
-   non-finite numbers, or a seq not above the last one seen from that sender is rejected:
-   ``receive`` returns False, counts it in ``rejected`` and changes nothing.
+2. ``receive(t_apply, sender, seq, x_hat)`` applies a neighbour's broadcast at local time
+   ``t_apply`` (the time the copy is applied, which under a delay is later than its stamp):
+   the state flows in closed form to it, the neighbour's copy is replaced, and the input and
+   the plan are recomputed. A copy the acceptance rule refuses (:mod:`agents.acceptance`:
+   a non-neighbour, a wrong dimension, non-finite numbers, a seq not above the last one
+   applied from that sender) is rejected: ``receive`` returns False, counts it in
+   ``rejected`` and changes nothing.
 3. ``begin()`` lets the agent move: normally once it holds every neighbour's initial
    broadcast (``ready``); a neighbour still missing (only under faults) is left out of the
    input until its first broadcast arrives.
@@ -16,23 +18,32 @@ Rules (the core enforces them; the shells only move bytes and clocks):
    broadcast. After a broadcast F(0) = -theta g - psi < 0, so no agent fires twice at one t.
 5. ``next_event_time`` is the exact trigger instant of the current interval
    (:func:`agents.law.trigger_time`), ``t`` itself when a neighbour's broadcast made F > 0,
-   or ``math.inf`` when it does not fall before the horizon.
+   or ``math.inf`` when it does not fall before the horizon. With ``max_silence`` T it is
+   at the latest T after the agent's last broadcast (a keepalive, DESIGN section 7); a
+   firing before the trigger instant is counted in ``keepalives``.
 6. Time never goes backwards: every t passed in must be at least the last one.
-7. ``finish(t)`` flows to t and returns the agent's report; the core accepts nothing after.
+7. ``finish(t)`` flows to t and returns the agent's report; the core accepts nothing after
+   (a crash is a finish at the crash time).
+8. ``since_saturation`` holds ``(t, x, s)`` at every input change since the agent's input was
+   last saturated: enough to give its state exactly at any time from its own ``saturated_until``
+   on (:func:`state_at`), hence at T_sf, for the gauge drift.
 """
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from operator import mul
 
+from agents.acceptance import refuse_state
 from agents.config import AgentConfig, Matrix, Vector
 from agents.law import Interval, trigger_time
 
 TracePoint = tuple[float, Vector, Vector]  # (t, x, u_hat) at an input change
+FlowPoint = tuple[float, Vector, Vector]  # (t, x, s = sat(u_hat)) at an input change
 
 # Vectors are tuples of floats: an agent process imports no numpy, and for d of a few
 # entries plain floats are as fast as arrays (and faster in a process that just woke up).
@@ -60,12 +71,28 @@ class AgentReport:
     saturated_until: float
     rejected: int
     received: int
+    keepalives: int = 0
+    finished_at: float = 0.0  # the horizon, or the crash time
+    since_saturation: list[FlowPoint] = field(default_factory=list)
+    crashed: float | None = None
 
     @property
     def min_inter_event(self) -> float | None:
         """Shortest time between two consecutive broadcasts (None with fewer than two)."""
         t = self.trigger_times
         return min((b - a for a, b in itertools.pairwise(t)), default=None)
+
+
+def state_at(report: AgentReport, t: float) -> list[float]:
+    """The agent's state at ``t`` (from its own ``saturated_until`` on), exactly as the core
+    would have flowed to it; its final state from ``finished_at`` on."""
+    points = report.since_saturation
+    if t >= report.finished_at or not points:
+        return list(report.final_state)
+    k = bisect.bisect_right(points, t, key=lambda p: p[0]) - 1
+    t_k, x, s = points[max(k, 0)]
+    tau = t - t_k
+    return [xv + sv * tau for xv, sv in zip(x, s, strict=True)] if tau > 0.0 else list(x)
 
 
 class ProtocolViolation(RuntimeError):
@@ -96,15 +123,12 @@ def _matvec(m: Matrix, v: Vector) -> list[float]:
     return [sum(map(mul, row, v)) for row in m]
 
 
-def _finite_vector(values: Iterable[float], d: int) -> Vector | None:
-    """``values`` as a tuple of d finite floats, or None."""
+def _float_vector(values: Iterable[float]) -> Vector | None:
+    """``values`` as a tuple of floats, or None."""
     try:
-        out = tuple(map(float, values))
+        return tuple(map(float, values))
     except (TypeError, ValueError):
         return None
-    if len(out) != d or not all(map(math.isfinite, out)):
-        return None
-    return out
 
 
 @dataclass
@@ -115,6 +139,7 @@ class AgentCore:
     """
 
     config: AgentConfig
+    max_silence: float | None = None
     t_ref: float = 0.0
     x: Vector = field(init=False)
     x_hat: Vector = field(init=False)
@@ -122,7 +147,9 @@ class AgentCore:
     seq: int = 0
     rejected: int = 0
     received: int = 0
+    keepalives: int = 0
     trigger_times: list[float] = field(default_factory=list)
+    since_saturation: list[FlowPoint] = field(default_factory=list)
     saturated_until: float = 0.0
     trace: list[TracePoint] | None = None
     _started: bool = False
@@ -160,6 +187,7 @@ class AgentCore:
         self._saturated = False
         self._interval = self._make_interval()
         self._plan = math.inf
+        self._trigger = math.inf
         self._plan_from: float | None = None
 
     # -- queries -------------------------------------------------------------------------
@@ -186,18 +214,29 @@ class AgentCore:
         before paying for the plan that follows it (the plan is the same either way).
         """
         if self._plan_from is not None:
-            planned = trigger_time(self._interval, self._plan_from, self.config.t_end)
-            self._plan = math.inf if planned is None else planned
+            t_end = self.config.t_end
+            planned = trigger_time(self._interval, self._plan_from, t_end)
+            self._trigger = self._plan = math.inf if planned is None else planned
+            if self.max_silence is not None:
+                keepalive = self.trigger_times[-1] + self.max_silence
+                if keepalive < self._plan and keepalive <= t_end:
+                    self._plan = keepalive
             self._plan_from = None
         return self._plan
+
+    def next_event_time_of_law(self) -> float:
+        """The trigger instant of eq. (9) alone, without a keepalive (``math.inf``: none)."""
+        self.next_event_time  # noqa: B018 (brings the plan up to date)
+        return self._trigger
 
     # -- inputs --------------------------------------------------------------------------
     def start(self, x0: Iterable[float]) -> Broadcast:
         """Take x(0) and return the broadcast at t = 0 (rule 1)."""
         if self._started:
             raise ProtocolViolation(f"agent {self.agent}: started twice")
-        values = _finite_vector(x0, self.config.dimension)
-        if values is None:
+        values = _float_vector(x0)
+        d = self.config.dimension
+        if values is None or refuse_state(1, values, dimension=d, last_seq=0) is not None:
             raise ProtocolViolation(f"agent {self.agent}: x0 must be {self.config.dimension} finite floats")
         self._started = True
         self.x = values
@@ -209,15 +248,20 @@ class AgentCore:
         self._running = True
         self._set_input(self.t_ref)
 
-    def receive(self, t: float, sender: str, seq: int, x_hat: Iterable[float]) -> bool:
-        """Apply a neighbour's broadcast at local time ``t`` (rule 2); False if rejected."""
+    def receive(self, t_apply: float, sender: str, seq: int, x_hat: Iterable[float]) -> bool:
+        """Apply a neighbour's broadcast at local time ``t_apply`` (rule 2); False if rejected."""
         self._require_started()
         nb = self._nb.get(sender)
         d = self.config.dimension
-        values = _finite_vector(x_hat, d) if nb is not None and seq > nb.seq else None
-        if nb is None or values is None:
+        values = _float_vector(x_hat) if nb is not None else None
+        if (
+            nb is None
+            or values is None
+            or refuse_state(seq, values, dimension=d, last_seq=nb.seq) is not None
+        ):
             self.rejected += 1
             return False
+        t = t_apply
         self._advance(t)
         nb.seq = seq
         self._stack[(nb.index + 1) * d : (nb.index + 2) * d] = values
@@ -235,6 +279,10 @@ class AgentCore:
         if not self._running:
             raise ProtocolViolation(f"agent {self.agent}: fire before begin")
         self._advance(t)
+        # A firing before the law's trigger instant is a keepalive (a trigger due at the same
+        # instant counts as a trigger).
+        if self.max_silence is not None and t < self.next_event_time_of_law():
+            self.keepalives += 1
         out = self._broadcast(t)
         self._set_input(t)
         return out
@@ -258,6 +306,9 @@ class AgentCore:
             saturated_until=self.saturated_until,
             rejected=self.rejected,
             received=self.received,
+            keepalives=self.keepalives,
+            finished_at=t,
+            since_saturation=list(self.since_saturation),
         )
 
     # -- internals -----------------------------------------------------------------------
@@ -302,6 +353,10 @@ class AgentCore:
         self._saturated = s != u
         self.u_hat = tuple(u)
         self._s = tuple(s)
+        if self._saturated:
+            self.since_saturation.clear()  # its end, a later input change, starts the record
+        else:
+            self.since_saturation.append((t, self.x, self._s))
         self._interval = self._make_interval()
         if self.trace is not None:
             self.trace.append((t, self.x, self.u_hat))

@@ -1,30 +1,30 @@
-"""The agent shell on the virtual clock, over any :class:`bus.transport.Bus`.
+"""The agent shell's lifecycle, over any :class:`bus.transport.Bus`; the clock driver
+(:mod:`agents.virtual`) does the steps.
 
-Rules (what the agent does with each message; the law itself is in the core):
+Rules (what the lifecycle does; the steps are the driver's, the law the core's):
 
-1. Fetch its configuration from ``config/<id>`` (only its row of the topology, and x0),
-   subscribe to its neighbours' ``state`` keys, its ``clock/<id>`` and ``control``, then declare
-   ``alive/agent/<id>``: when the coordinator sees the token, the agent is listening.
-2. ``control`` start: broadcast x(0) (seq 1, t = 0). Neighbour states that arrive before
-   the start are held and applied right after it.
-3. A neighbour's ``state``: decoded and checked (schema, finite, dimension, seq above the
-   last, time not before the agent's own and not after the horizon), else rejected and
-   counted. Once every neighbour's initial broadcast is in, the agent begins and publishes its
-   first ``plan``; after that, every accepted broadcast is answered by a fresh plan tagged
-   with the broadcast it answers (sender, seq).
-4. A grant on ``clock/<id>``: fire at the granted time, broadcast, publish the plan tagged
-   with its own (id, seq). A grant naming another agent or not fitting is counted as rejected.
-5. ``control`` stop: flow to the horizon and publish the summary; then wait for ``done``
+1. Fetch its configuration from ``config/<id>`` (only its row of the topology, x0, its
+   neighbours' ranks, the fault plan and the keepalive), subscribe to its neighbours'
+   ``state`` keys, its ``clock/<id>`` and ``control``, each with a handler of its own, then
+   declare ``alive/agent/<id>``: when the coordinator sees the token, the agent is listening.
+2. ``control`` start: the driver broadcasts x(0). Neighbour states that arrive before the
+   start are held and handed to the driver right after it. Every state message is decoded
+   and checked at the edge; a bad one is rejected and counted.
+3. ``control`` stop: flow to the horizon and publish the summary; then wait for ``done``
    (the coordinator holds every summary) before leaving, so that closing the session cannot
    lose the summary. If the coordinator's token disappears first, leave with an error; the
    wait for ``done`` is bounded too: nothing waits forever.
+4. A crash (the driver's, at a grant): the summary is published at once, with the crash
+   time; on the coordinator's ``kill`` the agent dies (:attr:`AgentNode.kill`: SIGKILL).
+5. Time is injected (:class:`bus.clock.Clock`): a test drives a node without sleeping.
 """
 
 from __future__ import annotations
 
 import gc
-import math
 import os
+import signal
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -33,12 +33,14 @@ from typing import Any
 
 from agents.config import AgentConfig
 from agents.core import AgentCore, AgentReport
+from agents.runtime import AgentRuntime
+from agents.virtual import VirtualAgent
+from bus.clock import Clock, SystemClock
 from bus.keys import RunKeys
 from bus.messages import (
     BadMessage,
     ControlMsg,
     GrantMsg,
-    PlanMsg,
     StateMsg,
     SummaryMsg,
     decode,
@@ -68,6 +70,12 @@ def process_memory_kb() -> tuple[int, int]:
     return found["VmHWM:"], found["RssAnon:"]
 
 
+def kill_this_process() -> None:
+    """A crash as a crash: SIGKILL, which works in a container or on another machine too."""
+    sys.stderr.flush()
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
 class AgentSetupError(RuntimeError):
     """The agent cannot join the run (unknown id, no coordinator, bad configuration)."""
 
@@ -86,7 +94,18 @@ class AgentOutcome:
     reasons: list[str] = field(default_factory=list)
 
 
-def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> tuple[AgentConfig, list[float]]:
+@dataclass
+class JoinInfo:
+    """What the coordinator gives an agent: its row, x0, its neighbours' ranks, the faults."""
+
+    config: AgentConfig
+    x0: list[float]
+    ranks: dict[str, int]
+    faults: Any  # a bus.faults.FaultPlan, or None
+    max_silence: float | None
+
+
+def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> JoinInfo:
     """Ask the coordinator for this agent's configuration and x0, retrying until ``timeout``."""
     reply = ask(bus, keys.config(agent), timeout)
     if reply is None:
@@ -101,15 +120,26 @@ def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> tuple[A
         data = decode_obj(payload)
         config = AgentConfig.from_dict(data["config"])
         x0 = [float(v) for v in data["x0"]]
-        if config.agent != agent or len(x0) != config.dimension:
+        ranks = {str(j): int(k) for j, k in data["ranks"].items()}
+        if config.agent != agent or len(x0) != config.dimension or set(ranks) != set(config.neighbours):
             raise ValueError("configuration is for another agent or has a wrong x0")
-    except (BadMessage, KeyError, TypeError, ValueError) as exc:
+        faults = None
+        if data.get("faults") is not None:
+            from bus.faults import FaultPlan
+
+            faults = FaultPlan.from_dict(
+                data["faults"], agents=[str(a) for a in data["agents"]], horizon=config.t_end,
+                clock="virtual", label="fault plan from the coordinator",
+            )  # fmt: skip
+        silence = data.get("max_silence")
+        max_silence = None if silence is None else float(silence)
+    except (BadMessage, KeyError, TypeError, ValueError, AttributeError) as exc:
         raise AgentSetupError(f"bad configuration from the coordinator: {exc}") from None
-    return config, x0
+    return JoinInfo(config, x0, ranks, faults, max_silence)
 
 
 class AgentNode:
-    """One agent on the virtual clock (rules at the top of this module)."""
+    """One agent's lifecycle (rules at the top of this module)."""
 
     def __init__(
         self,
@@ -119,25 +149,26 @@ class AgentNode:
         *,
         config_timeout: float = 10.0,
         release_timeout: float = 30.0,
-        wall_clock: Callable[[], float] = time.time,
+        clock: Clock | None = None,
+        kill: Callable[[], None] = kill_this_process,
     ) -> None:
         self.bus = bus
         self.release_timeout = release_timeout
         self.keys = RunKeys(run_id)
         self.agent = agent
         self.config_timeout = config_timeout
-        self.wall = wall_clock
+        self.clock = clock or SystemClock()
+        self.kill = kill
         self.rejected = 0
         self._lock = threading.Lock()
         self._finished = threading.Event()
         self._error: Exception | None = None
         self._outcome: AgentOutcome | None = None
-        self._released_by = math.inf
+        self._released_by = float("inf")
         self._started = False
         self._coordinator_seen = False
         self._held: list[tuple[str, bytes]] = []
         self.reasons: list[str] = []
-        self.received_from: dict[str, int] = {}
         self.handler_cpu_s = 0.0  # CPU time spent handling state and clock messages
         self.handled = 0
 
@@ -154,23 +185,22 @@ class AgentNode:
         thread only waits for the end, in bounded waits that keep it responsive to signals.
         """
         keys = self.keys
-        config, x0 = fetch_config(self.bus, keys, self.agent, self.config_timeout)
-        self._core = AgentCore(config)
-        self._x0 = x0
-        self.received_from = {j: 0 for j in config.neighbours}
-        for j in config.neighbours:
-            self.bus.subscribe(keys.state(j), lambda k, p: self._deliver("state", k, p))
-        self.bus.subscribe(keys.clock(self.agent), lambda k, p: self._deliver("clock", k, p))
-        self.bus.subscribe(keys.control, lambda k, p: self._deliver("control", k, p))
-        self.bus.watch_tokens(
-            keys.alive("coordinator", "*"), lambda k, alive: self._deliver("coordinator", k, alive)
-        )
+        info = fetch_config(self.bus, keys, self.agent, self.config_timeout)
+        self._x0 = info.x0
+        runtime = AgentRuntime(AgentCore(info.config, max_silence=info.max_silence), info.ranks, info.faults)
+        self._driver = VirtualAgent(self.bus, keys, runtime, self.clock, self._reject, self._die)
+        self._core = runtime.core
+        for j in info.config.neighbours:
+            self.bus.subscribe(keys.state(j), self._guarded(self._on_state, timed=True))
+        self.bus.subscribe(keys.clock(self.agent), self._guarded(self._on_grant, timed=True))
+        self.bus.subscribe(keys.control, self._guarded(self._on_control))
+        self.bus.watch_tokens(keys.alive("coordinator", "*"), self._guarded(self._on_coordinator))
         gc.collect()
         gc.freeze()  # setup objects live to the end: the collector need not walk them again
         self.bus.declare_token(keys.alive("agent", self.agent))
-        while not self._finished.wait(0.5):
+        while not self.clock.wait(self._finished, 0.5):
             with self._lock:
-                if self._outcome is not None and time.monotonic() > self._released_by:
+                if self._outcome is not None and self.clock.monotonic() > self._released_by:
                     break
         with self._lock:
             if self._error is not None:
@@ -178,85 +208,72 @@ class AgentNode:
             assert self._outcome is not None
             return self._outcome
 
-    def _deliver(self, kind: str, key: str, payload: Any) -> None:
-        with self._lock:
-            if self._finished.is_set():
-                return
-            cpu_before = time.thread_time()
-            try:
-                if self._handle(kind, key, payload):
+    def _guarded(
+        self, handler: Callable[[str, Any], None], timed: bool = False
+    ) -> Callable[[str, Any], None]:
+        """``handler`` run under the lock; an error ends the run instead of the bus thread."""
+
+        def deliver(key: str, payload: Any) -> None:
+            with self._lock:
+                if self._finished.is_set():
+                    return
+                cpu_before = time.thread_time()
+                try:
+                    handler(key, payload)
+                except Exception as exc:  # surfaced by run(); the agent never dies in a callback
+                    self._error = exc
                     self._finished.set()
-            except Exception as exc:  # surfaced by run(); the agent never dies in a callback
-                self._error = exc
-                self._finished.set()
-            if kind in ("state", "clock"):  # the messages of the steps, for the benchmark
-                self.handler_cpu_s += time.thread_time() - cpu_before
-                self.handled += 1
+                if timed:  # the messages of the steps, for the benchmark
+                    self.handler_cpu_s += time.thread_time() - cpu_before
+                    self.handled += 1
 
-    def _handle(self, kind: str, key: str, payload: Any) -> bool:
-        """Apply one message (rules at the top of the module); True when the agent is done."""
-        core = self._core
-        if kind == "coordinator":
-            if payload:
-                self._coordinator_seen = True
-            elif self._outcome is not None:
-                return True
-            elif self._coordinator_seen:
-                raise CoordinatorLost(f"the coordinator of run '{self.keys.run_id}' left before the stop")
-        elif kind == "control":
-            try:
-                ctl = decode(ControlMsg, payload)
-            except BadMessage as exc:
-                self._reject(f"control: {exc}")
-                return False
-            if ctl.kind == "start" and not self._started:
-                self._started = True
-                self._publish_state(core.start(self._x0))
-                for k, p in self._held:
-                    self._on_state(core, k, p)
-                self._held.clear()
-            elif ctl.kind == "stop" and self._started and self._outcome is None:
-                self._outcome = self._stop(core, ctl.t_end)
-                self._released_by = time.monotonic() + self.release_timeout
-            elif ctl.kind == "done" and self._outcome is not None:
-                return True
-        elif kind == "state":
-            if not self._started:
-                self._held.append((key, payload))
-            else:
-                self._on_state(core, key, payload)
-        elif kind == "clock" and self._started:
-            self._on_grant(core, payload)
-        return False
+        return deliver
 
-    # -- message handlers ----------------------------------------------------------------
-    def _on_state(self, core: AgentCore, key: str, payload: bytes) -> None:
-        where = self.keys.agent_of(key)
-        if where is None:
+    # -- handlers (under the lock) -------------------------------------------------------
+    def _on_coordinator(self, key: str, alive: bool) -> None:
+        if alive:
+            self._coordinator_seen = True
+        elif self._outcome is not None:
+            self._finished.set()
+        elif self._coordinator_seen:
+            raise CoordinatorLost(f"the coordinator of run '{self.keys.run_id}' left before the stop")
+
+    def _on_control(self, key: str, payload: bytes) -> None:
+        try:
+            ctl = decode(ControlMsg, payload)
+        except BadMessage as exc:
+            self._reject(f"control: {exc}")
+            return
+        if ctl.kind == "start" and not self._started:
+            self._started = True
+            self._driver.start(self._x0)
+            for k, p in self._held:
+                self._on_state(k, p)
+            self._held.clear()
+        elif ctl.kind == "stop" and self._started and self._outcome is None:
+            self._outcome = self._stop(self._core.finish(max(ctl.t_end, self._core.t_ref)))
+            self._released_by = self.clock.monotonic() + self.release_timeout
+        elif ctl.kind == "done" and self._outcome is not None:
+            self._finished.set()
+
+    def _on_state(self, key: str, payload: bytes) -> None:
+        if not self._started:
+            self._held.append((key, payload))
+            return
+        where = self.keys.parse(key)
+        if where is None or where.kind != "state" or where.agent is None:
             self._reject(f"state on unexpected key {key}")
             return
-        sender = where[0]
         try:
             msg = decode(StateMsg, payload)
         except BadMessage as exc:
-            self._reject(f"state from {sender}: {exc}")
+            self._reject(f"state from {where.agent}: {exc}")
             return
-        if msg.t < core.t_ref or msg.t > core.config.t_end:
-            self._reject(f"state from {sender}: sim time {msg.t!r} outside [{core.t_ref!r}, t_end]")
-            return
-        if not core.receive(msg.t, sender, msg.seq, msg.x_hat):
-            # The core counted it (old seq or wrong dimension); keep the reason only.
-            if len(self.reasons) < 20:
-                self.reasons.append(f"state from {sender}: seq {msg.seq}, dimension {len(msg.x_hat)}")
-            return
-        self.received_from[sender] += 1
-        if core.running:
-            self._publish_plan(core, sender, msg.seq)
-        elif core.ready:
-            core.begin()
-            self._publish_plan(core, None, 0)
+        self._driver.on_state(where.agent, msg)
 
-    def _on_grant(self, core: AgentCore, payload: bytes) -> None:
+    def _on_grant(self, key: str, payload: bytes) -> None:
+        if not self._started:
+            return
         try:
             grant = decode(GrantMsg, payload)
         except BadMessage as exc:
@@ -264,37 +281,25 @@ class AgentNode:
             return
         if grant.agent != self.agent:
             return
-        if (
-            not core.running
-            or grant.seq != core.seq + 1
-            or grant.t < core.t_ref
-            or not math.isfinite(grant.t)
-        ):
-            self._reject(f"clock: grant {grant.step} (seq {grant.seq}, t {grant.t!r}) does not fit")
+        if grant.kind == "crash" and self._outcome is None:
+            self._driver.on_grant(grant)
+            report = self._driver.crash_report
+            if report is not None:
+                self._outcome = self._stop(report)
+                self._released_by = self.clock.monotonic() + self.release_timeout
             return
-        b = core.fire(grant.t)
-        self._publish_state(b)
-        self._publish_plan(core, self.agent, b.seq)
+        self._driver.on_grant(grant)
 
-    # -- publications --------------------------------------------------------------------
-    def _publish_state(self, b: Any) -> None:
-        msg = StateMsg(seq=b.seq, t=b.t, x_hat=list(b.x_hat), wall=self.wall())
-        self.bus.publish(self.keys.state(self.agent), encode(msg))
+    def _die(self, report: AgentReport) -> None:
+        """The coordinator holds the crash report: die as a crashed process does (rule 4)."""
+        self._finished.set()
+        self.kill()
 
-    def _publish_plan(self, core: AgentCore, cause: str | None, seq: int) -> None:
-        t_next = core.next_event_time
-        msg = PlanMsg(
-            cause_agent=cause,
-            cause_seq=seq,
-            t_next=None if t_next == math.inf else t_next,
-            wall=self.wall(),
-        )
-        self.bus.publish(self.keys.plan(self.agent), encode(msg))
-
-    def _stop(self, core: AgentCore, t_end: float) -> AgentOutcome:
-        report = core.finish(max(t_end, core.t_ref))
-        total_rejected = self.rejected + core.rejected
+    def _stop(self, report: AgentReport) -> AgentOutcome:
+        runtime = self._driver.runtime
+        total_rejected = self.rejected + report.rejected
         peak_kb, anon_kb = process_memory_kb()
+        links = {s: vars(c) for s, c in runtime.inbox.counts.items()}
         msg = SummaryMsg(
             pid=os.getpid(),
             broadcasts=report.broadcasts,
@@ -304,13 +309,18 @@ class AgentNode:
             saturated_until=report.saturated_until,
             rejected=total_rejected,
             received=report.received,
-            received_from=self.received_from,
+            received_from={s: c["delivered"] for s, c in links.items()},
             lateness=[],
             handled=self.handled,
             handler_cpu_s=self.handler_cpu_s,
             max_rss_kb=peak_kb,
             rss_anon_kb=anon_kb,
-            wall=self.wall(),
+            keepalives=report.keepalives,
+            crashed=report.crashed,
+            finished_at=report.finished_at,
+            links=links,
+            since_saturation=[[t, *x, *s] for t, x, s in report.since_saturation],
+            wall=self.clock.wall(),
         )
         self.bus.publish(self.keys.summary(self.agent), encode(msg))
-        return AgentOutcome(report, total_rejected, dict(self.received_from), list(self.reasons))
+        return AgentOutcome(report, total_rejected, msg.received_from, list(self.reasons))

@@ -5,6 +5,7 @@
     agent/<id>/state     a broadcast at a triggering instant: the message that is counted
     agent/<id>/plan      virtual clock: the agent's next event time
     agent/<id>/summary   end-of-run report from each agent
+    agent/<id>/fault     what the fault layer did at receiver <id> (drop, delay, stale, crash)
     clock/<id>           virtual clock: the coordinator's grants to agent <id> (one key per
                          agent, so that a grant wakes only the agent it names)
     control              start and stop
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import NamedTuple
 
 PREFIX = "etswarm"
 # One chunk of a key expression: no separators, wildcards or the verbatim/selector marks.
@@ -32,6 +34,18 @@ def check_chunk(kind: str, value: str) -> str:
             "(allowed: letters, digits and _ . - + = : @ % ~)"
         )
     return value
+
+
+class KeyParts(NamedTuple):
+    """A key of a run taken apart: its ``kind`` (state, plan, summary, fault, clock, control,
+    config, run, report, alive) and the agent (or token id) it names; ``role`` for tokens."""
+
+    kind: str
+    agent: str | None = None
+    role: str | None = None
+
+
+_AGENT_KINDS = frozenset({"state", "plan", "summary", "fault"})
 
 
 @dataclass(frozen=True)
@@ -56,6 +70,9 @@ class RunKeys:
     def summary(self, agent: str) -> str:
         return f"{self.root}/agent/{agent}/summary"
 
+    def fault(self, agent: str) -> str:
+        return f"{self.root}/agent/{agent}/fault"
+
     def clock(self, agent: str) -> str:
         return f"{self.root}/clock/{agent}"
 
@@ -78,21 +95,31 @@ class RunKeys:
         return f"{self.root}/alive/{role}/{ident}"
 
     @property
+    def faults(self) -> str:
+        """The recording's one channel of fault records (never published on the bus)."""
+        return f"{self.root}/faults"
+
+    @property
     def everything(self) -> str:
         return f"{self.root}/**"
 
-    def agent_of(self, key: str) -> tuple[str, str] | None:
-        """``(agent, kind)`` for an ``agent/<id>/<kind>`` key of this run, else None."""
+    def parse(self, key: str) -> KeyParts | None:
+        """The one key parser: what a key of this run is, or None for any other key."""
         parts = key.split("/")
-        if len(parts) == 5 and parts[0] == PREFIX and parts[1] == self.run_id and parts[2] == "agent":
-            return parts[3], parts[4]
-        return None
-
-    def alive_of(self, key: str) -> tuple[str, str] | None:
-        """``(role, id)`` for a liveliness key of this run, else None."""
-        parts = key.split("/")
-        if len(parts) == 5 and parts[0] == PREFIX and parts[1] == self.run_id and parts[2] == "alive":
-            return parts[3], parts[4]
+        if len(parts) < 3 or parts[0] != PREFIX or parts[1] != self.run_id:
+            return None
+        rest = parts[2:]
+        head = rest[0]
+        if len(rest) == 3 and head == "agent" and rest[2] in _AGENT_KINDS:
+            return KeyParts(rest[2], rest[1])
+        if len(rest) == 3 and head == "alive":
+            return KeyParts("alive", rest[2], rest[1])
+        if len(rest) == 2 and head in ("clock", "config"):
+            return KeyParts(head, rest[1])
+        if len(rest) == 1 and head in ("control", "run"):
+            return KeyParts(head)
+        if rest == ["recorder", "report"]:
+            return KeyParts("report")
         return None
 
 

@@ -33,21 +33,49 @@ class StateMsg(_Wire):
 
 
 class PlanMsg(_Wire):
-    """Virtual clock: the agent's next event time after it handled ``cause`` (None: none)."""
+    """Virtual clock: the agent's next event after it handled ``cause`` (``t_next`` None: none).
 
-    cause_agent: str | None  # None: the initial plan, after all initial broadcasts
+    ``cause``: ``start`` (the initial plan, after all initial broadcasts), ``state`` (the
+    broadcast ``cause_agent``/``cause_seq``, its own or a neighbour's), ``deliver`` (a granted
+    delivery of that copy). The next event is a firing or the delivery of a held copy
+    (``next_sender``, ``next_seq``).
+    """
+
+    cause: Literal["start", "state", "deliver"]
+    cause_agent: str | None
     cause_seq: int = Field(ge=0)
     t_next: float | None
+    next_kind: Literal["fire", "deliver"] | None = None
+    next_sender: str | None = None
+    next_seq: int = Field(default=0, ge=0)
     wall: float
 
 
 class GrantMsg(_Wire):
-    """Virtual clock: agent ``agent`` fires at sim time ``t`` as its broadcast number ``seq``."""
+    """Virtual clock: what agent ``agent`` does at sim time ``t``.
 
-    step: int = Field(ge=1)
+    ``fire``: broadcast as number ``seq``; ``deliver``: apply the held copy (``sender``,
+    ``seq``); ``crash``: report and die; ``kill``: the coordinator holds the crash report.
+    """
+
+    step: int = Field(ge=0)
     agent: str
+    kind: Literal["fire", "deliver", "crash", "kill"] = "fire"
     t: float = Field(ge=0.0)
-    seq: int = Field(ge=2)
+    seq: int = Field(ge=0)
+    sender: str | None = None
+    wall: float
+
+
+class FaultMsg(_Wire):
+    """What the fault layer did to one copy at its receiver (the key names the receiver), or
+    the receiver's own crash: ``drop``, ``delay`` (held until ``t_apply``), ``stale``, ``crash``."""
+
+    kind: Literal["drop", "delay", "stale", "crash"]
+    sender: str | None
+    seq: int = Field(ge=0)
+    t: float = Field(ge=0.0)  # the copy's stamp, or the crash time
+    t_apply: float | None = None
     wall: float
 
 
@@ -78,6 +106,11 @@ class SummaryMsg(_Wire):
     wall: float
     handled: int = 0  # state and clock messages handled, and the CPU time they took
     handler_cpu_s: float = 0.0
+    keepalives: int = 0
+    crashed: float | None = None  # the crash time of an agent that crashed
+    finished_at: float = 0.0
+    links: dict[str, dict[str, int]] = Field(default_factory=dict)  # sender -> delivered, dropped, ...
+    since_saturation: list[list[float]] = Field(default_factory=list)  # [t, *x, *s] rows
 
 
 M = TypeVar("M", bound=_Wire)

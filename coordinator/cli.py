@@ -48,6 +48,17 @@ def _initial_state_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--t-end", type=float, metavar="T", help="horizon (default: the topology's)")
 
 
+def _fault_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("faults (DESIGN section 7; default: none)")
+    g.add_argument("--faults", type=Path, metavar="FILE", help="a fault plan (YAML): links, crashes")
+    g.add_argument("--drop", type=float, metavar="P", help="drop every copy with probability P")
+    g.add_argument("--delay", type=float, metavar="S", help="delay every copy by S sim seconds")
+    g.add_argument("--fault-seed", type=int, metavar="N", help="seed of the fates (default: the plan's, 0)")
+    g.add_argument(
+        "--max-silence", type=float, metavar="T", help="keepalive: broadcast at least every T sim seconds"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="etswarm", description="Event-triggered bipartite consensus swarms.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -63,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, metavar="DIR", help="write summary.json, events.jsonl and figures")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     _protocol_overrides(p)
+    _fault_options(p)
 
     p = sub.add_parser("run", help="run the swarm as OS processes over zenoh (virtual clock)")
     p.add_argument("topology")
@@ -80,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--external", action="store_true", help="start no processes: agents and recorder join")
     p.add_argument("--step-timeout", type=float, default=20.0, metavar="S", help="longest wait for a step")
     _protocol_overrides(p)
+    _fault_options(p)
 
     p = sub.add_parser("agent", help="one agent process (started by `run`, or by hand to join a run)")
     p.add_argument("--run", required=True, metavar="RUN")
@@ -166,6 +179,38 @@ def load_x0(args: argparse.Namespace, topology: Topology) -> FloatArray:
             raise UsageError(f"--x0 {args.x0}: agent '{agent}' needs {topology.dimension} finite numbers")
         x0[i] = row
     return x0
+
+
+def load_faults(args: argparse.Namespace, topology: Topology, clock: str) -> tuple[Any, float | None]:
+    """The fault plan (:class:`bus.faults.FaultPlan`) and the keepalive of ``args``."""
+    import math
+
+    from bus.faults import FaultPlanError, build_plan, load_fault_document
+
+    silence = args.max_silence
+    if silence is not None and not (math.isfinite(silence) and silence > 0):
+        raise UsageError(f"--max-silence {silence!r}: must be a positive number of sim seconds")
+    try:
+        doc = None if args.faults is None else load_fault_document(args.faults)
+        plan = build_plan(
+            doc, drop=args.drop, delay=args.delay, seed=args.fault_seed, agents=topology.agents,
+            horizon=topology.horizon, clock=clock, label=str(args.faults or "faults"),
+        )  # fmt: skip
+    except FaultPlanError as exc:
+        raise UsageError(str(exc)) from None
+    return plan, silence
+
+
+def _print_faults(summary: dict[str, Any]) -> None:
+    """One line of what the fault layer did (when a plan or a keepalive was active)."""
+    links = summary["links"]
+    total = {k: sum(row[k] for row in links) for k in ("dropped", "delayed", "stale")}
+    crashed = ", ".join(f"{a} at t = {t:g}" for a, t in summary["crashed"].items()) or "none"
+    keepalives = sum(summary["keepalives"].values())
+    print(
+        f"faults: {total['dropped']} copies dropped, {total['delayed']} delayed, {total['stale']} stale; "
+        f"crashed: {crashed}; keepalives: {keepalives}; gauge drift {summary['gauge_drift']:.3g}"
+    )
 
 
 def check_report(topology: Topology) -> dict[str, Any]:
@@ -269,9 +314,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     topology = _load(args)
     x0 = load_x0(args, topology)
+    plan, max_silence = load_faults(args, topology, "exact")
     _check_out_dir(args.out)
-    result = simulate(topology, x0, trace=args.out is not None)
-    summary = build_summary(topology, "exact", result.t_end, result.reports)
+    result = simulate(
+        topology, x0, trace=args.out is not None, faults=plan if plan.active else None,
+        crashes=plan.crashes, max_silence=max_silence,
+    )  # fmt: skip
+    summary = build_summary(topology, "exact", result.t_end, result.reports, links=result.links)
     if args.out is not None:
         from recorder.plots import draw_figures
 
@@ -286,6 +335,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         _print_run(summary, args.out)
+        if plan.active or max_silence is not None:
+            _print_faults(summary)
     return 0
 
 
@@ -369,10 +420,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     import uuid
 
     from coordinator.launch import RunOptions, run_swarm
-    from coordinator.virtual import RunFailed
+    from coordinator.lifecycle import RunFailed
 
     topology, document = _load_with_document(args)
     x0 = load_x0(args, topology)
+    plan, max_silence = load_faults(args, topology, args.clock)
     run_id = args.run_id or uuid.uuid4().hex[:8]
     out = args.out if args.out is not None else Path("out") / run_id
     _check_out_dir(out)
@@ -385,7 +437,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, on_term)
     opts = RunOptions(
         out=out, run_id=run_id, connect=args.connect, listen=args.listen, external=args.external,
-        step_timeout=args.step_timeout, progress=progress,
+        step_timeout=args.step_timeout, progress=progress, faults=plan if plan.active else None,
+        max_silence=max_silence,
     )  # fmt: skip
     try:
         summary = run_swarm(topology, x0, t_end, document, opts)
@@ -414,6 +467,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         _print_run(summary, None)
+        if plan.active or max_silence is not None:
+            _print_faults(summary)
         ok = summary["verification"]["ok"]
         print(
             f"recorder: {summary['recorded_broadcasts']} broadcasts recorded, "

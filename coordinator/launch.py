@@ -13,14 +13,16 @@ import subprocess
 import sys
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 from bus.keys import check_chunk
+from coordinator.lifecycle import CoordinatorOutcome, RunFailed
+from coordinator.simulate import link_rows
 from coordinator.summary import build_summary
-from coordinator.virtual import CoordinatorOutcome, RunFailed, VirtualCoordinator
+from coordinator.virtual import VirtualCoordinator
 from topology.model import FloatArray, Topology
 
 
@@ -59,11 +61,12 @@ class ProcessGroup:
             total += (int(fields[11]) + int(fields[12])) / ticks  # utime, stime
         return total
 
-    def check_alive(self) -> None:
-        """RunFailed if a child exited early with an error (with the last line of its log)."""
+    def check_alive(self, expected_gone: Collection[str] = ()) -> None:
+        """RunFailed if a child exited early with an error (with the last line of its log);
+        the children named in ``expected_gone`` (crashed by the fault plan) may be gone."""
         for name, proc in self.procs.items():
             code = proc.poll()
-            if code not in (None, 0):
+            if code not in (None, 0) and name not in expected_gone:
                 raise RunFailed(f"{name} (pid {proc.pid}) exited with status {code}: {self.last_line(name)}")
 
     def last_line(self, name: str) -> str:
@@ -116,32 +119,21 @@ class RunOptions:
     join_timeout: float | None = None
     step_timeout: float = 20.0
     progress: Callable[[float, int], None] | None = None
+    faults: Any = None  # a bus.faults.FaultPlan
+    max_silence: float | None = None
 
 
 def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[dict[str, Any]]:
-    """Per directed link j -> i: broadcasts sent by j, delivered to (accepted by) i."""
-    out = []
-    for e in topology.edges:
-        for frm, to in ((e.i, e.j), (e.j, e.i)):
-            a, b = topology.agents[frm], topology.agents[to]
-            sent = outcome.summaries[a].broadcasts
-            delivered = outcome.summaries[b].received_from.get(a, 0)
-            out.append(
-                {
-                    "from": a,
-                    "to": b,
-                    "sent": sent,
-                    "delivered": delivered,
-                    "dropped": sent - delivered,
-                    "delayed": 0,
-                }
-            )
-    return out
+    """The links table (DESIGN section 7) from the senders' counts and the receivers' summaries."""
+    sums = outcome.summaries
+    sent = {a: s.broadcasts for a, s in sums.items()}
+    return link_rows(topology, sent, {a: s.links for a, s in sums.items()})
 
 
 def make_run_document(
-    run_id: str, document: dict[str, Any], topology: Topology, x0: FloatArray, t_end: float
-) -> dict[str, Any]:
+    run_id: str, document: dict[str, Any], topology: Topology, x0: FloatArray, t_end: float,
+    faults: Any = None, max_silence: float | None = None,
+) -> dict[str, Any]:  # fmt: skip
     """What the ``run`` queryable serves: enough for a recording to stand on its own."""
     return {
         "run_id": run_id,
@@ -150,6 +142,8 @@ def make_run_document(
         "agents": list(topology.agents),
         "x0": {a: x0[i].tolist() for i, a in enumerate(topology.agents)},
         "t_end": t_end,
+        "faults": faults.to_dict() if faults is not None and faults.active else None,
+        "max_silence": max_silence,
     }
 
 
@@ -200,10 +194,10 @@ def run_swarm(
             raise ValueError(f"--listen {endpoint}: cannot listen ({zenoh_error_text(exc)})") from None
     connect_to = endpoint.replace("0.0.0.0", "127.0.0.1")
     opts.out.mkdir(parents=True, exist_ok=True)
-    run_document = make_run_document(run_id, document, topology, x0, t_end)
+    run_document = make_run_document(run_id, document, topology, x0, t_end, opts.faults, opts.max_silence)
     join_timeout = opts.join_timeout or (30.0 + 0.5 * topology.n)
     coordinator = VirtualCoordinator(
-        bus, run_id, topology, x0, t_end,
+        bus, run_id, topology, x0, t_end, faults=opts.faults, max_silence=opts.max_silence,
         run_document=run_document, expect_recorder=True, join_timeout=join_timeout,
         step_timeout=opts.step_timeout, progress=opts.progress,
     )  # fmt: skip
@@ -219,7 +213,9 @@ def run_swarm(
                 argv += ["--connect", connect_to, "--timeout", f"{join_timeout:g}"]
                 proc = group.start(f"agent-{a}", argv)
                 coordinator.pids[a] = proc.pid
-            coordinator.watch = group.check_alive
+            coordinator.watch = lambda: group.check_alive(
+                [f"agent-{a}" for a in coordinator.crashed]
+            )
             coordinator.cpu_probe = group.cpu_seconds
         outcome = coordinator.run()
         if not opts.external and not group.wait(15.0):
@@ -234,9 +230,9 @@ def run_swarm(
         "virtual",
         t_end,
         outcome.reports,
+        links=links_of(topology, outcome),
         recorded_broadcasts=report.get("recorded_broadcasts"),
         processes={a: outcome.summaries[a].pid for a in topology.agents},
-        links=links_of(topology, outcome),
         control_messages=outcome.grants + outcome.plans + outcome.control,
         recording=str(report.get("recording", recording)),
         run_id=run_id,

@@ -1,13 +1,21 @@
-"""The next-event sequencer shared by the exact and the virtual clock (DESIGN section 4).
+"""The next-event sequencer shared by the exact and the virtual clock (DESIGN sections 4 and 7).
 
 Rules:
 
-1. Every agent has at most one plan: its next event time (``math.inf`` for none).
-2. The grant is the earliest plan, ties broken by agent order (the topology's order), and
-   only if it is not after the horizon ``t_end``.
-3. After agent i is granted, i and its neighbours must re-plan (their inputs changed);
-   nobody else does. ``awaiting`` lists the agents whose fresh plans are still due, and no
-   new grant is given while it is non-empty.
+1. Every live agent has at most one plan: its next event, a firing (its own trigger or a
+   keepalive) or the delivery of a copy it holds, as ``(t, kind, sender, seq)``; ``None``
+   for none before the horizon.
+2. The next event is the earliest of the plans and the scheduled crashes, not after the
+   horizon ``t_end``. Ties at one sim time: crashes (agent order), then deliveries (by
+   receiver, then sender, in agent order, then seq), then firings (agent order).
+3. Every event names the answers it awaits, as ``awaiting`` {agent: tag}: after a firing
+   of i (its broadcast number q) the fresh plans of i and of each live neighbour, tagged
+   ``(STATE, i, q)`` (a neighbour whose copy was dropped or delayed answers too); after a
+   delivery to r of (s, q) the plan of r tagged ``(DELIVER, s, q)``; after a crash of i the
+   acknowledgement of i, tagged ``(CRASH, i, 0)``; at the start every agent's plan, tagged
+   ``(START, -1, 0)``. An answer with another tag is not the one due (stale or foreign) and
+   is refused. No event is given while an answer is due.
+4. A crashed agent is dead from its crash on: it has no plan and answers nothing more.
 """
 
 from __future__ import annotations
@@ -15,44 +23,97 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Sequence
+from typing import NamedTuple
+
+# Event kinds, in their tie order at one sim time (rule 2).
+CRASH, DELIVER, FIRE = 0, 1, 2
+# Answer causes (rule 3).
+START, STATE = 10, 11
+
+Plan = tuple[float, int, int, int]  # (t, DELIVER or FIRE, sender index or -1, seq or 0)
+Tag = tuple[int, int, int]  # (cause, agent index or -1, seq)
+
+_NO_PLAN = -1
+
+
+class Event(NamedTuple):
+    """What happens next: ``kind`` (CRASH, DELIVER, FIRE) to ``agent`` at sim time ``t``.
+
+    For a firing ``seq`` is the agent's new broadcast number; for a delivery ``sender`` and
+    ``seq`` name the copy; for a crash both are -1 and 0.
+    """
+
+    t: float
+    kind: int
+    agent: int
+    sender: int
+    seq: int
 
 
 class Sequencer:
-    """Grants the earliest planned event; pure, no clock, no I/O."""
+    """Gives the earliest event and knows which answers it awaits; pure, no clock, no I/O."""
 
-    def __init__(self, neighbours: Sequence[Sequence[int]], t_end: float) -> None:
+    def __init__(
+        self, neighbours: Sequence[Sequence[int]], t_end: float, crashes: Sequence[tuple[float, int]] = ()
+    ) -> None:
         self._neighbours = [tuple(nb) for nb in neighbours]
+        n = len(self._neighbours)
         self.t_end = t_end
-        self._plan = [math.inf] * len(self._neighbours)
-        self._version = [0] * len(self._neighbours)
-        self._heap: list[tuple[float, int, int]] = []
-        self.awaiting: set[int] = set(range(len(self._neighbours)))
-        self.grants = 0
+        self._version = [0] * n
+        # heap of (t, kind, agent, sender, seq, version); crashes carry version _NO_PLAN
+        self._heap: list[tuple[float, int, int, int, int, int]] = [
+            (t, CRASH, i, -1, 0, _NO_PLAN) for t, i in crashes if t <= t_end
+        ]
+        heapq.heapify(self._heap)
+        self._seq = [1] * n  # broadcast numbers given so far (seq 1 is the initial broadcast)
+        self.alive = [True] * n
+        self.awaiting: dict[int, Tag] = {i: (START, -1, 0) for i in range(n)}
+        self.events = 0
+        self.grants = 0  # firings given (the initial broadcasts are not grants)
 
-    def plan(self, agent: int, t: float) -> None:
-        """Record agent's fresh plan (rule 1)."""
+    def answer(self, agent: int, tag: Tag, plan: Plan | None) -> bool:
+        """Take ``agent``'s answer ``tag`` with its fresh plan (rules 1, 3); False if not due."""
+        if self.awaiting.get(agent) != tag:
+            return False
+        del self.awaiting[agent]
         self._version[agent] += 1
-        self._plan[agent] = t
-        if t <= self.t_end:
-            heapq.heappush(self._heap, (t, agent, self._version[agent]))
-        self.awaiting.discard(agent)
+        if tag[0] == CRASH:
+            self.alive[agent] = False
+        elif plan is not None and plan[0] <= self.t_end:
+            heapq.heappush(self._heap, (plan[0], plan[1], agent, plan[2], plan[3], self._version[agent]))
+        return True
 
-    def next_grant(self) -> tuple[float, int] | None:
-        """The event to grant now (rule 2), or None when the run is over."""
+    def next_event(self) -> Event | None:
+        """The event to happen now (rule 2), or None when the run is over."""
         if self.awaiting:
-            raise RuntimeError(f"plans still due from agents {sorted(self.awaiting)}")
+            raise RuntimeError(f"answers still due from agents {sorted(self.awaiting)}")
         heap = self._heap
         while heap:
-            t, agent, version = heap[0]
-            if version != self._version[agent]:
-                heapq.heappop(heap)
+            t, kind, agent, sender, seq, version = heapq.heappop(heap)
+            if not self.alive[agent] or (kind != CRASH and version != self._version[agent]):
                 continue
-            heapq.heappop(heap)
+            self.events += 1
+            if kind == CRASH:
+                self._version[agent] += 1  # its plan dies with it
+                self.awaiting = {agent: (CRASH, agent, 0)}
+                return Event(t, CRASH, agent, -1, 0)
+            if kind == DELIVER:
+                self.awaiting = {agent: (DELIVER, sender, seq)}
+                return Event(t, DELIVER, agent, sender, seq)
             self.grants += 1
-            self.awaiting = {agent, *self._neighbours[agent]}
-            return t, agent
+            self._seq[agent] += 1
+            q = self._seq[agent]
+            tag = (STATE, agent, q)
+            self.awaiting = {j: tag for j in self.replanners(agent)}
+            return Event(t, FIRE, agent, -1, q)
         return None
 
     def replanners(self, agent: int) -> tuple[int, ...]:
-        """The agents that re-plan after ``agent`` fires: itself, then its neighbours."""
-        return (agent, *self._neighbours[agent])
+        """The agents that answer a firing of ``agent``: itself, then its live neighbours."""
+        alive = self.alive
+        return (agent, *(j for j in self._neighbours[agent] if alive[j]))
+
+
+def fire_plan(t: float) -> Plan | None:
+    """The plan of an agent whose next event is its own firing at ``t`` (None for inf)."""
+    return None if t == math.inf else (t, FIRE, -1, 0)

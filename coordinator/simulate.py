@@ -1,14 +1,18 @@
-"""The in-process swarm on the exact clock: every agent core in one process, an in-memory bus."""
+"""The in-process swarm on the exact clock: every agent in one process, each behind its own
+receiver-side fault layer, driven by the sequencer shared with the virtual clock."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from agents.config import agent_config
 from agents.core import AgentCore, AgentReport, Broadcast, TracePoint
-from coordinator.sequencer import Sequencer
+from agents.runtime import AgentRuntime
+from bus.inbox import Fates
+from coordinator.sequencer import CRASH, DELIVER, Sequencer, Tag
 from topology.model import FloatArray, Topology
 
 
@@ -17,6 +21,8 @@ class SimulationResult:
     """The outcome of a run: the broadcast log in order, each agent's report, optional traces.
 
     ``traces[i]`` is agent i's list of ``(t, x, u_hat)`` at every input change (when traced).
+    ``applied`` lists every copy a receiver applied after a delay, as ``(t_apply, receiver,
+    sender, seq)``; ``stale`` the delayed copies discarded as stale, the same way.
     """
 
     topology: Topology
@@ -25,6 +31,9 @@ class SimulationResult:
     broadcasts: list[Broadcast]
     reports: list[AgentReport]
     traces: list[list[TracePoint]] = field(default_factory=list)
+    links: list[dict[str, Any]] = field(default_factory=list)
+    delayed_applied: list[tuple[float, str, str, int]] = field(default_factory=list)
+    stale: list[tuple[float, str, str, int]] = field(default_factory=list)
 
 
 def initial_states(topology: Topology, seed: int) -> FloatArray:
@@ -32,10 +41,48 @@ def initial_states(topology: Topology, seed: int) -> FloatArray:
     return np.random.default_rng(seed).uniform(-1.0, 1.0, size=(topology.n, topology.dimension))
 
 
+def links_table(
+    topology: Topology, runtimes: list[AgentRuntime], reports: list[AgentReport]
+) -> list[dict[str, Any]]:
+    """One row per directed link, DESIGN section 7: {from, to, sent, delivered, dropped, delayed, stale}."""
+    return link_rows(
+        topology,
+        {r.agent: r.broadcasts for r in reports},
+        {rt.agent: {s: vars(c) for s, c in rt.inbox.counts.items()} for rt in runtimes},
+    )
+
+
+def link_rows(
+    topology: Topology, sent: dict[str, int], counts: dict[str, dict[str, dict[str, int]]]
+) -> list[dict[str, Any]]:
+    """The links table from each sender's broadcast count and each receiver's link counts."""
+    out = []
+    for e in topology.edges:
+        for frm, to in ((e.i, e.j), (e.j, e.i)):
+            a, b = topology.agents[frm], topology.agents[to]
+            c = counts.get(b, {}).get(a, {})
+            out.append(
+                {
+                    "from": a,
+                    "to": b,
+                    "sent": sent.get(a, 0),
+                    **{k: int(c.get(k, 0)) for k in ("delivered", "dropped", "delayed", "stale")},
+                }
+            )
+    return out
+
+
 def simulate(
-    topology: Topology, x0: FloatArray, t_end: float | None = None, *, trace: bool = False
+    topology: Topology,
+    x0: FloatArray,
+    t_end: float | None = None,
+    *,
+    trace: bool = False,
+    faults: Fates | None = None,
+    crashes: tuple[tuple[str, float], ...] = (),
+    max_silence: float | None = None,
 ) -> SimulationResult:
-    """Run the whole swarm on the exact clock (DESIGN section 4).
+    """Run the whole swarm on the exact clock (DESIGN sections 4 and 7).
 
     Parameters
     ----------
@@ -45,34 +92,63 @@ def simulate(
         Horizon; defaults to the topology's.
     trace : bool
         Keep each agent's ``(t, x, u_hat)`` at every input change (for the figures).
+    faults : FaultPlan, optional
+        The fate of every copy at its receiver (:class:`bus.faults.FaultPlan`).
+    crashes : tuple of (agent, t)
+        Agents killed at sim time t.
+    max_silence : float, optional
+        Keepalive: an agent also broadcasts when it has not for this long.
     """
     horizon = topology.horizon if t_end is None else float(t_end)
     n = topology.n
-    cores = [AgentCore(agent_config(topology, i, horizon), trace=[] if trace else None) for i in range(n)]
-    nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(n)]
     index = {a: i for i, a in enumerate(topology.agents)}
+    cores = [
+        AgentCore(agent_config(topology, i, horizon), max_silence=max_silence, trace=[] if trace else None)
+        for i in range(n)
+    ]
+    runtimes = [AgentRuntime(core, index, faults) for core in cores]
+    nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(n)]
     log: list[Broadcast] = []
+    reports: list[AgentReport | None] = [None] * n
+    result = SimulationResult(topology, np.asarray(x0, dtype=np.float64), horizon, log, [])
+    sequencer = Sequencer(nbrs, horizon, [(t, index[a]) for a, t in crashes])
 
-    def deliver(b: Broadcast, sender: int) -> None:
-        for j in nbrs[sender]:
-            cores[j].receive(b.t, b.agent, b.seq, b.x_hat)
+    def answer(j: int, tag: Tag) -> None:
+        sequencer.answer(j, tag, runtimes[j].plan())
 
-    for i, core in enumerate(cores):
-        b = core.start(x0[i])
-        log.append(b)
-    for b in list(log):
-        deliver(b, index[b.agent])
-    sequencer = Sequencer(nbrs, horizon)
-    for i, core in enumerate(cores):
-        core.begin()
-        sequencer.plan(i, core.next_event_time)
-    while (grant := sequencer.next_grant()) is not None:
-        t, i = grant
-        b = cores[i].fire(t)
-        log.append(b)
-        deliver(b, i)
-        for j in sequencer.replanners(i):
-            sequencer.plan(j, cores[j].next_event_time)
-    reports = [core.finish(horizon) for core in cores]
-    traces = [core.trace or [] for core in cores] if trace else []
-    return SimulationResult(topology, np.asarray(x0, dtype=np.float64), horizon, log, reports, traces)
+    for i, rt in enumerate(runtimes):
+        log.append(rt.core.start(x0[i]))
+    for b in list(log):  # the initial broadcasts are set-up: never faulted
+        for j in nbrs[index[b.agent]]:
+            runtimes[j].on_copy(0.0, b.agent, b.seq, b.t, b.x_hat)
+    for i, rt in enumerate(runtimes):
+        rt.core.begin()
+        answer(i, sequencer.awaiting[i])
+    while (ev := sequencer.next_event()) is not None:
+        i = ev.agent
+        rt = runtimes[i]
+        if ev.kind == CRASH:
+            reports[i] = rt.crash(ev.t)
+            sequencer.answer(i, (CRASH, i, 0), None)
+        elif ev.kind == DELIVER:
+            copy, outcome = rt.deliver()
+            row = (copy.t_apply, rt.agent, copy.sender, copy.seq)
+            (result.stale if outcome == "stale" else result.delayed_applied).append(row)
+            answer(i, sequencer.awaiting[i])
+        else:
+            b = rt.fire(ev.t)
+            log.append(b)
+            awaiting = sequencer.awaiting
+            for j in nbrs[i]:
+                if j in awaiting:  # alive
+                    runtimes[j].on_copy(b.t, b.agent, b.seq, b.t, b.x_hat)
+            tag = awaiting[i]
+            for j in list(awaiting):
+                answer(j, tag)
+    for i, rt in enumerate(runtimes):
+        if reports[i] is None:
+            reports[i] = rt.core.finish(horizon)
+    result.reports = [r for r in reports if r is not None]
+    result.traces = [rt.core.trace or [] for rt in runtimes] if trace else []
+    result.links = links_table(topology, runtimes, result.reports)
+    return result

@@ -7,14 +7,16 @@ from typing import Any
 
 import numpy as np
 
-from agents.core import AgentReport
+from agents.core import AgentReport, state_at
 from topology.model import FloatArray, Topology
 
 
-def consensus_error(topology: Topology, states: FloatArray) -> float:
+def consensus_error(topology: Topology, states: FloatArray, agents: Sequence[int] | None = None) -> float:
     """Leaderless: ``max_i ||sigma_i x_i - mean_j sigma_j x_j||``; leader-follower:
-    ``max_i ||sigma_i x_i - w0||`` (w0 in the gauge of the +1 part). ``states``: (n, d)."""
-    gauged = topology.sigma[:, None] * states
+    ``max_i ||sigma_i x_i - w0||`` (w0 in the gauge of the +1 part). ``states``: (m, d), the
+    rows of ``agents`` (indices; default all n)."""
+    sigma = topology.sigma if agents is None else topology.sigma[list(agents)]
+    gauged = sigma[:, None] * states
     target = topology.consensus_target()
     ref = gauged.mean(axis=0) if target is None else target
     return float(np.max(np.linalg.norm(gauged - ref, axis=1)))
@@ -25,18 +27,38 @@ def gauge_average(topology: Topology, states: FloatArray) -> FloatArray:
     return np.asarray((topology.sigma[:, None] * states).mean(axis=0), dtype=np.float64)
 
 
+def gauge_drift(topology: Topology, reports: Sequence[AgentReport], t_sf: float) -> float:
+    """``||g(t_end) - g(T_sf)||`` with g the gauge average over the agents alive at the horizon
+    (DESIGN section 7): zero without faults on a leaderless network (the paper's Remark).
+    ``reports`` in agent order."""
+    alive = [i for i, r in enumerate(reports) if r.crashed is None]
+    if not alive:
+        return 0.0
+    sigma = topology.sigma[alive][:, None]
+    at_sf = np.array([state_at(reports[i], t_sf) for i in alive], dtype=np.float64)
+    at_end = np.array([reports[i].final_state for i in alive], dtype=np.float64)
+    return float(np.linalg.norm((sigma * at_end).mean(axis=0) - (sigma * at_sf).mean(axis=0)))
+
+
 def build_summary(
     topology: Topology,
     clock: str,
     t_end: float,
     reports: Sequence[AgentReport],
+    links: list[dict[str, Any]] | None = None,
     **extra: Any,
 ) -> dict[str, Any]:
-    """The summary dict (JSON-ready; floats stay exact under ``json``)."""
+    """The summary dict (JSON-ready; floats stay exact under ``json``).
+
+    The consensus error is over the agents alive at the horizon; ``links`` is the table of
+    DESIGN section 7 (one row per directed link).
+    """
     agents = list(topology.agents)
     by_agent = {r.agent: r for r in reports}
     ordered = [by_agent[a] for a in agents]
-    states = np.array([r.final_state for r in ordered], dtype=np.float64)
+    alive = [k for k, r in enumerate(ordered) if r.crashed is None]
+    states = np.array([ordered[k].final_state for k in alive], dtype=np.float64).reshape(len(alive), -1)
+    t_sf = max((r.saturated_until for r in ordered), default=0.0)
     summary: dict[str, Any] = {
         "topology": topology.name,
         "clock": clock,
@@ -46,11 +68,15 @@ def build_summary(
         "total_broadcasts": sum(r.broadcasts for r in ordered),
         "trigger_times": {r.agent: list(r.trigger_times) for r in ordered},
         "gains": {a: float(g) for a, g in zip(agents, topology.gains, strict=True)},
-        "t_sf": max((r.saturated_until for r in ordered), default=0.0),
+        "t_sf": t_sf,
         "min_inter_event": {r.agent: r.min_inter_event for r in ordered},
         "final_state": {r.agent: list(r.final_state) for r in ordered},
         "bipartition": {a: int(s) for a, s in zip(agents, topology.sigma, strict=True)},
-        "consensus_error": consensus_error(topology, states),
+        "consensus_error": consensus_error(topology, states, alive) if alive else 0.0,
+        "links": links or [],
+        "crashed": {r.agent: r.crashed for r in ordered if r.crashed is not None},
+        "keepalives": {r.agent: r.keepalives for r in ordered},
+        "gauge_drift": gauge_drift(topology, ordered, t_sf),
     }
     summary.update(extra)
     return summary

@@ -1,356 +1,154 @@
-"""The virtual clock over a bus: the coordinator as time authority (DESIGN section 4).
+"""The virtual clock over a bus: the coordinator as time authority (DESIGN sections 4 and 7).
 
-Rules:
+The clock driver of :class:`coordinator.lifecycle.RunCoordinator`. Rules:
 
-1. Serve ``config/<id>`` (each agent's row and x0; an unknown id gets an error reply naming
-   the topology) and ``run`` (the topology document and run parameters, for the recorder).
-2. Wait until every agent's token (and the recorder's, when one is expected) is present,
-   then publish ``control`` start.
-3. Wait for every agent's initial plan. Then, as long as the sequencer has an event at or
-   before the horizon: grant it on ``clock/<agent>`` and wait for the fresh plans of the fired agent
-   and its neighbours, each tagged with the granted (agent, seq). Plans with another tag
-   are stale and ignored; an undecodable one is counted.
-4. Then publish ``control`` stop, collect every agent's summary (and the recorder's report),
-   and publish ``control`` done: only then may agents and recorder close their sessions.
-5. An agent's token vanishing before its summary, or any phase making no progress for its
-   timeout, ends the run with :class:`RunFailed` naming the agent: nothing waits forever.
+1. After the start, wait for every agent's initial plan.
+2. Then, as long as the sequencer has an event at or before the horizon: grant it on
+   ``clock/<agent>`` (fire, deliver or crash) and wait for the answers the sequencer says
+   the event awaits (:mod:`coordinator.sequencer`, rule 3). A plan with another tag is
+   stale or foreign and ignored; an undecodable one is counted.
+3. A crash step awaits the crashed agent's summary; the coordinator then tells it ``kill``
+   and goes on without it.
+4. No event left: the lifecycle stops the run.
 """
 
 from __future__ import annotations
 
-import threading
+import math
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
-from agents.config import agent_config
-from agents.core import AgentReport
-from bus.keys import RunKeys
-from bus.messages import (
-    BadMessage,
-    ControlMsg,
-    GrantMsg,
-    PlanMsg,
-    SummaryMsg,
-    decode,
-    decode_obj,
-    encode,
-    encode_obj,
-)
-from bus.transport import Bus
-from coordinator.sequencer import Sequencer
+from bus.messages import BadMessage, GrantMsg, PlanMsg, decode, encode
+from coordinator.lifecycle import RunCoordinator
+from coordinator.sequencer import CRASH, DELIVER, FIRE, START, STATE, Event, Plan, Sequencer, Tag
 from topology.model import FloatArray, Topology
 
-
-class RunFailed(RuntimeError):
-    """The distributed run cannot go on; the message names the agent and the reason."""
-
-
-@dataclass
-class CoordinatorOutcome:
-    """What the coordinator learned: agent summaries and the control traffic it saw."""
-
-    reports: list[AgentReport]
-    summaries: dict[str, SummaryMsg]
-    grants: int
-    plans: int
-    control: int
-    bad_plans: int
-    wall_seconds: float
-    recorder_report: dict[str, Any] | None = None
-    step_walls: list[float] = field(default_factory=list)
-    join_seconds: float = 0.0
-    steps_seconds: float = 0.0
-    steps_cpu_seconds: float | None = None  # CPU of every process of the swarm while stepping
+_CAUSES = {"start": START, "state": STATE, "deliver": DELIVER}
+_KINDS = {FIRE: "fire", DELIVER: "deliver", CRASH: "crash"}
 
 
-Progress = Callable[[float, int], None]
+class VirtualClock:
+    """Grants events and collects the answers (rules at the top of this module)."""
 
-
-class VirtualCoordinator:
-    """Drives one run on the virtual clock (rules at the top of this module).
-
-    Messages are handled where the bus delivers them, one at a time under a lock: the plan
-    that completes a step issues the next grant at once, with no hand-over to another
-    thread on the critical path. The calling thread is the watchdog: it waits in bounded
-    steps, runs the process checks and raises RunFailed when a phase makes no progress.
-    """
-
-    def __init__(
-        self,
-        bus: Bus,
-        run_id: str,
-        topology: Topology,
-        x0: FloatArray,
-        t_end: float,
-        *,
-        run_document: dict[str, Any] | None = None,
-        expect_recorder: bool = False,
-        join_timeout: float = 60.0,
-        step_timeout: float = 20.0,
-        progress: Progress | None = None,
-        wall_clock: Callable[[], float] = time.time,
-    ) -> None:
-        self.bus = bus
-        self.keys = RunKeys(run_id)
+    def __init__(self, topology: Topology, t_end: float, crashes: tuple[tuple[str, float], ...] = ()) -> None:
         self.topology = topology
-        self.x0 = np.asarray(x0, dtype=np.float64)
-        self.t_end = t_end
-        self.run_document = run_document or {}
-        self.expect_recorder = expect_recorder
-        self.join_timeout = join_timeout
-        self.step_timeout = step_timeout
-        self.progress = progress
-        self.wall = wall_clock
-        self.pids: dict[str, int] = {}
-        self.watch: Callable[[], None] | None = None  # called while waiting (process checks)
-        self.cpu_probe: Callable[[], float] | None = None  # CPU seconds of the swarm so far
-        self.steps_cpu_seconds: float | None = None
-        self._cpu_at_join = 0.0
-        self._index = {a: i for i, a in enumerate(topology.agents)}
+        self.index = {a: i for i, a in enumerate(topology.agents)}
         nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(topology.n)]
-        self._sequencer = Sequencer(nbrs, t_end)
-        self._seq = [1] * topology.n
-        self._lock = threading.Lock()
-        self._finished = threading.Event()
-        self._error: RunFailed | None = None
-        self._phase = "join"  # join -> initial -> steps -> summaries -> report -> done
-        self._progress_at = time.monotonic()
-        self._due: dict[int, tuple[str | None, int]] = {}
-        self._step_started = 0.0
-        self._last_t = 0.0
-        self._step_walls: list[float] = []
-        self._what = ""
-        self._alive: set[str] = set()
-        self._recorder_alive = False
-        self._summaries: dict[str, SummaryMsg] = {}
-        self.recorder_report: dict[str, Any] | None = None
+        self.sequencer = Sequencer(nbrs, t_end, [(t, self.index[a]) for a, t in crashes])
         self.plans = 0
         self.bad_plans = 0
-        self.control = 0
-        self.joined_at = self.stepped_at = 0.0
+        self.step_walls: list[float] = []
+        self._event: Event | None = None
+        self._step_started = 0.0
 
-    # -- set-up --------------------------------------------------------------------------
-    def serve(self) -> None:
-        """Declare the queryables and subscriptions; call before any agent starts."""
-        keys = self.keys
-        self.bus.serve(f"{keys.root}/config/*", self._config_reply)
-        self.bus.serve(keys.run, lambda _k: (True, encode_obj(self.run_document)))
-        deliver = self._deliver
-        self.bus.subscribe(f"{keys.root}/agent/*/plan", lambda k, p: deliver("plan", k, p))
-        self.bus.subscribe(f"{keys.root}/agent/*/summary", lambda k, p: deliver("summary", k, p))
-        self.bus.subscribe(keys.recorder_report, lambda k, p: deliver("recorder", k, p))
-        self.bus.watch_tokens(f"{keys.root}/alive/*/*", lambda k, alive: deliver("token", k, alive))
-        self.bus.declare_token(keys.alive("coordinator", keys.run_id))
+    @property
+    def grants(self) -> int:
+        """Events granted (firings, deliveries and crashes)."""
+        return self.sequencer.events
 
-    def _config_reply(self, key: str) -> tuple[bool, bytes]:
-        agent = key.rsplit("/", 1)[-1]
-        i = self._index.get(agent)
-        if i is None:
-            known = ", ".join(self.topology.agents[:10]) + (", ..." if self.topology.n > 10 else "")
-            return False, (
-                f"agent '{agent}' is not in topology '{self.topology.name}' (agents: {known})"
-            ).encode()
-        cfg = agent_config(self.topology, i, self.t_end)
-        return True, encode_obj({"config": cfg.to_dict(), "x0": self.x0[i].tolist()})
+    def attach(self, run: RunCoordinator) -> None:
+        self.run = run
+        run.bus.subscribe(f"{run.keys.root}/agent/*/plan", run.guarded(self._on_plan))
 
-    # -- the run (watchdog) --------------------------------------------------------------
-    def run(self) -> CoordinatorOutcome:
-        started = time.monotonic()
-        with self._lock:
-            self._progress_at = started
-            self._maybe_start()
-        while not self._finished.wait(0.25):
-            if self.watch is not None:
-                try:
-                    self.watch()
-                except RunFailed as exc:
-                    self._fail(exc)
-                    break
-            with self._lock:
-                limit = self.join_timeout if self._phase == "join" else self.step_timeout
-                if time.monotonic() - self._progress_at > limit:
-                    self._error = RunFailed(self._stalled(limit))
-                    self._finished.set()
-        with self._lock:
-            if self._error is not None:
-                raise self._error
-            return CoordinatorOutcome(
-                reports=[self._report(a) for a in self.topology.agents],
-                summaries=dict(self._summaries),
-                grants=self._sequencer.grants,
-                plans=self.plans,
-                control=self.control,
-                bad_plans=self.bad_plans,
-                wall_seconds=time.monotonic() - started,
-                recorder_report=self.recorder_report,
-                step_walls=list(self._step_walls),
-                join_seconds=self.joined_at - started,
-                steps_seconds=self.stepped_at - self.joined_at,
-                steps_cpu_seconds=self.steps_cpu_seconds,
-            )
+    def begin(self) -> None:
+        """Rule 1: the initial plans are due (the sequencer awaits them from the start)."""
 
-    def _fail(self, exc: RunFailed) -> None:
-        with self._lock:
-            if self._error is None:
-                self._error = exc
-            self._finished.set()
+    def stalled(self, limit: float) -> str:
+        agents = self.topology.agents
+        due = ", ".join(agents[i] for i in sorted(self.sequencer.awaiting))
+        ev = self._event
+        what = "the initial plans" if ev is None else (
+            f"step {self.sequencer.events} ({_KINDS[ev.kind]} of agent {agents[ev.agent]} at t = {ev.t!r})"
+        )  # fmt: skip
+        return f"no answer within {limit:g} s for {what} from agent(s) {due}"
 
-    def _stalled(self, limit: float) -> str:
-        topo = self.topology
-        if self._phase == "join":
-            missing = [a for a in topo.agents if a not in self._alive]
-            shown = ", ".join(missing[:10]) + (", ..." if len(missing) > 10 else "")
-            extra = "" if self._recorder_alive or not self.expect_recorder else "; the recorder is missing"
-            return f"agents did not join within {limit:g} s (missing: {shown or 'none'}{extra})"
-        if self._phase in ("initial", "steps"):
-            due = ", ".join(topo.agents[i] for i in sorted(self._due))
-            return f"no plan within {limit:g} s for {self._what} from agent(s) {due}"
-        if self._phase == "summaries":
-            silent = ", ".join(a for a in topo.agents if a not in self._summaries)
-            return f"no summary within {limit:g} s from agent(s) {silent}"
-        return f"the recorder sent no verification within {limit:g} s"
+    def on_crash_report(self, agent: int) -> bool:
+        """Rule 3."""
+        if not self.sequencer.answer(agent, (CRASH, agent, 0), None):
+            return False
+        self._grant_msg(agent, "kill", self._event.t if self._event else 0.0, 0, None)
+        self._next_step()
+        return True
 
-    # -- the run (state machine, under the lock) -----------------------------------------
-    def _deliver(self, kind: str, key: str, payload: Any) -> None:
-        with self._lock:
-            if self._finished.is_set():
-                return
-            try:
-                self._handle(kind, key, payload)
-            except RunFailed as exc:
-                self._error = exc
-                self._finished.set()
-
-    def _advance_phase(self, phase: str) -> None:
-        self._phase = phase
-        self._progress_at = time.monotonic()
-
-    def _maybe_start(self) -> None:
-        topo = self.topology
-        if self._phase != "join" or len(self._alive) < topo.n:
+    def _on_plan(self, key: str, payload: bytes) -> None:
+        run = self.run
+        parts = run.keys.parse(key)
+        if parts is None or parts.agent not in self.index or run.phase != "steps":
             return
-        if self.expect_recorder and not self._recorder_alive:
+        self.plans += 1
+        try:
+            msg = decode(PlanMsg, payload)
+        except BadMessage:
+            self.bad_plans += 1
             return
-        self.joined_at = time.monotonic()
-        if self.cpu_probe is not None:
-            self._cpu_at_join = self.cpu_probe()
-        self._advance_phase("initial")
-        self._due = {i: (None, 0) for i in range(topo.n)}
-        self._what = "the initial plans"
-        self._publish_control("start")
+        tag, plan = self._read_plan(msg)
+        if tag is None or not self.sequencer.answer(self.index[parts.agent], tag, plan):
+            return  # stale or foreign: not an answer due
+        run.progressed()
+        if not self.sequencer.awaiting:
+            self._next_step()
+
+    def _read_plan(self, msg: PlanMsg) -> tuple[Tag | None, Plan | None]:
+        index = self.index
+        who = -1 if msg.cause_agent is None else index.get(msg.cause_agent)
+        if who is None:
+            return None, None
+        tag = (_CAUSES[msg.cause], who, msg.cause_seq)
+        if msg.t_next is None:
+            return tag, None
+        if msg.next_kind == "deliver":
+            sender = index.get(msg.next_sender or "")
+            if sender is None:
+                return None, None
+            return tag, (msg.t_next, DELIVER, sender, msg.next_seq)
+        return tag, (msg.t_next, FIRE, -1, 0)
 
     def _next_step(self) -> None:
-        """Grant the next event, or stop the run when there is none (rule 3)."""
-        seqr = self._sequencer
-        if self._phase == "steps":
-            self._step_walls.append(time.perf_counter() - self._step_started)
-            if self.progress is not None:
-                self.progress(self._last_t, self.topology.n + seqr.grants)
-        grant = seqr.next_grant()
-        if grant is None:
-            self.stepped_at = time.monotonic()
-            if self.cpu_probe is not None:
-                self.steps_cpu_seconds = self.cpu_probe() - self._cpu_at_join
-            self._advance_phase("summaries")
-            self._publish_control("stop")
+        """Grant the next event, or end the steps when there is none (rule 2, 4)."""
+        run = self.run
+        seqr = self.sequencer
+        if self._event is not None:
+            self.step_walls.append(time.perf_counter() - self._step_started)
+            if run.progress is not None:
+                run.progress(self._event.t, self.topology.n + seqr.grants)
+        ev = seqr.next_event()
+        if ev is None:
+            run.steps_over()
             return
-        t, i = grant
-        self._advance_phase("steps")
+        self._event = ev
         self._step_started = time.perf_counter()
-        self._last_t = t
-        self._seq[i] += 1
-        agent = self.topology.agents[i]
-        self._due = {j: (agent, self._seq[i]) for j in seqr.replanners(i)}
-        self._what = f"step {seqr.grants} (agent {agent} at t = {t!r})"
-        msg = GrantMsg(step=seqr.grants, agent=agent, t=t, seq=self._seq[i], wall=self.wall())
-        self.bus.publish(self.keys.clock(agent), encode(msg))
+        run.progressed()
+        sender = None if ev.sender < 0 else self.topology.agents[ev.sender]
+        self._grant_msg(ev.agent, _KINDS[ev.kind], ev.t, ev.seq, sender)
 
-    def _publish_control(self, kind: str) -> None:
-        msg = ControlMsg(kind=kind, t_end=self.t_end, wall=self.wall())  # type: ignore[arg-type]
-        self.bus.publish(self.keys.control, encode(msg))
-        self.control += 1
+    def _grant_msg(self, agent: int, kind: str, t: float, seq: int, sender: str | None) -> None:
+        name = self.topology.agents[agent]
+        msg = GrantMsg(
+            step=self.sequencer.events, agent=name, kind=kind, t=t, seq=seq, sender=sender,  # type: ignore[arg-type]
+            wall=self.run.clock.wall(),
+        )  # fmt: skip
+        self.run.bus.publish(self.run.keys.clock(name), encode(msg))
 
-    def _maybe_finish(self) -> None:
-        if self._phase == "summaries" and len(self._summaries) == self.topology.n:
-            self._advance_phase("report")
-        if self._phase == "report" and (self.recorder_report is not None or not self.expect_recorder):
-            self._advance_phase("done")
-            self._publish_control("done")
-            self._finished.set()
 
-    def _handle(self, kind: str, key: str, payload: Any) -> None:
-        keys = self.keys
-        if kind == "token":
-            where = keys.alive_of(key)
-            if where is None:
-                return
-            role, ident = where
-            if role == "agent" and ident in self._index:
-                if payload:
-                    self._alive.add(ident)
-                    self._maybe_start()
-                elif ident not in self._summaries:
-                    pid = self.pids.get(ident)
-                    who = f"agent '{ident}'" + (f" (pid {pid})" if pid else "")
-                    raise RunFailed(f"{who} left the run before its summary (liveliness lost)")
-            elif role == "recorder":
-                self._recorder_alive = bool(payload)
-                if payload:
-                    self._maybe_start()
-                elif self.expect_recorder and self.recorder_report is None:
-                    raise RunFailed("the recorder left the run before its verification (liveliness lost)")
-            return
-        if kind == "recorder":
-            try:
-                report = decode_obj(payload)
-            except BadMessage:
-                return
-            if isinstance(report, dict):
-                self.recorder_report = report
-                self._maybe_finish()
-            return
-        where = keys.agent_of(key)
-        if where is None or where[0] not in self._index:
-            return
-        agent = where[0]
-        if kind == "plan":
-            self.plans += 1
-            try:
-                plan = decode(PlanMsg, payload)
-            except BadMessage:
-                self.bad_plans += 1
-                return
-            i = self._index[agent]
-            if self._phase not in ("initial", "steps") or self._due.get(i) != (
-                plan.cause_agent,
-                plan.cause_seq,
-            ):
-                return  # stale or foreign: not the answer to this step
-            del self._due[i]
-            self._progress_at = time.monotonic()
-            self._sequencer.plan(i, float("inf") if plan.t_next is None else plan.t_next)
-            if not self._due:
-                self._next_step()
-        elif kind == "summary":
-            try:
-                self._summaries[agent] = decode(SummaryMsg, payload)
-            except BadMessage:
-                return
-            self._maybe_finish()
+def VirtualCoordinator(
+    bus: Any,
+    run_id: str,
+    topology: Topology,
+    x0: FloatArray,
+    t_end: float,
+    *,
+    faults: Any = None,
+    max_silence: float | None = None,
+    **options: Any,
+) -> RunCoordinator:
+    """The coordinator of a virtual-clock run: the lifecycle with a :class:`VirtualClock`.
 
-    def _report(self, agent: str) -> AgentReport:
-        s = self._summaries[agent]
-        return AgentReport(
-            agent=agent,
-            broadcasts=s.broadcasts,
-            trigger_times=list(s.trigger_times),
-            final_state=list(s.final_state),
-            psi=s.psi,
-            saturated_until=s.saturated_until,
-            rejected=s.rejected,
-            received=s.received,
-        )
+    ``faults`` is a :class:`bus.faults.FaultPlan` (or None); its crashes are the sequencer's.
+    """
+    crashes = tuple(faults.crashes) if faults is not None else ()
+    driver = VirtualClock(topology, t_end, crashes)
+    plan_doc = faults.to_dict() if faults is not None and faults.active else None
+    assert math.isfinite(t_end)
+    return RunCoordinator(
+        bus, run_id, topology, x0, t_end, driver, faults=plan_doc, max_silence=max_silence, **options
+    )

@@ -6,9 +6,10 @@ Rules:
    the description as metadata, subscribe to ``etswarm/<run>/**``, declare
    ``alive/recorder/<run>``.
 2. Every message is written on its key's channel. A message on a ``state`` key that a
-   receiver would refuse (does not decode, wrong dimension, non-finite, seq not above the
-   sender's last, sim time before its last) is written to ``<key>/rejected`` with the reason
-   and counted, never as a broadcast.
+   receiver would refuse (the acceptance rule of :mod:`agents.acceptance`, with sim time
+   not before the sender's last) is written to ``<key>/rejected`` with the reason and
+   counted, never as a broadcast. What the fault layers did (``agent/<id>/fault``) goes on
+   one ``faults`` channel, each record with the receiver named.
 3. The file is flushed at least every ``flush_interval`` seconds: a crash loses at most the
    chunk in progress.
 4. After ``control`` stop, once every agent's summary is in (or ``finish_timeout`` passed),
@@ -26,10 +27,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from agents.acceptance import refuse_state
 from bus.keys import RunKeys
 from bus.messages import (
     BadMessage,
     ControlMsg,
+    FaultMsg,
     GrantMsg,
     PlanMsg,
     StateMsg,
@@ -43,8 +46,10 @@ from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWrite
 from recorder.verify import verify_counts
 
 # The message model of each kind of key: agent/<id>/<kind>, and the run's own clock/control.
-_AGENT_MODELS: dict[str, Any] = {"plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg}
-_RUN_MODELS: dict[str, Any] = {"clock": GrantMsg, "control": ControlMsg}
+_MODELS: dict[str, Any] = {
+    "plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg, "fault": FaultMsg, "clock": GrantMsg,
+    "control": ControlMsg,
+}  # fmt: skip
 
 
 class RecorderSetupError(RuntimeError):
@@ -89,6 +94,7 @@ class RecorderNode:
         self.poll_interval = 0.005
         self._done = False
         self.rejected = 0
+        self.faults = 0
 
     def run(self) -> dict[str, Any]:
         keys = self.keys
@@ -144,14 +150,12 @@ class RecorderNode:
         return verification
 
     def _check_state(self, agent: str, msg: StateMsg) -> None:
-        """The receivers' acceptance rules, so that only real broadcasts are counted."""
-        if self.dimension is not None and len(msg.x_hat) != self.dimension:
-            raise BadMessage(f"x_hat has {len(msg.x_hat)} entries, the network has d = {self.dimension}")
+        """The receivers' acceptance rule, so that only real broadcasts are counted."""
         last_seq, last_t = self._last.get(agent, (0, 0.0))
-        if msg.seq <= last_seq:
-            raise BadMessage(f"seq {msg.seq} not above the last seen, {last_seq}")
-        if msg.t < last_t:
-            raise BadMessage(f"sim time {msg.t!r} before the sender's last, {last_t!r}")
+        why = refuse_state(msg.seq, msg.x_hat, dimension=self.dimension, last_seq=last_seq, t=msg.t,
+                           not_before=last_t)  # fmt: skip
+        if why is not None:
+            raise BadMessage(why)
         self._last[agent] = (msg.seq, msg.t)
 
     def _record(
@@ -164,16 +168,16 @@ class RecorderNode:
         sent: dict[str, int],
     ) -> str | None:
         """Write one message; the kind of a control message (start, stop, done), else None."""
-        keys = self.keys
-        where = keys.agent_of(key)
-        kind = where[1] if where else key[len(keys.root) + 1 :].split("/")[0]  # clock/<id> -> clock
-        model: Any = (_AGENT_MODELS if where else _RUN_MODELS).get(kind)
-        if model is None:
+        where = self.keys.parse(key)
+        kind = where.kind if where is not None else ""
+        model: Any = _MODELS.get(kind)
+        if where is None or model is None:
             return None  # config/run queries, liveliness, the recorder's own report
+        agent = where.agent or ""
         try:
             msg = decode(model, payload)
-            if kind == "state" and where is not None:
-                self._check_state(where[0], msg)
+            if kind == "state":
+                self._check_state(agent, msg)
         except BadMessage as exc:
             self.rejected += 1
             writer.add(f"{key}/rejected", "rejected",
@@ -183,12 +187,15 @@ class RecorderNode:
         data = msg.model_dump()
         wall_ns = int(data.get("wall", 0.0) * 1e9)
         seq = 0
-        if kind == "state" and where is not None:
+        if kind == "state":
             seq = msg.seq
-            if where[0] in seqs:
-                seqs[where[0]].append(seq)
-        elif kind == "summary" and where is not None:
-            sent[where[0]] = msg.broadcasts
+            if agent in seqs:
+                seqs[agent].append(seq)
+        elif kind == "summary":
+            sent[agent] = msg.broadcasts
+        elif kind == "fault":
+            key, data = self.keys.faults, {"receiver": agent, **data}
+            self.faults += 1
         writer.add(key, kind, data, log_ns, wall_ns, seq)
         if kind != "control":
             return None

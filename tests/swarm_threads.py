@@ -9,7 +9,8 @@ from typing import Any
 from agents.node import AgentNode, AgentOutcome
 from bus.transport import MemoryBus
 from coordinator.launch import make_run_document
-from coordinator.virtual import CoordinatorOutcome, VirtualCoordinator
+from coordinator.lifecycle import CoordinatorOutcome
+from coordinator.virtual import VirtualCoordinator
 from recorder.node import RecorderNode
 from topology import Topology
 from topology.load import effective_document, load_document
@@ -17,14 +18,18 @@ from topology.model import FloatArray
 
 
 def run_in_threads(
-    topology: Topology, x0: FloatArray, t_end: float, recording: Path | None = None, run_id: str = "t1"
+    topology: Topology, x0: FloatArray, t_end: float, recording: Path | None = None, run_id: str = "t1",
+    faults: Any = None, max_silence: float | None = None,
 ) -> tuple[CoordinatorOutcome, dict[str, AgentOutcome], dict[str, Any] | None]:
+    """A crashed agent's node stops handling messages and closes (its thread cannot SIGKILL)."""
     broker = MemoryBus()
     document, _ = load_document(topology.source)
-    doc = make_run_document(run_id, effective_document(document, {"horizon": t_end}), topology, x0, t_end)
+    doc = make_run_document(
+        run_id, effective_document(document, {"horizon": t_end}), topology, x0, t_end, faults, max_silence
+    )
     coord = VirtualCoordinator(
         broker.node(), run_id, topology, x0, t_end, run_document=doc, expect_recorder=recording is not None,
-        join_timeout=10, step_timeout=10,
+        join_timeout=10, step_timeout=10, faults=faults, max_silence=max_silence,
     )  # fmt: skip
     coord.serve()
     outcomes: dict[str, AgentOutcome] = {}
@@ -34,7 +39,7 @@ def run_in_threads(
     def agent_main(a: str) -> None:
         node = broker.node()
         try:
-            outcomes[a] = AgentNode(node, run_id, a, config_timeout=5).run()
+            outcomes[a] = AgentNode(node, run_id, a, config_timeout=5, kill=node.close).run()
         except BaseException as exc:  # surfaced by the caller
             errors.append(exc)
         finally:

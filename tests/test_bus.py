@@ -14,13 +14,19 @@ from bus.messages import BadMessage, ControlMsg, GrantMsg, PlanMsg, StateMsg, de
 
 
 def test_keys_put_the_sender_in_the_key() -> None:
-    """Every per-agent key names the agent; agent_of reads it back."""
+    """Every per-agent key names the agent; the one parser reads every key of the run back."""
     k = RunKeys("r1")
     assert k.state("3") == "etswarm/r1/agent/3/state"
     assert k.clock("3") == "etswarm/r1/clock/3"
-    assert k.agent_of(k.plan("a-b")) == ("a-b", "plan")
-    assert k.alive_of(k.alive("agent", "7")) == ("agent", "7")
-    assert k.agent_of("etswarm/other/agent/3/state") is None
+    assert k.parse(k.plan("a-b")) == ("plan", "a-b", None)
+    assert k.parse(k.fault("2")) == ("fault", "2", None)
+    assert k.parse(k.alive("agent", "7")) == ("alive", "7", "agent")
+    assert k.parse(k.clock("4")) == ("clock", "4", None)
+    assert k.parse(k.control) == ("control", None, None)
+    assert k.parse(k.recorder_report) == ("report", None, None)
+    assert k.parse("etswarm/other/agent/3/state") is None
+    assert k.parse("etswarm/r1/agent/3/state/extra") is None
+    assert k.parse("etswarm/r1/agent/3/bogus") is None
 
 
 @pytest.mark.parametrize("bad", ["a/b", "x*", "$x", "a b", "", "q?", "h#"])
@@ -86,5 +92,5 @@ def test_control_and_grant_times_must_be_finite() -> None:
         decode(ControlMsg, msgpack.packb({"kind": "stop", "t_end": float("nan"), "wall": 0.0}))
     with pytest.raises(BadMessage):
         decode(GrantMsg, msgpack.packb({"step": 1, "agent": "1", "t": float("inf"), "seq": 2, "wall": 0.0}))
-    plan = PlanMsg(cause_agent=None, cause_seq=0, t_next=None, wall=0.0)
+    plan = PlanMsg(cause="start", cause_agent=None, cause_seq=0, t_next=None, wall=0.0)
     assert decode(PlanMsg, encode(plan)) == plan

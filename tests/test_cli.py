@@ -15,6 +15,7 @@ from tests.helpers import dump, paper_doc
 SUMMARY_KEYS = {
     "topology", "clock", "t_end", "agents", "broadcasts", "total_broadcasts", "trigger_times",
     "gains", "t_sf", "min_inter_event", "final_state", "bipartition", "consensus_error",
+    "links", "crashed", "keepalives", "gauge_drift",
 }  # fmt: skip
 
 
@@ -47,7 +48,7 @@ def test_check_prints_a_readable_table(capsys: pytest.CaptureFixture[str]) -> No
 
 
 def test_simulate_json_is_the_run_summary(capsys: pytest.CaptureFixture[str]) -> None:
-    """simulate --json prints only the summary, with every key of DESIGN section 3."""
+    """simulate --json prints only the summary, with every key of DESIGN sections 3 and 7."""
     assert main(["simulate", "paper-g1", "--x0-seed", "0", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert set(summary) == SUMMARY_KEYS

@@ -1,0 +1,88 @@
+"""One agent as every clock drives it: its sans-io core behind its receiver-side fault layer.
+
+The exact clock (``simulate``) and the agent shells drive this same object, so that they
+apply the same copies at the same times (DESIGN section 7); the core and the law never know
+about faults. Rules:
+
+1. A neighbour's copy goes through the inbox first (:mod:`bus.inbox`): dropped, held, or
+   applied at once at the time the caller gives.
+2. The plan is the earliest of the core's own firing and the inbox's next held delivery, in
+   the sequencer's form ``(t, kind, sender rank, seq)``; a delivery before a firing at one
+   sim time.
+3. A granted delivery applies the held copy at its apply time, unless it is stale.
+4. A crash finishes the core at the crash time; the agent does nothing after.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from agents.core import AgentCore, AgentReport, Broadcast
+from bus.inbox import Fates, HeldCopy, Inbox
+from coordinator.sequencer import DELIVER, FIRE, Plan
+
+
+class NoFaults:
+    """The empty fault plan: every copy is delivered at once."""
+
+    def fate(self, sender: str, receiver: str, seq: int, t: float) -> float | None:
+        return 0.0
+
+
+class AgentRuntime:
+    """An agent core with its inbox (rules at the top of this module)."""
+
+    def __init__(self, core: AgentCore, rank: Mapping[str, int], plan: Fates | None = None) -> None:
+        self.core = core
+        self.inbox = Inbox(core.agent, core.config.neighbours, rank, plan or NoFaults())
+        self.crashed: float | None = None
+        self.sender_of_rank = {k: j for j, k in self.inbox.rank.items()}
+
+    @property
+    def agent(self) -> str:
+        return self.core.agent
+
+    def on_copy(
+        self, t_apply: float, sender: str, seq: int, t: float, x_hat: tuple[float, ...]
+    ) -> tuple[str, float]:
+        """Take a neighbour's copy stamped ``t`` (rule 1): ("applied", t_apply), ("dropped", t),
+        ("delayed", the time it will be applied) or ("rejected", t_apply)."""
+        delay = self.inbox.offer(sender, seq, t, x_hat)
+        if delay is None:
+            return "dropped", t
+        if delay > 0.0:
+            return "delayed", t + delay
+        return self._apply(t_apply, sender, seq, x_hat), t_apply
+
+    def plan(self) -> Plan | None:
+        """The next event of this agent (rule 2), or None."""
+        t_fire = self.core.next_event_time
+        held = self.inbox.next_delivery()
+        if held is not None and held.t_apply <= t_fire and held.t_apply <= self.core.config.t_end:
+            return (held.t_apply, DELIVER, held.rank, held.seq)
+        return None if t_fire == math.inf else (t_fire, FIRE, -1, 0)
+
+    def deliver(self) -> tuple[HeldCopy, str]:
+        """Apply the held copy due first (rule 3): the copy and "applied", "stale" or "rejected"."""
+        copy = self.inbox.take()
+        if self.inbox.is_stale(copy.sender, copy.seq):
+            self.inbox.discard_stale(copy.sender)
+            return copy, "stale"
+        return copy, self._apply(copy.t_apply, copy.sender, copy.seq, copy.x_hat)
+
+    def fire(self, t: float) -> Broadcast:
+        return self.core.fire(t)
+
+    def crash(self, t: float) -> AgentReport:
+        """Finish at the crash time (rule 4)."""
+        self.crashed = t
+        report = self.core.finish(max(t, self.core.t_ref))
+        report.crashed = t
+        return report
+
+    def _apply(self, t_apply: float, sender: str, seq: int, x_hat: tuple[float, ...]) -> str:
+        if not self.core.receive(t_apply, sender, seq, x_hat):
+            return "rejected"
+        self.inbox.applied(sender, seq)
+        return "applied"

@@ -1,0 +1,149 @@
+"""The agent's virtual-clock driver: state -> plan, grant -> fire, deliver or crash.
+
+Rules (what the driver does with each message of the steps; the law is in the core, the
+fault layer in :class:`agents.runtime.AgentRuntime`):
+
+1. At the start, broadcast x(0) (seq 1, t = 0). Once every neighbour's initial broadcast is
+   in, begin and publish the first plan (cause ``start``).
+2. A neighbour's accepted broadcast goes through the fault layer (dropped, held or applied
+   at its stamp) and is answered by a fresh plan tagged with it (cause ``state``): a dropped
+   or delayed copy is answered too, so no step waits for a plan that never comes.
+3. A grant ``fire`` at t: fire, broadcast, publish the plan tagged with its own broadcast.
+   A grant ``deliver``: apply the held copy due first (or discard it as stale), publish the
+   plan tagged ``deliver``. A grant ``crash``: report at the crash time and wait for the
+   coordinator's ``kill``; then die (:attr:`kill`, SIGKILL in a process).
+4. Whatever the fault layer did (drop, delay, stale, crash) is published on
+   ``agent/<id>/fault`` after the plan, off the critical path: it is on the record.
+5. A grant that does not fit the agent's plan is rejected and counted.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from agents.acceptance import refuse_state
+from agents.core import AgentReport, Broadcast
+from agents.runtime import AgentRuntime
+from bus.clock import Clock
+from bus.keys import RunKeys
+from bus.messages import FaultMsg, GrantMsg, PlanMsg, StateMsg, encode
+from bus.transport import Bus
+from coordinator.sequencer import DELIVER
+
+Reject = Callable[[str], None]
+
+
+class VirtualAgent:
+    """Drives one agent's runtime on the virtual clock (rules at the top of this module)."""
+
+    def __init__(
+        self, bus: Bus, keys: RunKeys, runtime: AgentRuntime, clock: Clock, reject: Reject,
+        on_crash: Callable[[AgentReport], None],
+    ) -> None:  # fmt: skip
+        self.bus = bus
+        self.keys = keys
+        self.runtime = runtime
+        self.core = runtime.core
+        self.clock = clock
+        self.reject = reject
+        self.on_crash = on_crash
+        self._sender_of = runtime.sender_of_rank
+        self._wire_seq: dict[str, int] = {}  # the last seq accepted off the wire, per sender
+        self._crash_report: AgentReport | None = None
+
+    def start(self, x0: list[float]) -> None:
+        """Rule 1: the initial broadcast."""
+        self._publish_state(self.core.start(x0))
+
+    def on_state(self, sender: str, msg: StateMsg) -> None:
+        """Rule 2."""
+        core = self.core
+        if self.runtime.crashed is not None:
+            return  # a crashed agent receives nothing
+        why = refuse_state(
+            msg.seq, msg.x_hat, dimension=core.config.dimension, last_seq=self._wire_seq.get(sender, 0),
+            t=msg.t, not_before=core.t_ref, t_end=core.config.t_end,
+        )  # fmt: skip
+        if why is not None:
+            self.reject(f"state from {sender}: {why}")
+            return
+        self._wire_seq[sender] = msg.seq
+        x_hat = tuple(msg.x_hat)
+        outcome, t_apply = self.runtime.on_copy(msg.t, sender, msg.seq, msg.t, x_hat)
+        if outcome == "rejected":
+            self.reject(f"state from {sender}: seq {msg.seq} not above the last applied")
+            return
+        if core.running:
+            self._publish_plan("state", sender, msg.seq)
+        elif core.ready:
+            core.begin()
+            self._publish_plan("start", None, 0)
+        if outcome == "dropped":
+            self._publish_fault("drop", sender, msg.seq, msg.t)
+        elif outcome == "delayed":
+            self._publish_fault("delay", sender, msg.seq, msg.t, t_apply)
+
+    def on_grant(self, grant: GrantMsg) -> None:
+        """Rules 3 and 5."""
+        core = self.core
+        if grant.kind == "kill":
+            if self._crash_report is not None:
+                self.on_crash(self._crash_report)
+            return
+        if self.runtime.crashed is not None:
+            return
+        if not core.running or grant.t < core.t_ref or not math.isfinite(grant.t):
+            self.reject(f"clock: grant {grant.step} ({grant.kind} at t {grant.t!r}) does not fit")
+            return
+        if grant.kind == "crash":
+            self._crash_report = self.runtime.crash(grant.t)
+            self._publish_fault("crash", None, 0, grant.t)
+            return
+        plan = self.runtime.plan()
+        if grant.kind == "fire":
+            if grant.seq != core.seq + 1 or plan is None or plan[0] != grant.t or plan[1] == DELIVER:
+                self.reject(f"clock: grant {grant.step} (fire, seq {grant.seq}, t {grant.t!r}) does not fit")
+                return
+            b = self.runtime.fire(grant.t)
+            self._publish_state(b)
+            self._publish_plan("state", self.core.agent, b.seq)
+            return
+        expected = None
+        if plan is not None and plan[1] == DELIVER:
+            expected = (plan[0], self._sender_of[plan[2]], plan[3])
+        if expected != (grant.t, grant.sender, grant.seq):
+            self.reject(f"clock: grant {grant.step} (deliver {grant.sender}/{grant.seq}) does not fit")
+            return
+        copy, outcome = self.runtime.deliver()
+        self._publish_plan("deliver", copy.sender, copy.seq)
+        if outcome == "stale":
+            self._publish_fault("stale", copy.sender, copy.seq, copy.t, copy.t_apply)
+
+    @property
+    def crash_report(self) -> AgentReport | None:
+        """The report made at the crash (None: no crash)."""
+        return self._crash_report
+
+    # -- publications --------------------------------------------------------------------
+    def _publish_state(self, b: Broadcast) -> None:
+        msg = StateMsg(seq=b.seq, t=b.t, x_hat=list(b.x_hat), wall=self.clock.wall())
+        self.bus.publish(self.keys.state(self.core.agent), encode(msg))
+
+    def _publish_plan(self, cause: str, agent: str | None, seq: int) -> None:
+        plan = self.runtime.plan()
+        if plan is None:
+            nxt: dict[str, object] = {"t_next": None}
+        elif plan[1] == DELIVER:
+            nxt = {"t_next": plan[0], "next_kind": "deliver", "next_sender": self._sender_of[plan[2]],
+                   "next_seq": plan[3]}  # fmt: skip
+        else:
+            nxt = {"t_next": plan[0], "next_kind": "fire"}
+        msg = PlanMsg(cause=cause, cause_agent=agent, cause_seq=seq, wall=self.clock.wall(), **nxt)  # type: ignore[arg-type]
+        self.bus.publish(self.keys.plan(self.core.agent), encode(msg))
+
+    def _publish_fault(
+        self, kind: str, sender: str | None, seq: int, t: float, t_apply: float | None = None
+    ) -> None:
+        msg = FaultMsg(kind=kind, sender=sender, seq=seq, t=t, t_apply=t_apply, wall=self.clock.wall())  # type: ignore[arg-type]
+        self.bus.publish(self.keys.fault(self.core.agent), encode(msg))

@@ -1,0 +1,96 @@
+"""One receiver's side of the fault layer (DESIGN section 7): pure, no clock, no I/O.
+
+Rules:
+
+1. ``offer`` draws the fate of an arriving copy from the fault plan: dropped, delivered at
+   once (the caller applies it now), or held until ``stamp + delay``.
+2. Held copies leave in the order (apply time, sender's rank, seq): ``next_delivery`` is the
+   earliest, ``take`` removes it.
+3. A copy older than one already applied from the same sender is stale: ``is_stale`` says
+   so, and the caller discards it instead of applying it.
+4. Every copy is counted on its link: delivered (applied), dropped, delayed, stale.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+
+class Fates(Protocol):
+    """What the inbox needs of a fault plan (:class:`bus.faults.FaultPlan`)."""
+
+    def fate(self, sender: str, receiver: str, seq: int, t: float) -> float | None:
+        """None: dropped; 0.0: delivered at once; > 0: the delay in sim seconds."""
+
+
+@dataclass
+class LinkCounts:
+    """The copies of one sender's broadcasts at one receiver."""
+
+    delivered: int = 0
+    dropped: int = 0
+    delayed: int = 0
+    stale: int = 0
+
+
+@dataclass(frozen=True, order=True)
+class HeldCopy:
+    """A delayed copy: applied at ``t_apply``; ``rank`` is the sender's place in agent order."""
+
+    t_apply: float
+    rank: int
+    seq: int
+    sender: str
+    t: float  # the sender's stamp
+    x_hat: tuple[float, ...]
+
+
+class Inbox:
+    """The copies arriving at ``receiver`` (rules at the top of this module)."""
+
+    def __init__(self, receiver: str, senders: Sequence[str], rank: Mapping[str, int], plan: Fates) -> None:
+        self.receiver = receiver
+        self.plan = plan
+        self.rank = {s: rank[s] for s in senders}  # each sender's place in agent order
+        self.counts = {s: LinkCounts() for s in senders}
+        self._applied = dict.fromkeys(senders, 0)
+        self._held: list[HeldCopy] = []
+
+    def offer(self, sender: str, seq: int, t: float, x_hat: tuple[float, ...]) -> float | None:
+        """The fate of a copy stamped ``t`` (rule 1): None dropped, 0.0 apply now, > 0 held."""
+        delay = self.plan.fate(sender, self.receiver, seq, t)
+        if delay is None:
+            self.counts[sender].dropped += 1
+        elif delay > 0.0:
+            self.counts[sender].delayed += 1
+            heapq.heappush(self._held, HeldCopy(t + delay, self.rank[sender], seq, sender, t, x_hat))
+        return delay
+
+    def next_delivery(self) -> HeldCopy | None:
+        """The held copy due first (rule 2), or None."""
+        return self._held[0] if self._held else None
+
+    def take(self) -> HeldCopy:
+        """Remove and return the held copy due first."""
+        return heapq.heappop(self._held)
+
+    def is_stale(self, sender: str, seq: int) -> bool:
+        """True if a newer copy from ``sender`` was already applied (rule 3)."""
+        return seq < self._applied[sender]
+
+    def applied(self, sender: str, seq: int) -> None:
+        """Count a copy the receiver applied."""
+        self._applied[sender] = seq
+        self.counts[sender].delivered += 1
+
+    def discard_stale(self, sender: str) -> None:
+        """Count a stale copy the receiver discarded."""
+        self.counts[sender].stale += 1
+
+    @property
+    def held(self) -> int:
+        """Copies still held (in flight at the end of a run)."""
+        return len(self._held)

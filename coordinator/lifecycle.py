@@ -1,0 +1,356 @@
+"""The coordinator's lifecycle of a run, whatever the clock (DESIGN sections 3 and 4).
+
+Rules:
+
+1. Serve ``config/<id>`` (each agent's row, x0, its neighbours' ranks, the fault plan and
+   the keepalive; an unknown id gets an error reply naming the topology) and ``run`` (the
+   topology document and run parameters, for the recorder).
+2. Wait until every agent's token (and the recorder's, when one is expected) is present,
+   then publish ``control`` start and hand the run to the clock driver.
+3. When the driver says the steps are over, publish ``control`` stop, collect every agent's
+   summary (and the recorder's report), and publish ``control`` done: only then may agents
+   and recorder close their sessions.
+4. An agent that crashed by the fault plan is an expected absence: its summary came at its
+   crash, its token may vanish. Any other agent's token vanishing before its summary, or any
+   phase making no progress for its timeout, ends the run with :class:`RunFailed` naming the
+   agent: nothing waits forever.
+5. Messages are handled where the bus delivers them, one at a time under the lock, each
+   kind by its own handler; the calling thread is the watchdog.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from agents.config import agent_config
+from agents.core import AgentReport
+from bus.clock import Clock, SystemClock
+from bus.keys import RunKeys
+from bus.messages import BadMessage, ControlMsg, SummaryMsg, decode, decode_obj, encode, encode_obj
+from bus.transport import Bus
+from topology.model import FloatArray, Topology
+
+
+class RunFailed(RuntimeError):
+    """The distributed run cannot go on; the message names the agent and the reason."""
+
+
+@dataclass
+class CoordinatorOutcome:
+    """What the coordinator learned: agent summaries and the control traffic it saw."""
+
+    reports: list[AgentReport]
+    summaries: dict[str, SummaryMsg]
+    grants: int
+    plans: int
+    control: int
+    bad_plans: int
+    wall_seconds: float
+    recorder_report: dict[str, Any] | None = None
+    step_walls: list[float] = field(default_factory=list)
+    join_seconds: float = 0.0
+    steps_seconds: float = 0.0
+    steps_cpu_seconds: float | None = None  # CPU of every process of the swarm while stepping
+    crashed: dict[str, float] = field(default_factory=dict)
+
+
+Progress = Callable[[float, int], None]
+
+
+class ClockDriver(Protocol):
+    """What the lifecycle needs of a clock driver (:mod:`coordinator.virtual`)."""
+
+    plans: int
+    bad_plans: int
+    step_walls: list[float]
+
+    @property
+    def grants(self) -> int:
+        """Events granted so far."""
+
+    def attach(self, run: RunCoordinator) -> None:
+        """Declare the driver's subscriptions; ``run`` is the lifecycle it reports to."""
+
+    def begin(self) -> None:
+        """The run has started (control start is out)."""
+
+    def on_crash_report(self, agent: int) -> bool:
+        """The summary of a crashed agent has arrived; False if no crash of it was due."""
+
+    def stalled(self, limit: float) -> str:
+        """What the driver has waited for in vain for ``limit`` seconds."""
+
+
+def report_of(agent: str, s: SummaryMsg) -> AgentReport:
+    """An agent's report as its summary message carries it."""
+    d = len(s.final_state)
+    return AgentReport(
+        agent=agent,
+        broadcasts=s.broadcasts,
+        trigger_times=list(s.trigger_times),
+        final_state=list(s.final_state),
+        psi=s.psi,
+        saturated_until=s.saturated_until,
+        rejected=s.rejected,
+        received=s.received,
+        keepalives=s.keepalives,
+        finished_at=s.finished_at,
+        since_saturation=[(r[0], tuple(r[1 : 1 + d]), tuple(r[1 + d :])) for r in s.since_saturation],
+        crashed=s.crashed,
+    )
+
+
+class RunCoordinator:
+    """One run's lifecycle (rules at the top of this module), with a clock driver for the steps."""
+
+    def __init__(
+        self,
+        bus: Bus,
+        run_id: str,
+        topology: Topology,
+        x0: FloatArray,
+        t_end: float,
+        driver: ClockDriver,
+        *,
+        run_document: dict[str, Any] | None = None,
+        expect_recorder: bool = False,
+        join_timeout: float = 60.0,
+        step_timeout: float = 20.0,
+        progress: Progress | None = None,
+        clock: Clock | None = None,
+        faults: dict[str, Any] | None = None,
+        max_silence: float | None = None,
+    ) -> None:
+        self.bus = bus
+        self.keys = RunKeys(run_id)
+        self.topology = topology
+        self.x0 = np.asarray(x0, dtype=np.float64)
+        self.t_end = t_end
+        self.driver = driver
+        self.run_document = run_document or {}
+        self.expect_recorder = expect_recorder
+        self.join_timeout = join_timeout
+        self.step_timeout = step_timeout
+        self.progress = progress
+        self.clock = clock or SystemClock()
+        self.faults = faults
+        self.max_silence = max_silence
+        self.pids: dict[str, int] = {}
+        self.watch: Callable[[], None] | None = None  # called while waiting (process checks)
+        self.cpu_probe: Callable[[], float] | None = None  # CPU seconds of the swarm so far
+        self.steps_cpu_seconds: float | None = None
+        self._cpu_at_join = 0.0
+        self.index = {a: i for i, a in enumerate(topology.agents)}
+        self.lock = threading.Lock()
+        self._finished = threading.Event()
+        self._error: RunFailed | None = None
+        self.phase = "join"  # join -> steps -> summaries -> report -> done
+        self._progress_at = self.clock.monotonic()
+        self._alive: set[str] = set()
+        self._recorder_alive = False
+        self._summaries: dict[str, SummaryMsg] = {}
+        self.crashed: dict[str, float] = {}
+        self.recorder_report: dict[str, Any] | None = None
+        self.control = 0
+        self.joined_at = self.stepped_at = 0.0
+
+    # -- set-up --------------------------------------------------------------------------
+    def serve(self) -> None:
+        """Declare the queryables and subscriptions; call before any agent starts."""
+        keys = self.keys
+        self.bus.serve(f"{keys.root}/config/*", self._config_reply)
+        self.bus.serve(keys.run, lambda _k: (True, encode_obj(self.run_document)))
+        self.bus.subscribe(f"{keys.root}/agent/*/summary", self._guarded(self._on_summary))
+        self.bus.subscribe(keys.recorder_report, self._guarded(self._on_recorder_report))
+        self.bus.watch_tokens(f"{keys.root}/alive/*/*", self._guarded(self._on_token))
+        self.driver.attach(self)
+        self.bus.declare_token(keys.alive("coordinator", keys.run_id))
+
+    def _config_reply(self, key: str) -> tuple[bool, bytes]:
+        parts = self.keys.parse(key)
+        agent = parts.agent if parts is not None and parts.kind == "config" else key
+        i = self.index.get(agent or "")
+        if i is None:
+            topo = self.topology
+            known = ", ".join(topo.agents[:10]) + (", ..." if topo.n > 10 else "")
+            return False, f"agent '{agent}' is not in topology '{topo.name}' (agents: {known})".encode()
+        cfg = agent_config(self.topology, i, self.t_end)
+        return True, encode_obj(
+            {
+                "config": cfg.to_dict(),
+                "x0": self.x0[i].tolist(),
+                "ranks": {j: self.index[j] for j in cfg.neighbours},
+                "agents": list(self.topology.agents),
+                "faults": self.faults,
+                "max_silence": self.max_silence,
+            }
+        )
+
+    # -- the run (watchdog) --------------------------------------------------------------
+    def run(self) -> CoordinatorOutcome:
+        started = self.clock.monotonic()
+        with self.lock:
+            self._progress_at = started
+            self._maybe_start()
+        while not self.clock.wait(self._finished, 0.25):
+            if self.watch is not None:
+                try:
+                    self.watch()
+                except RunFailed as exc:
+                    self.fail(exc)
+                    break
+            with self.lock:
+                limit = self.join_timeout if self.phase == "join" else self.step_timeout
+                if self.clock.monotonic() - self._progress_at > limit:
+                    self.fail(RunFailed(self._stalled(limit)))
+        with self.lock:
+            if self._error is not None:
+                raise self._error
+            d = self.driver
+            return CoordinatorOutcome(
+                reports=[report_of(a, self._summaries[a]) for a in self.topology.agents],
+                summaries=dict(self._summaries),
+                grants=d.grants,
+                plans=d.plans,
+                control=self.control,
+                bad_plans=d.bad_plans,
+                wall_seconds=self.clock.monotonic() - started,
+                recorder_report=self.recorder_report,
+                step_walls=list(d.step_walls),
+                join_seconds=self.joined_at - started,
+                steps_seconds=self.stepped_at - self.joined_at,
+                steps_cpu_seconds=self.steps_cpu_seconds,
+                crashed=dict(self.crashed),
+            )
+
+    def fail(self, exc: RunFailed) -> None:
+        """End the run with ``exc`` (the first failure wins)."""
+        if self._error is None:
+            self._error = exc
+        self._finished.set()
+
+    def progressed(self) -> None:
+        """The run moved: the watchdog's timeout starts again."""
+        self._progress_at = self.clock.monotonic()
+
+    def _stalled(self, limit: float) -> str:
+        topo = self.topology
+        if self.phase == "join":
+            missing = [a for a in topo.agents if a not in self._alive]
+            shown = ", ".join(missing[:10]) + (", ..." if len(missing) > 10 else "")
+            extra = "" if self._recorder_alive or not self.expect_recorder else "; the recorder is missing"
+            return f"agents did not join within {limit:g} s (missing: {shown or 'none'}{extra})"
+        if self.phase == "steps":
+            return self.driver.stalled(limit)
+        if self.phase == "summaries":
+            silent = ", ".join(a for a in topo.agents if a not in self._summaries)
+            return f"no summary within {limit:g} s from agent(s) {silent}"
+        return f"the recorder sent no verification within {limit:g} s"
+
+    # -- the lifecycle (under the lock) --------------------------------------------------
+    def _guarded(self, handler: Callable[[str, Any], None]) -> Callable[[str, Any], None]:
+        def deliver(key: str, payload: Any) -> None:
+            with self.lock:
+                if self._finished.is_set():
+                    return
+                try:
+                    handler(key, payload)
+                except RunFailed as exc:
+                    self.fail(exc)
+
+        return deliver
+
+    guarded = _guarded
+
+    def _advance_phase(self, phase: str) -> None:
+        self.phase = phase
+        self.progressed()
+
+    def _maybe_start(self) -> None:
+        if self.phase != "join" or len(self._alive) < self.topology.n:
+            return
+        if self.expect_recorder and not self._recorder_alive:
+            return
+        self.joined_at = self.clock.monotonic()
+        if self.cpu_probe is not None:
+            self._cpu_at_join = self.cpu_probe()
+        self._advance_phase("steps")
+        self._publish_control("start")
+        self.driver.begin()
+
+    def steps_over(self) -> None:
+        """The driver has no event left before the horizon (rule 3)."""
+        self.stepped_at = self.clock.monotonic()
+        if self.cpu_probe is not None:
+            self.steps_cpu_seconds = self.cpu_probe() - self._cpu_at_join
+        self._advance_phase("summaries")
+        self._publish_control("stop")
+        self._maybe_finish()
+
+    def _publish_control(self, kind: str) -> None:
+        msg = ControlMsg(kind=kind, t_end=self.t_end, wall=self.clock.wall())  # type: ignore[arg-type]
+        self.bus.publish(self.keys.control, encode(msg))
+        self.control += 1
+
+    def _maybe_finish(self) -> None:
+        if self.phase == "summaries" and len(self._summaries) == self.topology.n:
+            self._advance_phase("report")
+        if self.phase == "report" and (self.recorder_report is not None or not self.expect_recorder):
+            self._advance_phase("done")
+            self._publish_control("done")
+            self._finished.set()
+
+    def _on_token(self, key: str, alive: bool) -> None:
+        parts = self.keys.parse(key)
+        if parts is None or parts.kind != "alive":
+            return
+        ident = parts.agent or ""
+        if parts.role == "agent" and ident in self.index:
+            if alive:
+                self._alive.add(ident)
+                self._maybe_start()
+            elif ident not in self._summaries:
+                pid = self.pids.get(ident)
+                who = f"agent '{ident}'" + (f" (pid {pid})" if pid else "")
+                raise RunFailed(f"{who} left the run before its summary (liveliness lost)")
+        elif parts.role == "recorder":
+            self._recorder_alive = alive
+            if alive:
+                self._maybe_start()
+            elif self.expect_recorder and self.recorder_report is None:
+                raise RunFailed("the recorder left the run before its verification (liveliness lost)")
+
+    def _on_recorder_report(self, key: str, payload: bytes) -> None:
+        try:
+            report = decode_obj(payload)
+        except BadMessage:
+            return
+        if isinstance(report, dict):
+            self.recorder_report = report
+            self._maybe_finish()
+
+    def _on_summary(self, key: str, payload: bytes) -> None:
+        parts = self.keys.parse(key)
+        if parts is None or parts.agent not in self.index:
+            return
+        agent = parts.agent
+        try:
+            summary = decode(SummaryMsg, payload)
+        except BadMessage:
+            return
+        if summary.crashed is not None:
+            if agent in self._summaries:
+                return
+            self._summaries[agent] = summary
+            self.crashed[agent] = summary.crashed
+            if not self.driver.on_crash_report(self.index[agent]):
+                del self._summaries[agent], self.crashed[agent]  # no crash of it was due
+            return
+        if self.phase in ("summaries", "report"):
+            self._summaries[agent] = summary
+            self._maybe_finish()
