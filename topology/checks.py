@@ -24,8 +24,17 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from bus.keys import check_chunk
 from topology.errors import TopologyError
 from topology.gains import compute_gains
+from topology.limits import (
+    HORIZON,
+    MAX_DENSE_STATES,
+    MAX_MAGNITUDE,
+    check_agents,
+    check_dimension,
+    magnitude_ok,
+)
 from topology.model import Edge, FloatArray, InputEdge, Protocol, Topology
 from topology.schema import TopologySpec
 
@@ -50,6 +59,10 @@ def _check_weight(
     if not np.all(np.isfinite(w)):
         raise TopologyError(f"{label}: weight has a non-finite entry")
     scale = float(np.max(np.abs(w)))
+    if not magnitude_ok(scale):
+        raise TopologyError(
+            f"{label}: weight entry of magnitude {scale:.3g} is over the limit {MAX_MAGNITUDE:g}"
+        )
     if scale == 0.0:
         raise TopologyError(f"{label}: weight is the zero matrix (leave the edge out instead)")
     asym = float(np.max(np.abs(w - w.T)))
@@ -86,6 +99,10 @@ def _check_protocol(p: Protocol) -> None:
     for name in ("saturation", "rho", "delta", "beta", "theta", "psi0"):
         if not np.isfinite(getattr(p, name)):
             raise TopologyError(f"protocol.{name} must be finite")
+        if not magnitude_ok(getattr(p, name)):
+            raise TopologyError(
+                f"protocol.{name} = {getattr(p, name):g} is over the magnitude limit {MAX_MAGNITUDE:g}"
+            )
 
 
 def _balance(labels: Sequence[str], links: Sequence[tuple[int, int, int]]) -> NDArray[np.int64]:
@@ -178,6 +195,12 @@ def _check_assumption1(n: int, d: int, edges: Sequence[Edge]) -> None:
     # test is linear in the edges; only networks that lean on semi-definite edges need the spectrum.
     if len(_reachable(n, [(e.i, e.j) for e in edges if e.definite])) == n:
         return
+    if n * d > MAX_DENSE_STATES:
+        raise TopologyError(
+            f"Assumption 1 cannot be checked: the definite weights do not span the network, and the "
+            f"dense spectrum of D* L D* is limited to n d = {MAX_DENSE_STATES} states (this one has "
+            f"{n * d}); make the weights of a spanning tree definite"
+        )
     eig = np.linalg.eigvalsh(gauged_laplacian(n, d, edges))
     tol = EIG_RTOL * max(float(eig[-1]), 1.0) * n
     nullity = int(np.sum(eig < tol))
@@ -192,8 +215,14 @@ def build_topology(spec: TopologySpec, source: str = "") -> Topology:
     """Check ``spec`` against the rules at the top of this module and build the Topology."""
     d = spec.dimension
     agents = tuple(spec.agents)
+    check_dimension("dimension", d)
+    check_agents("agents", len(agents))
     index: dict[str, int] = {}
     for k, a in enumerate(agents):
+        try:
+            check_chunk("agent id", a)
+        except ValueError as exc:
+            raise TopologyError(str(exc)) from None
         if a in index:
             raise TopologyError(f"agent '{a}' is listed twice")
         index[a] = k
@@ -223,6 +252,8 @@ def build_topology(spec: TopologySpec, source: str = "") -> Topology:
             raise TopologyError(f"input {name}: must have {d} entries, got {len(value)}")
         if not all(np.isfinite(value)):
             raise TopologyError(f"input {name}: has a non-finite entry")
+        if not all(magnitude_ok(v) for v in value):
+            raise TopologyError(f"input {name}: an entry is over the magnitude limit {MAX_MAGNITUDE:g}")
         input_values[k] = value
     input_edges: list[InputEdge] = []
     seen_inputs: set[tuple[str, str]] = set()
@@ -246,6 +277,10 @@ def build_topology(spec: TopologySpec, source: str = "") -> Topology:
     _check_protocol(protocol)
     if not np.isfinite(spec.horizon):
         raise TopologyError("horizon must be finite")
+    if spec.horizon > HORIZON.value():
+        raise TopologyError(
+            f"horizon {spec.horizon:g} s is over the limit of {HORIZON.value():g} s ({HORIZON.hint()})"
+        )
 
     n = len(agents)
     if n > 1:

@@ -11,16 +11,18 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import ValidationError
 
+from topology.bounded import check_document, parse_yaml
 from topology.checks import build_topology
 from topology.errors import TopologyError
 from topology.generate import random_network_document
+from topology.limits import check_agents, check_dimension, check_file_size, file_limit
 from topology.model import Topology
 from topology.schema import TopologySpec
 
 _RANDOM = re.compile(r"^random-(\d+)(?:-(\d+))?$")
+MAX_SEED = 2**64 - 1
 
 
 def builtin_names() -> list[str]:
@@ -33,7 +35,12 @@ def load_document(ref: str) -> tuple[dict[str, Any], str]:
     """The raw document for a path or name, and a label for messages."""
     match = _RANDOM.match(ref)
     if match:
-        n, seed = int(match.group(1)), int(match.group(2) or 0)
+        # Count digits before int(): Python refuses to convert more than 4300 of them.
+        digits, seed_digits = match.group(1).lstrip("0") or "0", match.group(2) or "0"
+        check_agents(ref, int(digits) if len(digits) <= 20 else 10**20)
+        if len(seed_digits) > 20 or int(seed_digits) > MAX_SEED:
+            raise TopologyError(f"{ref}: the seed must be at most 2^64 - 1 = {MAX_SEED}")
+        n, seed = int(digits), int(seed_digits)
         if n < 2:
             raise TopologyError(f"{ref}: a random network needs at least 2 agents")
         return random_network_document(n, seed=seed), ref
@@ -44,20 +51,23 @@ def load_document(ref: str) -> tuple[dict[str, Any], str]:
     if not path.is_file():
         known = ", ".join(builtin_names())
         raise TopologyError(f"{ref}: no such file or built-in topology (built-ins: {known}, random-N)")
+    return _parse(read_text_bounded(path, ref), ref), ref
+
+
+def read_text_bounded(path: Path, label: str) -> str:
+    """The text of a regular file of at most the file limit, or a one-line TopologyError."""
     try:
-        text = path.read_text()
+        check_file_size(label, path.stat().st_size)
+        with path.open("rb") as f:
+            data = f.read(file_limit() + 1)  # the file may grow after the stat
+        check_file_size(label, len(data))
+        return data.decode()
     except (OSError, UnicodeDecodeError) as exc:
-        raise TopologyError(f"{ref}: cannot read ({exc})") from None
-    return _parse(text, ref), ref
+        raise TopologyError(f"{label}: cannot read ({exc})") from None
 
 
 def _parse(text: str, label: str) -> dict[str, Any]:
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise TopologyError(f"{label}: not valid YAML{where}") from None
+    doc = parse_yaml(text, label)
     if not isinstance(doc, dict):
         raise TopologyError(f"{label}: expected a mapping at the top level")
     return doc
@@ -89,6 +99,8 @@ def topology_from_document(
 ) -> Topology:
     """Validate a raw document (with protocol/horizon overrides) and build the Topology."""
     doc = effective_document(doc, overrides)
+    check_document(doc, label)
+    _check_sizes(doc, label)
     try:
         spec = TopologySpec.model_validate(doc)
     except ValidationError as exc:
@@ -97,6 +109,15 @@ def topology_from_document(
         return build_topology(spec, source=label)
     except TopologyError as exc:
         raise TopologyError(f"{label}: {exc}") from None
+
+
+def _check_sizes(doc: dict[str, Any], label: str) -> None:
+    """The dimension and agent limits, before validation builds anything of their size."""
+    d, agents = doc.get("dimension"), doc.get("agents")
+    if isinstance(d, int | float) and not isinstance(d, bool) and d == d:
+        check_dimension(label, int(min(d, 2**63)))
+    if isinstance(agents, list):
+        check_agents(label, len(agents))
 
 
 def load_topology(ref: str, overrides: dict[str, Any] | None = None) -> Topology:
