@@ -36,6 +36,7 @@ class AgentRuntime:
     def __init__(self, core: AgentCore, rank: Mapping[str, int], plan: Fates | None = None) -> None:
         self.core = core
         self.inbox = Inbox(core.agent, core.config.neighbours, rank, plan or NoFaults())
+        self._faulty = plan is not None  # without a plan every copy is applied at once
         self.crashed: float | None = None
         self.sender_of_rank = {k: j for j, k in self.inbox.rank.items()}
 
@@ -48,6 +49,8 @@ class AgentRuntime:
     ) -> tuple[str, float]:
         """Take a neighbour's copy stamped ``t`` (rule 1): ("applied", t_apply), ("dropped", t),
         ("delayed", the time it will be applied) or ("rejected", t_apply)."""
+        if not self._faulty:
+            return self._apply(t_apply, sender, seq, x_hat), t_apply
         delay = self.inbox.offer(sender, seq, t, x_hat)
         if delay is None:
             return "dropped", t
@@ -58,7 +61,7 @@ class AgentRuntime:
     def plan(self) -> Plan | None:
         """The next event of this agent (rule 2), or None."""
         t_fire = self.core.next_event_time
-        held = self.inbox.next_delivery()
+        held = self.inbox.next_delivery() if self._faulty else None
         if held is not None and held.t_apply <= t_fire and held.t_apply <= self.core.config.t_end:
             return (held.t_apply, DELIVER, held.rank, held.seq)
         return None if t_fire == math.inf else (t_fire, FIRE, -1, 0)

@@ -32,6 +32,71 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+# Argument types: a bad value ends in one line through _Parser.error ("argument --x: ...").
+MAX_SEED = 2**64 - 1
+MAX_WAIT_S = 1e6  # threading waits refuse timeouts past about 9e9 s; no wait needs days
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be an integer from 0 to 2^64 - 1, got {text!r}")
+    return value
+
+
+def _wait_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value <= MAX_WAIT_S:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds in (0, {MAX_WAIT_S:g}], got {text!r}")
+    return value
+
+
+def _agent_count(text: str) -> int:
+    from topology.limits import AGENTS, max_agents
+
+    try:
+        limit = max_agents()
+    except TopologyError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 2 <= value <= limit:
+        raise argparse.ArgumentTypeError(
+            f"must be an integer from 2 to {limit}, got {text!r} ({AGENTS.hint()})"
+        )
+    return value
+
+
+def _dimension(text: str) -> int:
+    from topology.limits import MAX_DIMENSION
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= MAX_DIMENSION:
+        raise argparse.ArgumentTypeError(f"must be an integer from 1 to {MAX_DIMENSION}, got {text!r}")
+    return value
+
+
+def _degree(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
 def _protocol_overrides(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("protocol overrides (default: the topology file's values)")
     for name in ("saturation", "rho", "delta", "beta", "theta", "psi0"):
@@ -42,7 +107,7 @@ def _protocol_overrides(p: argparse.ArgumentParser) -> None:
 def _initial_state_options(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument(
-        "--x0-seed", type=int, metavar="S", help="x0 = default_rng(S).uniform(-1, 1, (n, d)); default 0"
+        "--x0-seed", type=_seed, metavar="S", help="x0 = default_rng(S).uniform(-1, 1, (n, d)); default 0"
     )
     g.add_argument("--x0", type=Path, metavar="FILE", help="JSON object {agent: [d floats]}")
     p.add_argument("--t-end", type=float, metavar="T", help="horizon (default: the topology's)")
@@ -90,7 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--listen", metavar="ENDPOINT", help="embedded router endpoint (default tcp/127.0.0.1:free)"
     )
     p.add_argument("--external", action="store_true", help="start no processes: agents and recorder join")
-    p.add_argument("--step-timeout", type=float, default=20.0, metavar="S", help="longest wait for a step")
+    p.add_argument(
+        "--step-timeout", type=_wait_seconds, default=20.0, metavar="S", help="longest wait for a step"
+    )
     _protocol_overrides(p)
     _fault_options(p)
 
@@ -98,13 +165,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run", required=True, metavar="RUN")
     p.add_argument("--id", required=True, metavar="ID")
     p.add_argument("--connect", required=True, metavar="ENDPOINT")
-    p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="wait for the coordinator")
+    p.add_argument(
+        "--timeout", type=_wait_seconds, default=10.0, metavar="S", help="wait for the coordinator"
+    )
 
     p = sub.add_parser("record", help="record a run to MCAP (started by `run`)")
     p.add_argument("--run", required=True, metavar="RUN")
     p.add_argument("--connect", required=True, metavar="ENDPOINT")
     p.add_argument("--out", required=True, type=Path, metavar="FILE.mcap")
-    p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="wait for the coordinator")
+    p.add_argument(
+        "--timeout", type=_wait_seconds, default=10.0, metavar="S", help="wait for the coordinator"
+    )
 
     p = sub.add_parser("inspect", help="what a recording holds: topics, counts, verification")
     p.add_argument("recording", type=Path, metavar="FILE.mcap")
@@ -118,10 +189,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT")
 
     p = sub.add_parser("generate", help="write a random structurally balanced network as YAML")
-    p.add_argument("--agents", type=int, required=True, metavar="N")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--degree", type=float, default=4.0, help="mean degree (default 4)")
-    p.add_argument("--dimension", type=int, default=3)
+    p.add_argument("--agents", type=_agent_count, required=True, metavar="N")
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--degree", type=_degree, default=4.0, help="mean degree (default 4)")
+    p.add_argument("--dimension", type=_dimension, default=3)
     p.add_argument("--out", type=Path, required=True, metavar="FILE")
     return parser
 
@@ -151,15 +222,22 @@ def _load_with_document(args: argparse.Namespace) -> tuple[Topology, dict[str, A
 def load_x0(args: argparse.Namespace, topology: Topology) -> FloatArray:
     """Initial states from --x0 FILE or --x0-seed S (default seed 0), shape (n, d)."""
     from coordinator.simulate import initial_states
+    from topology.limits import MAX_MAGNITUDE, magnitude_ok
+    from topology.load import read_text_bounded
 
     if args.x0 is None:
         return initial_states(topology, 0 if args.x0_seed is None else args.x0_seed)
+    if not args.x0.is_file():
+        raise UsageError(f"--x0 {args.x0}: cannot read (no such file)")
+    text = read_text_bounded(args.x0, f"--x0 {args.x0}")  # the file size limit, before reading
     try:
-        data = json.loads(args.x0.read_text())
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"--x0 {args.x0}: cannot read ({exc.__class__.__name__})") from None
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise UsageError(f"--x0 {args.x0}: not valid JSON (line {exc.lineno})") from None
+    except ValueError as exc:  # an integer of more than 4300 digits
+        raise UsageError(f"--x0 {args.x0}: a number cannot be read ({str(exc).split(';')[0]})") from None
+    except RecursionError:
+        raise UsageError(f"--x0 {args.x0}: nested too deeply to be an initial state") from None
     if not isinstance(data, dict):
         raise UsageError(f"--x0 {args.x0}: expected a JSON object {{agent: [floats]}}")
     x0 = np.zeros((topology.n, topology.dimension))
@@ -173,10 +251,14 @@ def load_x0(args: argparse.Namespace, topology: Topology) -> FloatArray:
         if (
             not isinstance(row, list)
             or len(row) != topology.dimension
+            # abs() of an int of any size compares exactly; NaN compares false: no overflow here
             or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in row)
-            or not np.all(np.isfinite(row))
+            or not all(magnitude_ok(v) for v in row)
         ):
-            raise UsageError(f"--x0 {args.x0}: agent '{agent}' needs {topology.dimension} finite numbers")
+            raise UsageError(
+                f"--x0 {args.x0}: agent '{agent}' needs {topology.dimension} finite numbers "
+                f"of magnitude at most {MAX_MAGNITUDE:g}"
+            )
         x0[i] = row
     return x0
 
@@ -298,9 +380,16 @@ def write_run_outputs(out: Path, summary: dict[str, Any], events: list[dict[str,
 
 
 def _write_atomic(path: Path, text: str) -> None:
+    """Write ``path`` whole (temp file, then rename), or leave nothing and raise a UsageError."""
+    if path.is_dir():
+        raise UsageError(f"{path}: cannot write (is a directory)")
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    try:
+        tmp.write_text(text)
+        tmp.replace(path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise UsageError(f"{path}: cannot write ({exc.strerror or exc.__class__.__name__})") from None
 
 
 def _check_out_dir(out: Path | None) -> None:
@@ -356,11 +445,21 @@ def cmd_generate(args: argparse.Namespace) -> int:
     import yaml
 
     from topology.generate import random_network_document
+    from topology.limits import VALUES
 
     if args.agents < 2:
         raise UsageError(f"--agents {args.agents}: a network needs at least 2 agents")
     if args.dimension < 1:
         raise UsageError(f"--dimension {args.dimension}: must be at least 1")
+    n, d = args.agents, args.dimension
+    edges = min(round(args.degree * n / 2), n * (n - 1) // 2)
+    values = n + max(edges, n - 1) * (d * d + d + 7) + 20  # nodes of the YAML document
+    limit = int(VALUES.value())
+    if values > limit:
+        raise UsageError(
+            f"--agents {n} --degree {args.degree:g} --dimension {d}: about {values} values, over the "
+            f"limit of {limit} for a topology ({VALUES.hint()})"
+        )
     doc = random_network_document(
         args.agents, seed=args.seed, dimension=args.dimension, mean_degree=args.degree
     )
@@ -406,7 +505,8 @@ def _draw_from_recording(recording: Path, out: Path) -> int:
     topology = topology_from_document(rec.run["topology"], str(recording))
     t_end = float(rec.run["t_end"])
     try:
-        rep = replay(topology, rec.states, t_end)
+        silence = rec.run.get("max_silence")
+        rep = replay(topology, rec.states, t_end, rec.faults, None if silence is None else float(silence))
     except ValueError as exc:  # e.g. a file cut short before every initial broadcast
         raise UsageError(f"{recording}: cannot replay the broadcasts: {exc}") from None
     times = {r.agent: r.trigger_times for r in rep.reports}
@@ -500,18 +600,40 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def _read_recording(path: Path) -> Any:
-    from recorder.mcap_io import read_recording
+    from recorder.mcap_io import RecordingError, read_recording
 
     if not path.is_file():
         raise UsageError(f"{path}: no such file")
     try:
-        return read_recording(path)
-    except Exception as exc:  # the mcap reader raises several types on foreign files
-        raise UsageError(f"{path}: not an etswarm MCAP recording ({exc.__class__.__name__})") from None
+        rec = read_recording(path)
+    except RecordingError as exc:  # not MCAP, or not what the recorder writes
+        raise UsageError(f"{path}: {exc}") from None
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
+    if not rec.run:  # empty, foreign, or cut before the recorder wrote the run description
+        raise UsageError(f"{path}: not an etswarm recording (no etswarm.run metadata)")
+    return rec
+
+
+def _recorded_links(rec: Any) -> list[dict[str, Any]] | None:
+    """The links table as the agents' recorded summaries give it (None: not every summary)."""
+    from coordinator.simulate import link_rows
+    from topology.load import topology_from_document
+
+    agents = rec.run.get("agents") or []
+    if not agents or any(a not in rec.summaries for a in agents) or "topology" not in rec.run:
+        return None
+    topology = topology_from_document(rec.run["topology"], "the recording's topology")
+    sums = rec.summaries
+    sent = {a: int(s.get("broadcasts", 0)) for a, s in sums.items()}
+    return link_rows(topology, sent, {a: s.get("links") or {} for a, s in sums.items()})
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
     rec = _read_recording(args.recording)
+    from collections import Counter
+
+    fault_counts = Counter(str(m.get("kind")) for m in rec.faults)
     duration = (rec.last_ns - rec.first_ns) / 1e9 if rec.first_ns is not None else 0.0
     counts = dict(rec.broadcasts)
     info = {
@@ -529,6 +651,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         "rejected": rec.rejected,
         "truncated": rec.truncated,
         "verification": rec.verification,
+        "faults": {k: fault_counts.get(k, 0) for k in ("drop", "delay", "stale", "crash")},
+        "links": _recorded_links(rec),
     }
     if args.json:
         print(json.dumps(info, indent=2))
@@ -542,6 +666,13 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     per_agent = ", ".join(f"{a}: {n}" for a, n in info["broadcasts"].items())
     print(f"broadcasts: {info['total_broadcasts']} ({per_agent})")
     print(f"control messages: {info['control_messages']}; rejected on the wire: {info['rejected']}")
+    f = info["faults"]
+    print(f"faults: {f['drop']} dropped, {f['delay']} delayed, {f['stale']} stale, {f['crash']} crashed")
+    if info["links"] is not None:
+        print("links:   from     to    sent  delivered  dropped  delayed  stale")
+        for row in info["links"]:
+            print(f"       {row['from']:>6} {row['to']:>6} {row['sent']:7d} {row['delivered']:10d} "
+                  f"{row['dropped']:8d} {row['delayed']:8d} {row['stale']:6d}")  # fmt: skip
     v = rec.verification
     if v is None:
         cut = "the file was cut short (no footer)" if rec.truncated else "the recorder did not finish"
@@ -553,7 +684,14 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    _read_recording(args.recording)
+    from topology.limits import HORIZON
+
+    rec = _read_recording(args.recording)
+    if rec.run["t_end"] > HORIZON.value():
+        raise UsageError(
+            f"{args.recording}: t_end {rec.run['t_end']:g} s is over the limit of {HORIZON.value():g} s "
+            f"({HORIZON.hint()})"
+        )
     _check_out_dir(args.out)
     mismatches = _draw_from_recording(args.recording, args.out)
     print(f"wrote trajectories.png, inputs.png and triggers.png to {args.out}/")
@@ -604,7 +742,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
     except (UsageError, TopologyError) as exc:
-        print(f"etswarm: error: {exc}", file=sys.stderr)
+        # One line whatever a file name or value held (a newline in a path, say).
+        print(f"etswarm: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("etswarm: interrupted", file=sys.stderr)

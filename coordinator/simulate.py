@@ -12,7 +12,7 @@ from agents.config import agent_config
 from agents.core import AgentCore, AgentReport, Broadcast, TracePoint
 from agents.runtime import AgentRuntime
 from bus.inbox import Fates
-from coordinator.sequencer import CRASH, DELIVER, Sequencer, Tag
+from coordinator.sequencer import CRASH, DELIVER, Sequencer
 from topology.model import FloatArray, Topology
 
 
@@ -113,9 +113,6 @@ def simulate(
     result = SimulationResult(topology, np.asarray(x0, dtype=np.float64), horizon, log, [])
     sequencer = Sequencer(nbrs, horizon, [(t, index[a]) for a, t in crashes])
 
-    def answer(j: int, tag: Tag) -> None:
-        sequencer.answer(j, tag, runtimes[j].plan())
-
     for i, rt in enumerate(runtimes):
         log.append(rt.core.start(x0[i]))
     for b in list(log):  # the initial broadcasts are set-up: never faulted
@@ -123,7 +120,7 @@ def simulate(
             runtimes[j].on_copy(0.0, b.agent, b.seq, b.t, b.x_hat)
     for i, rt in enumerate(runtimes):
         rt.core.begin()
-        answer(i, sequencer.awaiting[i])
+        sequencer.answer(i, sequencer.awaiting[i], rt.plan())
     while (ev := sequencer.next_event()) is not None:
         i = ev.agent
         rt = runtimes[i]
@@ -134,7 +131,7 @@ def simulate(
             copy, outcome = rt.deliver()
             row = (copy.t_apply, rt.agent, copy.sender, copy.seq)
             (result.stale if outcome == "stale" else result.delayed_applied).append(row)
-            answer(i, sequencer.awaiting[i])
+            sequencer.answer(i, sequencer.awaiting[i], rt.plan())
         else:
             b = rt.fire(ev.t)
             log.append(b)
@@ -144,7 +141,7 @@ def simulate(
                     runtimes[j].on_copy(b.t, b.agent, b.seq, b.t, b.x_hat)
             tag = awaiting[i]
             for j in list(awaiting):
-                answer(j, tag)
+                sequencer.answer(j, tag, runtimes[j].plan())
     for i, rt in enumerate(runtimes):
         if reports[i] is None:
             reports[i] = rt.core.finish(horizon)

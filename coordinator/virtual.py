@@ -37,14 +37,15 @@ class VirtualClock:
         self.sequencer = Sequencer(nbrs, t_end, [(t, self.index[a]) for a, t in crashes])
         self.plans = 0
         self.bad_plans = 0
+        self.kills = 0
         self.step_walls: list[float] = []
         self._event: Event | None = None
         self._step_started = 0.0
 
     @property
     def grants(self) -> int:
-        """Events granted (firings, deliveries and crashes)."""
-        return self.sequencer.events
+        """Messages on the clock keys: events granted (firings, deliveries, crashes), kills."""
+        return self.sequencer.events + self.kills
 
     def attach(self, run: RunCoordinator) -> None:
         self.run = run
@@ -67,6 +68,7 @@ class VirtualClock:
         if not self.sequencer.answer(agent, (CRASH, agent, 0), None):
             return False
         self._grant_msg(agent, "kill", self._event.t if self._event else 0.0, 0, None)
+        self.kills += 1
         self._next_step()
         return True
 

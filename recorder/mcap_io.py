@@ -7,19 +7,26 @@ recording is self-contained; the recorder's verification is stored as metadata a
 
 from __future__ import annotations
 
+import io
 import json
+import math
+import struct
+import zlib
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
-from mcap.records import Channel, Footer, Message, Metadata
-from mcap.stream_reader import StreamReader
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Footer, Header, McapRecord, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
+from pydantic import ValidationError
 
-from bus.messages import ControlMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg
+from bus.messages import ControlMsg, FaultMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg
 
 SCHEMAS: dict[str, Any] = {
     "state": StateMsg,
@@ -27,6 +34,7 @@ SCHEMAS: dict[str, Any] = {
     "clock": GrantMsg,
     "control": ControlMsg,
     "summary": SummaryMsg,
+    "fault": FaultMsg,  # with the receiver added from the key (the faults channel)
 }
 REJECTED_SCHEMA = {
     "type": "object",
@@ -50,7 +58,9 @@ class RecordingWriter:
     def _schema(self, kind: str) -> int:
         if kind not in self._schemas:
             model = SCHEMAS.get(kind)
-            schema = model.model_json_schema() if model is not None else REJECTED_SCHEMA
+            schema: dict[str, Any] = model.model_json_schema() if model is not None else REJECTED_SCHEMA
+            if kind == "fault":
+                schema["properties"]["receiver"] = {"type": "string"}
             name = f"etswarm.{model.__name__ if model is not None else 'Rejected'}"
             self._schemas[kind] = self._writer.register_schema(
                 name=name, encoding="jsonschema", data=json.dumps(schema).encode()
@@ -98,19 +108,38 @@ class Recording:
     last_ns: int | None
     summaries: dict[str, dict[str, Any]] = field(default_factory=dict)
     truncated: bool = False  # the file ends without a footer (the recorder crashed)
+    faults: list[dict[str, Any]] = field(default_factory=list)  # the faults channel, in file order
 
     @property
     def broadcasts(self) -> Counter[str]:
         return Counter(agent for agent, _ in self.states)
 
 
+class RecordingError(ValueError):
+    """A file that is not an etswarm recording; the text says why, in one line."""
+
+
+MAGIC = b"\x89MCAP0\r\n"
+MAX_CHUNK_BYTES = 256 * 2**20  # uncompressed; the recorder writes chunks of 64 KiB
+# What the record parsers raise on bytes that are not a record of their kind (a complete record
+# that is damaged, or not MCAP at all): short reads, bad UTF-8, failed CRCs, bad zstd frames.
+_DAMAGED = (struct.error, McapError, ValueError, zstandard.ZstdError)
+
+
 def read_recording(path: Path) -> Recording:
-    """Read an etswarm MCAP file (complete, or cut short by a crash: no footer), in one pass."""
-    run: dict[str, Any] = {}
+    """Read an etswarm MCAP file in one pass: complete, or cut short at any byte by a crash.
+
+    A file cut short (or damaged) yields every message up to its last complete, intact record,
+    with ``truncated`` set; ``run`` is empty when the file holds no run description (cut inside
+    its first records). A file that does not start with the MCAP magic, or whose run description,
+    verification or messages are not what the recorder writes, raises :class:`RecordingError`.
+    """
+    run: dict[str, Any] | None = None
     verification: dict[str, Any] | None = None
     counts: Counter[str] = Counter()
     states: list[tuple[str, dict[str, Any]]] = []
     summaries: dict[str, dict[str, Any]] = {}
+    faults: list[dict[str, Any]] = []
     control = rejected = 0
     first = last = None
     footer = False
@@ -119,11 +148,10 @@ def read_recording(path: Path) -> Recording:
         if isinstance(record, Channel):
             channels[record.id] = record
         elif isinstance(record, Metadata):
-            data = {k: json.loads(v) for k, v in record.metadata.items()}
             if record.name == RUN_METADATA:
-                run = data
+                run = _run_description(_metadata(record))
             elif record.name == VERIFICATION_METADATA:
-                verification = data
+                verification = _verification(_metadata(record))
         elif isinstance(record, Footer):
             footer = True
         elif isinstance(record, Message) and record.channel_id in channels:
@@ -132,24 +160,170 @@ def read_recording(path: Path) -> Recording:
             first = record.log_time if first is None else min(first, record.log_time)
             last = record.log_time if last is None else max(last, record.log_time)
             kind = channel.metadata.get("kind", "")
-            parts = channel.topic.split("/")
             if kind == "state":
-                states.append((parts[3], json.loads(record.data)))
+                states.append((_agent_of(channel), _message(channel, record, StateMsg)))
             elif kind in ("plan", "clock", "control"):
                 control += 1
             elif kind == "summary":
-                summaries[parts[3]] = json.loads(record.data)
+                summaries[_agent_of(channel)] = _message(channel, record, None)
             elif kind == "rejected":
                 rejected += 1
-    return Recording(run, verification, counts, states, control, rejected, first, last, summaries, not footer)
+            elif kind == "fault":
+                faults.append(_message(channel, record, None))
+    d = run["topology"].get("dimension") if run is not None else None
+    for agent, m in states:  # the recorder's own acceptance rule: x_hat has d entries
+        if isinstance(d, int) and len(m["x_hat"]) != d:
+            n = f"{len(m['x_hat'])} entries, not {d}"
+            raise RecordingError(f"not an etswarm recording (a state of agent {agent} has {n})")
+    return Recording(
+        run or {}, verification, counts, states, control, rejected, first, last, summaries, not footer, faults
+    )
 
 
-def _records(path: Path) -> Iterator[Any]:
-    """Every complete record in file order (chunks opened), stopping quietly where a crash cut
-    the file: a recording cut short keeps every message up to its last complete record."""
-    with path.open("rb") as f:
-        reader = StreamReader(f, skip_magic=False, emit_chunks=False)
+def _json(text: str | bytes, what: str) -> Any:
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError):  # JSONDecodeError, bad UTF-8, 4300-digit ints; nesting
+        raise RecordingError(f"not an etswarm recording ({what} is not JSON)") from None
+
+
+def _metadata(record: Metadata) -> dict[str, Any]:
+    return {k: _json(v, f"{record.name} metadata '{k}'") for k, v in record.metadata.items()}
+
+
+# The run description's fields and their types, as the coordinator serves it (launch.py).
+_RUN_FIELDS: dict[str, tuple[type, ...]] = {
+    "run_id": (str,),
+    "clock": (str,),
+    "topology": (dict,),
+    "agents": (list,),
+    "t_end": (int, float),
+}
+
+
+def _run_description(run: dict[str, Any]) -> dict[str, Any]:
+    for key, types in _RUN_FIELDS.items():
+        value = run.get(key)
+        if not isinstance(value, types) or isinstance(value, bool):
+            got = "missing" if key not in run else f"a {type(value).__name__}"
+            want = " or ".join("map" if t is dict else t.__name__ for t in types)
+            raise RecordingError(f"not an etswarm recording (run metadata '{key}' is {got}, not a {want})")
+    if not all(isinstance(a, str) for a in run["agents"]):
+        raise RecordingError("not an etswarm recording (run metadata 'agents' is not a list of ids)")
+    if not (math.isfinite(run["t_end"]) and run["t_end"] > 0):
+        raise RecordingError("not an etswarm recording (run metadata 't_end' is not a positive number)")
+    if "x0" in run and not isinstance(run["x0"], dict):
+        raise RecordingError("not an etswarm recording (run metadata 'x0' is not a map)")
+    return run
+
+
+def _verification(data: dict[str, Any]) -> dict[str, Any]:
+    ok = isinstance(data.get("ok"), bool)
+    counts = all(isinstance(data.get(k), int) for k in ("recorded_broadcasts", "sent_broadcasts"))
+    if not (ok and counts):
+        raise RecordingError("not an etswarm recording (verification metadata without ok and counts)")
+    return data
+
+
+def _agent_of(channel: Channel) -> str:
+    parts = channel.topic.split("/")
+    if len(parts) != 5 or parts[2] != "agent":
+        raise RecordingError(f"not an etswarm recording (topic {channel.topic!r} is not an agent's key)")
+    return parts[3]
+
+
+def _message(channel: Channel, record: Message, model: Any) -> dict[str, Any]:
+    data = _json(record.data, f"a message on {channel.topic}")
+    if not isinstance(data, dict):
+        raise RecordingError(f"not an etswarm recording (a message on {channel.topic} is not a map)")
+    if model is not None:
         try:
-            yield from reader.records
-        except (EndOfFile, McapError):
-            return
+            model.model_validate(data)
+        except ValidationError:
+            raise RecordingError(
+                f"not an etswarm recording (a message on {channel.topic} is not a {model.__name__})"
+            ) from None
+    return data
+
+
+class _ExactStream(ReadDataStream):
+    """A record's bytes, read strictly: a read past its end is damage, not a short string."""
+
+    def read(self, length: int) -> bytes:
+        data = super().read(length)
+        if len(data) != length:
+            raise EndOfFile()
+        return data
+
+
+def _records(path: Path) -> Iterator[McapRecord]:
+    """Every complete record in file order (chunks opened), stopping quietly where a crash cut
+    the file or a record is damaged: a recording cut short keeps every message up to its last
+    complete record. Memory is bounded by the largest record, and no record is read past the
+    end of the file."""
+    with path.open("rb") as f:
+        magic = f.read(len(MAGIC))
+        if magic != MAGIC:
+            raise RecordingError("not an MCAP file (it does not start with the MCAP magic)")
+        remaining = path.stat().st_size - len(MAGIC)
+        while True:
+            head = f.read(9)
+            if len(head) < 9:
+                return
+            opcode, length = struct.unpack("<BQ", head)
+            remaining -= 9
+            if length > remaining:  # the file ends inside this record
+                return
+            body = f.read(length)
+            if len(body) < length:
+                return
+            remaining -= length
+            try:
+                records = _parse(opcode, body)
+            except _DAMAGED:
+                return
+            yield from records
+            if opcode == Opcode.FOOTER:
+                return
+
+
+def _parse(opcode: int, body: bytes) -> list[McapRecord]:
+    """The records of one complete record: itself, or the records inside a chunk."""
+    stream = _ExactStream(io.BytesIO(body))
+    if opcode == Opcode.HEADER:
+        return [Header.read(stream)]
+    if opcode == Opcode.FOOTER:
+        return [Footer.read(stream)]
+    if opcode == Opcode.SCHEMA:
+        return [Schema.read(stream)]
+    if opcode == Opcode.CHANNEL:
+        return [Channel.read(stream)]
+    if opcode == Opcode.MESSAGE:
+        return [Message.read(stream, len(body))]
+    if opcode == Opcode.METADATA:
+        return [Metadata.read(stream)]
+    if opcode == Opcode.CHUNK:
+        return _chunk_records(Chunk.read(stream))
+    return []  # indexes, statistics, attachments, data end: nothing this reader needs
+
+
+def _chunk_records(chunk: Chunk) -> list[McapRecord]:
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise McapError(f"chunk of {chunk.uncompressed_size} bytes")
+    if chunk.compression == "zstd":
+        data = zstandard.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise McapError(f"unsupported compression {chunk.compression!r}")
+    if len(data) != chunk.uncompressed_size or (
+        chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc
+    ):
+        raise McapError("chunk fails its size or CRC check")
+    records: list[McapRecord] = []
+    stream = _ExactStream(io.BytesIO(data))
+    while stream.count < len(data):
+        opcode, length = stream.read1(), stream.read8()
+        body = stream.read(length)
+        records.extend(_parse(opcode, body) if opcode != Opcode.CHUNK else [])
+    return records

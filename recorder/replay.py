@@ -1,8 +1,15 @@
-"""Rebuild every agent's trajectory from the broadcasts alone (for `etswarm report`).
+"""Rebuild every agent's trajectory from the recording alone (for `etswarm report`).
 
 Each broadcast fixes x_hat; between them every agent flows with the law. Replaying the
-recorded broadcasts through the same agent cores recovers the traces exactly, and checks the
-recording against the law: every replayed broadcast must equal the recorded one.
+recorded broadcasts through the same agent cores, each receiver applying what its fault
+layer says it applied (the ``faults`` channel: a dropped copy never, a delayed one at its
+apply time, a stale one never; a crashed agent nothing from its crash on), recovers the
+traces exactly, and checks the recording against the law: every replayed broadcast must
+equal the recorded one.
+
+Order: the events sorted by sim time; at one time crashes, then deliveries (by receiver,
+sender, seq), then firings in the order the recorder received them (a firing can cause
+another at the same instant).
 """
 
 from __future__ import annotations
@@ -23,15 +30,39 @@ class Replay:
     mismatches: int
 
 
-def replay(topology: Topology, states: Sequence[tuple[str, dict[str, Any]]], t_end: float) -> Replay:
-    """Replay ``(agent, state message)`` pairs in file order; initial broadcasts are seq 1."""
+def replay(
+    topology: Topology,
+    states: Sequence[tuple[str, dict[str, Any]]],
+    t_end: float,
+    faults: Sequence[dict[str, Any]] = (),
+    max_silence: float | None = None,
+) -> Replay:
+    """Replay ``(agent, state message)`` pairs and the fault records; initial broadcasts are seq 1."""
     index = {a: i for i, a in enumerate(topology.agents)}
-    cores = [AgentCore(agent_config(topology, i, t_end), trace=[]) for i in range(topology.n)]
+    cores = [
+        AgentCore(agent_config(topology, i, t_end), max_silence=max_silence, trace=[])
+        for i in range(topology.n)
+    ]
     nbrs = [[j for j, _ in topology.neighbours(i)] for i in range(topology.n)]
-    ordered = sorted(
-        ((m["t"], k, a, m) for k, (a, m) in enumerate(states) if a in index), key=lambda r: (r[0], r[1])
-    )
-    initial = {a: m for _, _, a, m in ordered if m["seq"] == 1}
+    not_now: set[tuple[str, str, int]] = set()  # (receiver, sender, seq) not applied at the stamp
+    events: list[tuple[Any, ...]] = []
+    stale = {(m["receiver"], m["sender"], m["seq"]) for m in faults if m.get("kind") == "stale"}
+    x_hat_of = {(a, m["seq"]): m["x_hat"] for a, m in states}
+    for m in faults:
+        kind, receiver = m.get("kind"), m.get("receiver")
+        if receiver not in index:
+            continue
+        if kind == "crash":
+            events.append((m["t"], 0, index[receiver]))
+        elif kind in ("drop", "delay") and m.get("sender") in index:
+            copy = (receiver, m["sender"], m["seq"])
+            not_now.add(copy)
+            x_hat = x_hat_of.get((m["sender"], m["seq"]))
+            t_apply = m.get("t_apply")
+            due = t_apply is not None and t_apply <= t_end
+            if kind == "delay" and copy not in stale and x_hat is not None and due:
+                events.append((m["t_apply"], 1, index[receiver], index[m["sender"]], m["seq"], x_hat))
+    initial = {a: m for a, m in states if m["seq"] == 1 and a in index}
     for a in topology.agents:
         if a not in initial:
             raise ValueError(f"the recording has no initial broadcast of agent {a}")
@@ -42,15 +73,34 @@ def replay(topology: Topology, states: Sequence[tuple[str, dict[str, Any]]], t_e
             cores[j].receive(0.0, a, 1, initial[a]["x_hat"])
     for core in cores:
         core.begin()
+    events += [(m["t"], 2, k, a, m) for k, (a, m) in enumerate(states) if a in index and m["seq"] != 1]
+    events.sort(key=lambda e: e[:5] if e[1] == 1 else e[:3])
+    crashed: dict[int, float] = {}
     mismatches = 0
-    for t, _, a, m in ordered:
-        if m["seq"] == 1:
+    for ev in events:
+        t, kind = ev[0], ev[1]
+        if kind == 0:
+            crashed[ev[2]] = t
             continue
+        if kind == 1:
+            receiver, sender, seq, x_hat = ev[2], ev[3], ev[4], ev[5]
+            if receiver not in crashed:
+                cores[receiver].receive(t, topology.agents[sender], seq, x_hat)
+            continue
+        a, m = ev[3], ev[4]
         i = index[a]
+        if i in crashed:
+            continue
         b = cores[i].fire(t)
         if list(b.x_hat) != m["x_hat"] or b.seq != m["seq"]:
             mismatches += 1
         for j in nbrs[i]:
-            cores[j].receive(t, a, m["seq"], m["x_hat"])
-    reports = [core.finish(max(t_end, core.t_ref)) for core in cores]
+            if j not in crashed and (topology.agents[j], a, m["seq"]) not in not_now:
+                cores[j].receive(t, a, m["seq"], m["x_hat"])
+    reports = []
+    for i, core in enumerate(cores):
+        end = crashed.get(i, t_end)
+        report = core.finish(max(end, core.t_ref))
+        report.crashed = crashed.get(i)
+        reports.append(report)
     return Replay(reports, [core.trace or [] for core in cores], mismatches)

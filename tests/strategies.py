@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from hypothesis import strategies as st
 
@@ -68,3 +70,20 @@ def balanced_documents(draw: st.DrawFn, max_agents: int = 8) -> dict[str, object
     seed = draw(st.integers(0, 2**31 - 1))
     degree = draw(st.floats(1.0, 5.0))
     return random_network_document(n, seed=seed, mean_degree=degree, gain="paper")
+
+
+@st.composite
+def idle_fault_plans(draw: st.DrawFn, agents: Sequence[str], horizon: float) -> dict[str, object]:
+    """A fault plan document whose every rule has drop 0 and no delay (or a zero one)."""
+    some = st.lists(st.sampled_from(list(agents)), min_size=1, max_size=3, unique=True)
+    ids = st.one_of(st.just("*"), some)
+    rules = []
+    for _ in range(draw(st.integers(1, 4))):
+        rule: dict[str, object] = {"from": draw(ids), "to": draw(ids), "drop": 0.0}
+        if draw(st.booleans()):
+            rule["delay"] = {"constant": 0.0}
+        if draw(st.booleans()):
+            a = draw(st.floats(0.0, horizon))
+            rule["window"] = [a, draw(st.floats(a, horizon))]
+        rules.append(rule)
+    return {"seed": draw(st.integers(0, 2**32)), "links": rules}

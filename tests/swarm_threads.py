@@ -57,9 +57,11 @@ def run_in_threads(
         threads.append(threading.Thread(target=recorder_main, daemon=True))
     for th in threads:
         th.start()
-    result = coord.run()
-    for th in threads:
-        th.join(timeout=10)
-    if errors:
-        raise errors[0]
+    try:
+        result = coord.run()
+    finally:
+        for th in threads:
+            th.join(timeout=10)
+        if errors:  # the cause, rather than the coordinator's view of it
+            raise errors[0]
     return result, outcomes, (verification or None)
