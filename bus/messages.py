@@ -1,16 +1,32 @@
 """Wire messages: pydantic models at the edge, msgpack on the wire.
 
 Decoding validates: it returns a model or raises :class:`BadMessage` (garbage bytes, wrong
-schema, non-finite numbers). Checks that need the receiver's state (dimension, increasing seq,
-time not before the receiver's) are the receiver's; they raise or count the same way.
+schema, non-finite numbers, out-of-range integers, vectors longer than any network's
+dimension, ids longer than a key chunk may be, a payload larger than its kind's limit, checked
+before it is unpacked). Checks that need the receiver's state (dimension, increasing seq, time
+not before the receiver's) are the receiver's; they raise or count the same way.
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal, TypeVar
+from typing import Annotated, Any, Literal, TypeVar
 
 import msgpack
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+# Bounds at the edge. A seq fits the MCAP record's 32-bit sequence field; an x_hat has at most
+# the largest dimension a topology may have (topology.limits.MAX_DIMENSION).
+MAX_SEQ = 2**32 - 1
+MAX_VECTOR = 64
+MAX_ID = 256
+# Payload sizes, in bytes, before unpacking. A summary grows with the run (trigger times and
+# the states since the last saturation): 64 MiB holds millions of events.
+MAX_PAYLOAD = {"StateMsg": 4096, "PlanMsg": 2048, "GrantMsg": 2048, "ControlMsg": 1024,
+               "FaultMsg": 2048, "ReportMsg": 1 << 20, "SummaryMsg": 64 << 20}  # fmt: skip
+
+Seq = Annotated[int, Field(ge=0, le=MAX_SEQ)]
+Id = Annotated[str, Field(min_length=1, max_length=MAX_ID)]
+Count = Annotated[int, Field(ge=0, le=2**63 - 1)]
 
 
 class BadMessage(ValueError):
@@ -26,9 +42,9 @@ class _Wire(BaseModel):
 class StateMsg(_Wire):
     """A broadcast: seq (1, 2, ...), sim time of the trigger, x_hat, the sender's wall time."""
 
-    seq: int = Field(ge=1)
+    seq: int = Field(ge=1, le=MAX_SEQ)
     t: float = Field(ge=0.0)
-    x_hat: list[float] = Field(min_length=1)
+    x_hat: list[float] = Field(min_length=1, max_length=MAX_VECTOR)
     wall: float
 
 
@@ -42,12 +58,12 @@ class PlanMsg(_Wire):
     """
 
     cause: Literal["start", "state", "deliver"]
-    cause_agent: str | None
-    cause_seq: int = Field(ge=0)
+    cause_agent: Id | None
+    cause_seq: Seq
     t_next: float | None
     next_kind: Literal["fire", "deliver"] | None = None
-    next_sender: str | None = None
-    next_seq: int = Field(default=0, ge=0)
+    next_sender: Id | None = None
+    next_seq: Seq = 0
     wall: float
 
 
@@ -58,12 +74,12 @@ class GrantMsg(_Wire):
     ``seq``); ``crash``: report and die; ``kill``: the coordinator holds the crash report.
     """
 
-    step: int = Field(ge=0)
-    agent: str
+    step: Count
+    agent: Id
     kind: Literal["fire", "deliver", "crash", "kill"] = "fire"
     t: float = Field(ge=0.0)
-    seq: int = Field(ge=0)
-    sender: str | None = None
+    seq: Seq
+    sender: Id | None = None
     wall: float
 
 
@@ -72,8 +88,8 @@ class FaultMsg(_Wire):
     the receiver's own crash: ``drop``, ``delay`` (held until ``t_apply``), ``stale``, ``crash``."""
 
     kind: Literal["drop", "delay", "stale", "crash"]
-    sender: str | None
-    seq: int = Field(ge=0)
+    sender: Id | None
+    seq: Seq
     t: float = Field(ge=0.0)  # the copy's stamp, or the crash time
     t_apply: float | None = None
     wall: float
@@ -91,26 +107,56 @@ class ControlMsg(_Wire):
 class SummaryMsg(_Wire):
     """An agent's end-of-run report."""
 
-    pid: int
-    broadcasts: int
+    pid: Count
+    broadcasts: Annotated[int, Field(ge=1, le=MAX_SEQ)]
     trigger_times: list[float]
-    final_state: list[float]
+    final_state: list[float] = Field(min_length=1, max_length=MAX_VECTOR)
     psi: float
     saturated_until: float
-    rejected: int
-    received: int
-    received_from: dict[str, int]
+    rejected: Count
+    received: Count
+    received_from: dict[Id, Count]
     lateness: list[float]
     max_rss_kb: int  # peak resident memory of the agent process (VmHWM)
     rss_anon_kb: int  # the process's own memory, without shared library pages
     wall: float
-    handled: int = 0  # state and clock messages handled, and the CPU time they took
+    handled: Count = 0  # state and clock messages handled, and the CPU time they took
     handler_cpu_s: float = 0.0
-    keepalives: int = 0
+    keepalives: Count = 0
     crashed: float | None = None  # the crash time of an agent that crashed
     finished_at: float = 0.0
-    links: dict[str, dict[str, int]] = Field(default_factory=dict)  # sender -> delivered, dropped, ...
+    # sender -> its copies at this receiver: delivered, dropped, delayed, stale
+    links: dict[Id, dict[Annotated[str, Field(max_length=16)], Count]] = Field(default_factory=dict)
     since_saturation: list[list[float]] = Field(default_factory=list)  # [t, *x, *s] rows
+
+
+class _Strict(_Wire):
+    # A verdict is never coerced: "yes" is not True.
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+
+class AgentCheck(_Strict):
+    """The recorder's verdict on one agent's count."""
+
+    recorded: Count
+    sent: Count | None
+    missing_seqs: list[Seq] = Field(max_length=20)
+    repeated: Count
+    ok: bool
+
+
+class ReportMsg(_Strict):
+    """The recorder's verification on ``recorder/report``. Its ``recording`` is the recorder's
+    word for where it wrote; the launcher never opens a path that came off the wire."""
+
+    ok: bool
+    recorded_broadcasts: Count
+    sent_broadcasts: Count
+    agents: dict[Id, AgentCheck]
+    rejected: Count
+    complete: bool
+    recording: str = Field(max_length=4096)
+    error: str | None = Field(default=None, max_length=1000)  # the recorder could not finish
 
 
 M = TypeVar("M", bound=_Wire)
@@ -138,6 +184,9 @@ def decode_obj(payload: bytes) -> Any:
 
 def decode(model: type[M], payload: bytes) -> M:
     """Decode and validate ``payload`` as ``model``, or raise BadMessage."""
+    limit = MAX_PAYLOAD.get(model.__name__, 1 << 20)
+    if len(payload) > limit:
+        raise BadMessage(f"{model.__name__}: {len(payload)} bytes, more than the limit of {limit}")
     data = decode_obj(payload)
     if not isinstance(data, dict):
         raise BadMessage(f"expected a map for {model.__name__}, got {type(data).__name__}")

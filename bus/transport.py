@@ -47,6 +47,9 @@ class Bus(Protocol):
     def watch_tokens(self, pattern: str, handler: TokenHandler) -> None:
         """``handler(key, alive)`` for tokens matching ``pattern`` (present ones included)."""
 
+    def live_tokens(self, pattern: str, timeout: float) -> list[str]:
+        """The keys of the tokens matching ``pattern`` alive now (waiting at most ``timeout``)."""
+
     def close(self) -> None:
         """Release everything (for zenoh: close the session)."""
 
@@ -155,6 +158,10 @@ class MemoryNode:
         for k in present:
             self._broker._queue.put(lambda k=k: handler(k, True))  # type: ignore[misc]
 
+    def live_tokens(self, pattern: str, timeout: float) -> list[str]:
+        with self._broker._lock:
+            return sorted(k for k in self._broker._tokens if key_matches(pattern, k))
+
     def close(self) -> None:
         self._closed = True
         for k in self._own_tokens:
@@ -241,6 +248,13 @@ class ZenohBus:
             handler(str(sample.key_expr), sample.kind == z.SampleKind.PUT)
 
         self._keep.append(self.session.liveliness().declare_subscriber(pattern, on_sample, history=True))
+
+    def live_tokens(self, pattern: str, timeout: float) -> list[str]:
+        found = []
+        for reply in self.session.liveliness().get(pattern, timeout=timeout):
+            if reply.ok is not None:
+                found.append(str(reply.ok.key_expr))
+        return sorted(found)
 
     def close(self) -> None:
         self._keep.clear()

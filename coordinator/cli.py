@@ -531,8 +531,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     t_end = topology.horizon
     progress = _Progress(t_end) if sys.stderr.isatty() and not args.json else None
 
+    class Terminated(KeyboardInterrupt):
+        """SIGTERM, ended like Ctrl-C but with its own status (128 + 15)."""
+
     def on_term(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
+        raise Terminated
 
     signal.signal(signal.SIGTERM, on_term)
     opts = RunOptions(
@@ -547,9 +550,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             progress.done()
         print(f"etswarm: error: run {run_id}: {exc}; stopped every process of the run", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         if progress:
             progress.done()
+        if isinstance(exc, Terminated):
+            print(f"etswarm: terminated (SIGTERM): stopped every process of run {run_id}", file=sys.stderr)
+            return 128 + signal.SIGTERM
         print(f"etswarm: interrupted: stopped every process of run {run_id}", file=sys.stderr)
         return 130
     except ValueError as exc:

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from bus.keys import check_chunk
-from coordinator.lifecycle import CoordinatorOutcome, RunFailed
+from coordinator.lifecycle import LEASE_S, CoordinatorOutcome, RunFailed
 from coordinator.simulate import link_rows
 from coordinator.summary import build_summary
 from coordinator.virtual import VirtualCoordinator
@@ -68,6 +68,23 @@ class ProcessGroup:
             code = proc.poll()
             if code not in (None, 0) and name not in expected_gone:
                 raise RunFailed(f"{name} (pid {proc.pid}) exited with status {code}: {self.last_line(name)}")
+
+    def stopped(self, name: str) -> str | None:
+        """Why a live child is silent, if /proc says: stopped by a signal, or a zombie."""
+        proc = self.procs.get(name)
+        if proc is None or proc.poll() is not None:
+            return None
+        try:
+            with open(f"/proc/{proc.pid}/stat") as f:
+                state = f.read().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            return None
+        if state in ("T", "t"):
+            return (
+                f"its process is stopped (state {state}, e.g. SIGSTOP) and was silent for the zenoh "
+                f"lease of {LEASE_S:g} s"
+            )
+        return None
 
     def last_line(self, name: str) -> str:
         try:
@@ -193,7 +210,6 @@ def run_swarm(
         except Exception as exc:  # zenoh.ZError: a bad endpoint, or the port is taken
             raise ValueError(f"--listen {endpoint}: cannot listen ({zenoh_error_text(exc)})") from None
     connect_to = endpoint.replace("0.0.0.0", "127.0.0.1")
-    opts.out.mkdir(parents=True, exist_ok=True)
     run_document = make_run_document(run_id, document, topology, x0, t_end, opts.faults, opts.max_silence)
     join_timeout = opts.join_timeout or (30.0 + 0.5 * topology.n)
     coordinator = VirtualCoordinator(
@@ -201,7 +217,15 @@ def run_swarm(
         run_document=run_document, expect_recorder=True, join_timeout=join_timeout,
         step_timeout=opts.step_timeout, progress=opts.progress,
     )  # fmt: skip
+    if opts.connect is not None:  # an embedded router is new: no other run can be on it
+        try:
+            coordinator.check_run_id_free()
+        except ValueError:
+            bus.close()
+            raise
+    opts.out.mkdir(parents=True, exist_ok=True)
     group = ProcessGroup(opts.out / "logs")
+    coordinator.describe_absence = lambda agent: group.stopped(f"agent-{agent}")
     try:
         coordinator.serve()
         if not opts.external:
@@ -234,7 +258,7 @@ def run_swarm(
         recorded_broadcasts=report.get("recorded_broadcasts"),
         processes={a: outcome.summaries[a].pid for a in topology.agents},
         control_messages=outcome.grants + outcome.plans + outcome.control,
-        recording=str(report.get("recording", recording)),
+        recording=str(recording),  # our own path: never one that came off the wire
         run_id=run_id,
         verification={"ok": report.get("ok"), "rejected": report.get("rejected")},
         rejected={a: outcome.summaries[a].rejected for a in topology.agents},

@@ -31,9 +31,11 @@ from agents.config import agent_config
 from agents.core import AgentReport
 from bus.clock import Clock, SystemClock
 from bus.keys import RunKeys
-from bus.messages import BadMessage, ControlMsg, SummaryMsg, decode, decode_obj, encode, encode_obj
+from bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
 from bus.transport import Bus
 from topology.model import FloatArray, Topology
+
+LEASE_S = 10.0  # zenoh's transport/link/tx/lease default: a silent peer is dropped after it
 
 
 class RunFailed(RuntimeError):
@@ -141,6 +143,8 @@ class RunCoordinator:
         self.faults = faults
         self.max_silence = max_silence
         self.pids: dict[str, int] = {}
+        # what is known of an agent whose token vanished (e.g. "its process is stopped")
+        self.describe_absence: Callable[[str], str | None] = lambda agent: None
         self.watch: Callable[[], None] | None = None  # called while waiting (process checks)
         self.cpu_probe: Callable[[], float] | None = None  # CPU seconds of the swarm so far
         self.steps_cpu_seconds: float | None = None
@@ -157,9 +161,19 @@ class RunCoordinator:
         self.crashed: dict[str, float] = {}
         self.recorder_report: dict[str, Any] | None = None
         self.control = 0
+        self.bad_reports = 0
         self.joined_at = self.stepped_at = 0.0
 
     # -- set-up --------------------------------------------------------------------------
+    def check_run_id_free(self, timeout: float = 1.0) -> None:
+        """ValueError if another coordinator already runs this run id on this router."""
+        taken = self.bus.live_tokens(self.keys.alive("coordinator", "*"), timeout)
+        if taken:
+            raise ValueError(
+                f"run id '{self.keys.run_id}' is already in use on this router "
+                f"(another coordinator holds {taken[0]}); choose another --run-id"
+            )
+
     def serve(self) -> None:
         """Declare the queryables and subscriptions; call before any agent starts."""
         keys = self.keys
@@ -317,7 +331,13 @@ class RunCoordinator:
             elif ident not in self._summaries:
                 pid = self.pids.get(ident)
                 who = f"agent '{ident}'" + (f" (pid {pid})" if pid else "")
-                raise RunFailed(f"{who} left the run before its summary (liveliness lost)")
+                known = self.describe_absence(ident)
+                if known is not None:
+                    raise RunFailed(f"{who} stopped responding before its summary: {known}")
+                raise RunFailed(
+                    f"{who} left the run before its summary (liveliness lost: its process ended, "
+                    f"or it was silent for the zenoh lease of {LEASE_S:g} s)"
+                )
         elif parts.role == "recorder":
             self._recorder_alive = alive
             if alive:
@@ -327,12 +347,17 @@ class RunCoordinator:
 
     def _on_recorder_report(self, key: str, payload: bytes) -> None:
         try:
-            report = decode_obj(payload)
+            report = decode(ReportMsg, payload)
         except BadMessage:
+            self.bad_reports += 1  # a broken report: not the recorder's verdict
             return
-        if isinstance(report, dict):
-            self.recorder_report = report
-            self._maybe_finish()
+        if report.error is None and self.phase not in ("summaries", "report"):
+            self.bad_reports += 1  # a verdict before the stop is forged: the recorder waits for it
+            return
+        if report.error is not None:
+            raise RunFailed(f"the recorder failed: {report.error}")
+        self.recorder_report = report.model_dump()
+        self._maybe_finish()
 
     def _on_summary(self, key: str, payload: bytes) -> None:
         parts = self.keys.parse(key)

@@ -17,10 +17,15 @@ Rules:
    the verification as metadata and publish it on ``recorder/report``; then go on recording
    until ``control`` done (bounded), so that the file holds every message of the run and
    closing the session cannot lose the report. Then close the file.
+5. If the coordinator's token vanishes before ``done`` (its process was killed), close the
+   file with what it holds and fail naming the cause: the recorder never waits forever.
+6. A write that fails (a full disk) ends the recording with the cause and the file named, in
+   the recorder's own error and in a report carrying ``error``, so the run fails saying so.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from collections.abc import Callable
@@ -35,11 +40,12 @@ from bus.messages import (
     FaultMsg,
     GrantMsg,
     PlanMsg,
+    ReportMsg,
     StateMsg,
     SummaryMsg,
     decode,
     decode_obj,
-    encode_obj,
+    encode,
 )
 from bus.transport import Bus, ask
 from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
@@ -54,6 +60,10 @@ _MODELS: dict[str, Any] = {
 
 class RecorderSetupError(RuntimeError):
     """The recorder cannot start (no coordinator answered, unwritable file)."""
+
+
+class RecorderFailed(RuntimeError):
+    """The recording broke off (the coordinator vanished, the disk is full); the text says why."""
 
 
 def fetch_run(bus: Bus, keys: RunKeys, timeout: float) -> dict[str, Any]:
@@ -93,6 +103,7 @@ class RecorderNode:
         self.wall = wall_clock
         self.poll_interval = 0.005
         self._done = False
+        self._coordinator_seen = self._coordinator_lost = False
         self.rejected = 0
         self.faults = 0
 
@@ -106,47 +117,72 @@ class RecorderNode:
             writer = RecordingWriter(self.out)
         except OSError as exc:
             raise RecorderSetupError(f"cannot write {self.out}: {exc.strerror}") from None
-        writer.metadata(RUN_METADATA, {k: json.dumps(v) for k, v in run.items()})
+        try:
+            writer.metadata(RUN_METADATA, {k: json.dumps(v) for k, v in run.items()})
+            return self._record_run(writer, agents)
+        except OSError as exc:  # ENOSPC, EIO: say which, and which file
+            why = f"cannot write {self.out}: {exc.strerror or exc}"
+            self._report_error(why)
+            raise RecorderFailed(why) from None
+        finally:
+            with contextlib.suppress(OSError):  # already reported: the first failed write says why
+                writer.close()
+
+    def _report_error(self, why: str) -> None:
+        msg = ReportMsg(ok=False, recorded_broadcasts=0, sent_broadcasts=0, agents={}, rejected=self.rejected,
+                        complete=False, recording=str(self.out), error=why)  # fmt: skip
+        self.bus.publish(self.keys.recorder_report, encode(msg))
+
+    def _on_coordinator(self, key: str, alive: bool) -> None:
+        if alive:
+            self._coordinator_seen = True
+        elif self._coordinator_seen:
+            self._coordinator_lost = True
+
+    def _record_run(self, writer: RecordingWriter, agents: list[str]) -> dict[str, Any]:
+        keys = self.keys
         drain = self.bus.subscribe_drain(keys.everything)
+        self.bus.watch_tokens(keys.alive("coordinator", "*"), self._on_coordinator)
         self.bus.declare_token(keys.alive("recorder", keys.run_id))
         seqs: dict[str, list[int]] = {a: [] for a in agents}
         sent: dict[str, int] = {}
         stopped_at: float | None = None
         last_flush = time.monotonic()
-        try:
-            while True:
-                now = time.monotonic()
-                if stopped_at is not None and (
-                    len(sent) == len(agents) or now - stopped_at > self.finish_timeout
-                ):
-                    break
-                # Work in batches: whatever arrived since the last look. Off the critical path,
-                # a short sleep when idle costs less than a wake-up per message.
-                batch = drain()
-                if not batch:
-                    time.sleep(self.poll_interval)
-                for key, payload, log_ns in batch:
-                    control = self._record(writer, key, payload, log_ns, seqs, sent)
-                    if control == "stop" and stopped_at is None:
-                        stopped_at = time.monotonic()
-                if time.monotonic() - last_flush >= self.flush_interval:
-                    writer.flush()
-                    last_flush = time.monotonic()
-            verification = verify_counts(agents, seqs, sent)
-            verification["rejected"] = self.rejected
-            verification["complete"] = len(sent) == len(agents)
-            writer.metadata(VERIFICATION_METADATA, {k: json.dumps(v) for k, v in verification.items()})
-            writer.flush()
-            verification["recording"] = str(self.out)
-            self.bus.publish(keys.recorder_report, encode_obj(verification))
-            # Keep recording until ``done``: it is a message of the run like any other.
-            deadline = time.monotonic() + self.finish_timeout
-            while not self._done and time.monotonic() < deadline:
-                for key, payload, log_ns in drain():
-                    self._record(writer, key, payload, log_ns, seqs, sent)
+        while True:
+            waited = time.monotonic() - (stopped_at or 0.0)
+            if stopped_at is not None and (len(sent) == len(agents) or waited > self.finish_timeout):
+                break
+            if self._coordinator_lost:
+                writer.flush()
+                raise RecorderFailed(
+                    f"the coordinator of run '{keys.run_id}' left before the run was done; "
+                    f"{self.out} holds what was recorded"
+                )
+            # Work in batches: whatever arrived since the last look. Off the critical path,
+            # a short sleep when idle costs less than a wake-up per message.
+            batch = drain()
+            if not batch:
                 time.sleep(self.poll_interval)
-        finally:
-            writer.close()
+            for key, payload, log_ns in batch:
+                control = self._record(writer, key, payload, log_ns, seqs, sent)
+                if control == "stop" and stopped_at is None:
+                    stopped_at = time.monotonic()
+            if time.monotonic() - last_flush >= self.flush_interval:
+                writer.flush()
+                last_flush = time.monotonic()
+        verification = verify_counts(agents, seqs, sent)
+        verification["rejected"] = self.rejected
+        verification["complete"] = len(sent) == len(agents)
+        writer.metadata(VERIFICATION_METADATA, {k: json.dumps(v) for k, v in verification.items()})
+        writer.flush()
+        verification["recording"] = str(self.out)
+        self.bus.publish(keys.recorder_report, encode(ReportMsg.model_validate(verification)))
+        # Keep recording until ``done``: it is a message of the run like any other.
+        deadline = time.monotonic() + self.finish_timeout
+        while not self._done and not self._coordinator_lost and time.monotonic() < deadline:
+            for key, payload, log_ns in drain():
+                self._record(writer, key, payload, log_ns, seqs, sent)
+            time.sleep(self.poll_interval)
         return verification
 
     def _check_state(self, agent: str, msg: StateMsg) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from recorder.node import RecorderNode, RecorderSetupError
+from recorder.node import RecorderFailed, RecorderNode, RecorderSetupError
 
 
 def record_main(run_id: str, connect: str, out: Path, timeout: float) -> int:
@@ -22,6 +22,9 @@ def record_main(run_id: str, connect: str, out: Path, timeout: float) -> int:
     except RecorderSetupError as exc:
         print(f"etswarm: error: recorder: {exc}", file=sys.stderr)
         return 2
+    except RecorderFailed as exc:
+        print(f"etswarm: error: recorder: {exc}", file=sys.stderr)
+        return 1
     finally:
         bus.close()
     state = "verified" if verification["ok"] else "MISMATCH"

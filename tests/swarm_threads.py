@@ -6,7 +6,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from agents.node import AgentNode, AgentOutcome
+from agents.node import AgentNode, AgentOutcome, CoordinatorLost
 from bus.transport import MemoryBus
 from coordinator.launch import make_run_document
 from coordinator.lifecycle import CoordinatorOutcome
@@ -27,8 +27,9 @@ def run_in_threads(
     doc = make_run_document(
         run_id, effective_document(document, {"horizon": t_end}), topology, x0, t_end, faults, max_silence
     )
+    coord_node = broker.node()
     coord = VirtualCoordinator(
-        broker.node(), run_id, topology, x0, t_end, run_document=doc, expect_recorder=recording is not None,
+        coord_node, run_id, topology, x0, t_end, run_document=doc, expect_recorder=recording is not None,
         join_timeout=10, step_timeout=10, faults=faults, max_silence=max_silence,
     )  # fmt: skip
     coord.serve()
@@ -59,9 +60,14 @@ def run_in_threads(
         th.start()
     try:
         result = coord.run()
-    finally:
+    except BaseException as exc:
+        coord_node.close()  # the others see the coordinator leave, as they would over zenoh
         for th in threads:
             th.join(timeout=10)
-        if errors:  # the cause, rather than the coordinator's view of it
-            raise errors[0]
+        causes = [e for e in errors if not isinstance(e, CoordinatorLost)]
+        raise causes[0] if causes else exc from None  # the cause, not the coordinator's view of it
+    for th in threads:
+        th.join(timeout=10)
+    if errors:
+        raise errors[0]
     return result, outcomes, (verification or None)

@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from bus.keys import RunKeys, check_chunk, key_matches
-from bus.messages import BadMessage, ControlMsg, GrantMsg, PlanMsg, StateMsg, decode, encode
+from bus.messages import BadMessage, ControlMsg, GrantMsg, PlanMsg, ReportMsg, StateMsg, decode, encode
 
 
 def test_keys_put_the_sender_in_the_key() -> None:
@@ -52,7 +52,7 @@ def test_memory_bus_matches_like_zenoh(pattern: str, key: str, expected: bool) -
 
 
 @given(
-    st.integers(1, 2**40),
+    st.integers(1, 2**32 - 1),
     st.floats(0, 1e6, allow_nan=False),
     st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=1, max_size=6),
 )
@@ -78,6 +78,9 @@ def test_state_round_trips_bit_for_bit(seq: int, t: float, x_hat: list[float]) -
         msgpack.packb({"seq": 1, "t": float("inf"), "x_hat": [0.0], "wall": 0.0}),
         msgpack.packb({"seq": 1, "t": 0.0, "x_hat": [0.0], "wall": 0.0, "extra": 1}),
         msgpack.packb({"seq": "1", "t": 0.0, "x_hat": ["a"], "wall": 0.0}),
+        msgpack.packb({"seq": 2**32, "t": 0.0, "x_hat": [0.0], "wall": 0.0}),  # past MCAP's 32 bits
+        msgpack.packb({"seq": 1, "t": 0.0, "x_hat": [0.0] * 65, "wall": 0.0}),  # past any dimension
+        msgpack.packb({"seq": 1, "t": 0.0, "x_hat": [0.0], "wall": 0.0, "pad": "x" * 5000}),  # too big
     ],
 )
 def test_bad_state_payloads_raise_bad_message(payload: bytes) -> None:
@@ -94,3 +97,26 @@ def test_control_and_grant_times_must_be_finite() -> None:
         decode(GrantMsg, msgpack.packb({"step": 1, "agent": "1", "t": float("inf"), "seq": 2, "wall": 0.0}))
     plan = PlanMsg(cause="start", cause_agent=None, cause_seq=0, t_next=None, wall=0.0)
     assert decode(PlanMsg, encode(plan)) == plan
+
+
+def test_messages_are_bounded_before_they_are_unpacked() -> None:
+    """A 10 MB plan or summary-sized state is refused by size alone; ids longer than a chunk too."""
+    huge = msgpack.packb({"cause": "start", "cause_agent": None, "cause_seq": 0, "t_next": None,
+                          "wall": 0.0, "pad": b"\0" * (10 << 20)})  # fmt: skip
+    with pytest.raises(BadMessage, match="more than the limit"):
+        decode(PlanMsg, huge)
+    long_id = msgpack.packb({"step": 1, "agent": "a" * 300, "t": 0.0, "seq": 2, "wall": 0.0})
+    with pytest.raises(BadMessage):
+        decode(GrantMsg, long_id)
+
+
+def test_a_recorder_report_is_taken_only_in_its_schema() -> None:
+    """A report missing fields, with wrong types or extra keys is not a verification."""
+    check = {"recorded": 5, "sent": 5, "missing_seqs": [], "repeated": 0, "ok": True}
+    good = {"ok": True, "recorded_broadcasts": 5, "sent_broadcasts": 5, "rejected": 0, "complete": True,
+            "recording": "out/r.mcap", "agents": {"1": check}}  # fmt: skip
+    assert decode(ReportMsg, msgpack.packb(good)).ok
+    for bad in ({**good, "ok": "yes"}, {k: v for k, v in good.items() if k != "agents"},
+                {**good, "path": "/etc/passwd"}, [good]):  # fmt: skip
+        with pytest.raises(BadMessage):
+            decode(ReportMsg, msgpack.packb(bad))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -53,3 +54,45 @@ def test_an_agent_whose_coordinator_never_says_done_leaves_after_its_release_tim
     worker.join(timeout=5.0)
     assert not worker.is_alive() and outcome[0].report.broadcasts == 1  # x(0), then the stop
     assert clock.now >= 2_000.0
+
+
+def test_a_recorder_whose_coordinator_vanishes_closes_its_file_and_says_so(tmp_path: Path) -> None:
+    """The coordinator killed mid-run: the recorder stops waiting, writes the footer, names the cause."""
+    from recorder.mcap_io import read_recording
+    from recorder.node import RecorderFailed, RecorderNode
+
+    broker = MemoryBus()
+    coord_node = broker.node()
+    from coordinator.launch import make_run_document
+    from topology.load import load_document
+
+    x0 = initial_states(PAPER, 0)
+    document = make_run_document("r", load_document("paper-g1")[0], PAPER, x0, 1.0)
+    coord = VirtualCoordinator(coord_node, "r", PAPER, x0, 1.0, run_document=document)
+    coord.serve()
+    failure: list[BaseException] = []
+
+    def record() -> None:
+        try:
+            RecorderNode(broker.node(), "r", tmp_path / "rec.mcap", finish_timeout=600.0).run()
+        except RecorderFailed as exc:
+            failure.append(exc)
+
+    worker = threading.Thread(target=record, daemon=True)
+    worker.start()
+    deadline = time.monotonic() + 5.0
+    while "etswarm/r/alive/recorder/r" not in broker._tokens and time.monotonic() < deadline:
+        time.sleep(0.01)
+    coord_node.close()  # as a kill -9 of the launcher looks to the others
+    worker.join(timeout=10.0)
+    assert not worker.is_alive() and failure
+    assert "coordinator of run 'r' left before the run was done" in str(failure[0])
+    assert not read_recording(tmp_path / "rec.mcap").truncated  # closed properly: it has a footer
+
+
+def test_a_full_disk_under_the_recording_fails_the_run_naming_the_disk_and_the_file() -> None:
+    """Recording onto /dev/full (ENOSPC): the run fails with 'No space left on device' and the path."""
+    from tests.swarm_threads import run_in_threads
+
+    with pytest.raises(RuntimeError, match=r"cannot write /dev/full: No space left on device"):
+        run_in_threads(PAPER, initial_states(PAPER, 0), 1.0, Path("/dev/full"))

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import signal
 import subprocess
 import time
@@ -233,3 +235,94 @@ def test_run_through_an_existing_router_launches_its_processes_there(tmp_path: P
     t = load_topology("paper-g1-leader", {"horizon": 1.0})
     exact = simulate(t, initial_states(t, 0))
     assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
+
+
+def test_sigterm_stops_every_process_with_status_143(tmp_path: Path) -> None:
+    """SIGTERM to `etswarm run` (a container stop): everything ends, exit 128 + 15."""
+    endpoint, run_id = fresh_endpoint(), "term1"
+    proc = start_run(["paper-g1", "--t-end", "600", "--listen", endpoint, "--run-id", run_id], tmp_path / "r")
+    try:
+        _wait_for_agents(endpoint, run_id, 5).close()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143
+    assert "terminated (SIGTERM): stopped every process of run term1" in err
+    wait_until(lambda: not processes_of_run(run_id), 10, "every process of the run to end")
+
+
+def test_a_stopped_agent_is_named_as_stopped_with_the_lease(tmp_path: Path) -> None:
+    """SIGSTOP one agent: after the zenoh lease the run fails saying it is stopped, not that it left."""
+    endpoint, run_id = fresh_endpoint(), "stopped1"
+    proc = start_run(["paper-g1", "--t-end", "600", "--listen", endpoint, "--run-id", run_id], tmp_path / "r")
+    victim = None
+    try:
+        _wait_for_agents(endpoint, run_id, 5).close()
+        victim = pid_of_agent(run_id, "2")
+        assert victim is not None
+        os.kill(victim, signal.SIGSTOP)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if victim is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(victim, signal.SIGCONT)
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    line = err.strip()
+    assert line.count("\n") == 0
+    assert f"agent '2' (pid {victim}) stopped responding" in line and "stopped (state T" in line
+    assert "lease of 10 s" in line
+    wait_until(lambda: not processes_of_run(run_id), 10, "every process of the run to end")
+
+
+def test_a_second_run_with_the_same_id_on_one_router_is_refused_at_once(tmp_path: Path) -> None:
+    """Two runs, one --run-id, one router: the second exits 2 naming the id, the first is unharmed."""
+    endpoint = fresh_endpoint()
+    router = subprocess.Popen([*CLI, "router", "--listen", endpoint], stderr=subprocess.DEVNULL)
+    first = None
+    try:
+        time.sleep(0.5)
+        first = start_run(["paper-g1", "--connect", endpoint, "--run-id", "twice", "--json"], tmp_path / "a")
+        _wait_for_agents(endpoint, "twice", 5).close()
+        argv = [*CLI, "run", "paper-g1", "--connect", endpoint, "--run-id", "twice"]
+        argv += ["--out", str(tmp_path / "b")]
+        second = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+        out, err = first.communicate(timeout=120)
+    finally:
+        if first is not None and first.poll() is None:
+            first.kill()
+        router.send_signal(signal.SIGINT)
+        router.wait(timeout=30)
+    assert second.returncode == 2
+    assert second.stderr.strip().count("\n") == 0
+    assert "run id 'twice' is already in use on this router" in second.stderr
+    assert not (tmp_path / "b").exists()
+    assert first.returncode == 0, err
+    assert json.loads(out)["verification"]["ok"]
+
+
+def test_a_forged_or_malformed_recorder_report_changes_nothing(tmp_path: Path) -> None:
+    """Reports off the wire in no schema, or before the stop, naming /etc/passwd: ignored, run verified."""
+    endpoint, run_id = fresh_endpoint(), "forged1"
+    out = tmp_path / "run"
+    proc = start_run(["paper-g1", "--x0-seed", "0", "--t-end", "3", "--json", "--listen", endpoint,
+                      "--run-id", run_id], out)  # fmt: skip
+    keys = RunKeys(run_id)
+    bus = _wait_for_agents(endpoint, run_id, 5)
+    try:
+        check = {"recorded": 1, "sent": 1, "missing_seqs": [], "repeated": 0, "ok": False}
+        forged = {"ok": False, "recorded_broadcasts": 1, "sent_broadcasts": 2, "rejected": 0,
+                  "complete": True, "recording": "/etc/passwd", "agents": {"1": check}}  # fmt: skip
+        for payload in (msgpack.packb(forged), msgpack.packb({"ok": False}), b"\xc1garbage"):
+            bus.publish(keys.recorder_report, payload)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        bus.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr
+    summary = json.loads(stdout)
+    assert summary["verification"]["ok"] and summary["recording"] == str(out / "recording.mcap")
