@@ -326,3 +326,26 @@ def test_a_forged_or_malformed_recorder_report_changes_nothing(tmp_path: Path) -
     assert proc.returncode == 0, stderr
     summary = json.loads(stdout)
     assert summary["verification"]["ok"] and summary["recording"] == str(out / "recording.mcap")
+
+
+def test_kill_9_of_the_launcher_ends_every_process_and_closes_the_recording(tmp_path: Path) -> None:
+    """SIGKILL to `etswarm run`: agents and recorder see the coordinator go, leave, and the
+    recording gets its footer (inspect reads it whole)."""
+    endpoint, run_id = fresh_endpoint(), "kill9"
+    out = tmp_path / "r"
+    proc = start_run(["paper-g1", "--t-end", "600", "--listen", endpoint, "--run-id", run_id], out)
+    try:
+        _wait_for_agents(endpoint, run_id, 5).close()
+        time.sleep(0.5)
+        proc.kill()
+        proc.communicate(timeout=10)
+        wait_until(lambda: not processes_of_run(run_id), 20, "agents and recorder to leave")
+    finally:
+        for pid in processes_of_run(run_id):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+    log = (out / "logs" / "recorder.log").read_text()
+    assert "coordinator of run 'kill9' left before the run was done" in log
+    info = subprocess.run([*CLI, "inspect", str(out / "recording.mcap"), "--json"], capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+    assert info.returncode == 0 and json.loads(info.stdout)["truncated"] is False
