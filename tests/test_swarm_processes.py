@@ -183,20 +183,27 @@ def test_a_killed_agent_ends_the_run_with_a_clear_error(tmp_path: Path) -> None:
     wait_until(lambda: not processes_of_run(run_id), 10, "every process of the run to end")
 
 
-def test_ctrl_c_stops_every_process(tmp_path: Path) -> None:
-    """SIGINT to `etswarm run` (a terminal's Ctrl-C) ends it and all it started, exit 130."""
-    endpoint, run_id = fresh_endpoint(), "ctrlc1"
+@pytest.mark.parametrize(
+    ("sig", "status", "said"),
+    [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated (SIGTERM)")],
+)
+def test_ctrl_c_or_sigterm_stops_every_process(
+    sig: signal.Signals, status: int, said: str, tmp_path: Path
+) -> None:
+    """SIGINT (a terminal's Ctrl-C) or SIGTERM (a container stop) to `etswarm run` ends it and
+    all it started, exit 130 or 128 + 15."""
+    endpoint, run_id = fresh_endpoint(), f"sig{int(sig)}"
     proc = start_run(["paper-g1", "--t-end", "600", "--listen", endpoint, "--run-id", run_id], tmp_path / "r")
     try:
         _wait_for_agents(endpoint, run_id, 5).close()
         assert len(processes_of_run(run_id)) >= 6  # the run, the recorder, five agents
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         _, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130
-    assert "interrupted: stopped every process of run ctrlc1" in err
+    assert proc.returncode == status
+    assert f"{said}: stopped every process of run {run_id}" in err
     wait_until(lambda: not processes_of_run(run_id), 10, "every process of the run to end")
 
 
@@ -235,22 +242,6 @@ def test_run_through_an_existing_router_launches_its_processes_there(tmp_path: P
     t = load_topology("paper-g1-leader", {"horizon": 1.0})
     exact = simulate(t, initial_states(t, 0))
     assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
-
-
-def test_sigterm_stops_every_process_with_status_143(tmp_path: Path) -> None:
-    """SIGTERM to `etswarm run` (a container stop): everything ends, exit 128 + 15."""
-    endpoint, run_id = fresh_endpoint(), "term1"
-    proc = start_run(["paper-g1", "--t-end", "600", "--listen", endpoint, "--run-id", run_id], tmp_path / "r")
-    try:
-        _wait_for_agents(endpoint, run_id, 5).close()
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 143
-    assert "terminated (SIGTERM): stopped every process of run term1" in err
-    wait_until(lambda: not processes_of_run(run_id), 10, "every process of the run to end")
 
 
 def test_a_stopped_agent_is_named_as_stopped_with_the_lease(tmp_path: Path) -> None:
