@@ -201,13 +201,17 @@ _RUN_FIELDS: dict[str, tuple[type, ...]] = {
 }
 
 
+_KIND = {dict: "map", list: "list", str: "string", int: "number", float: "number", bool: "boolean"}
+
+
 def _run_description(run: dict[str, Any]) -> dict[str, Any]:
     for key, types in _RUN_FIELDS.items():
         value = run.get(key)
+        if key not in run:
+            raise RecordingError(f"not an etswarm recording (run metadata '{key}' is missing)")
         if not isinstance(value, types) or isinstance(value, bool):
-            got = "missing" if key not in run else f"a {type(value).__name__}"
-            want = " or ".join("map" if t is dict else t.__name__ for t in types)
-            raise RecordingError(f"not an etswarm recording (run metadata '{key}' is {got}, not a {want})")
+            got, want = _KIND.get(type(value), type(value).__name__), _KIND[types[0]]
+            raise RecordingError(f"not an etswarm recording (run metadata '{key}' is a {got}, not a {want})")
     if not all(isinstance(a, str) for a in run["agents"]):
         raise RecordingError("not an etswarm recording (run metadata 'agents' is not a list of ids)")
     if not (math.isfinite(run["t_end"]) and run["t_end"] > 0):
