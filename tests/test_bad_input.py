@@ -501,8 +501,7 @@ def _full_recording(path: Path) -> None:
 def test_a_recording_cut_at_any_byte_reads_a_prefix_or_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """Cut anywhere, a recording reads its messages up to some point, in order; only a cut before
-    the end of its run description is refused (exit 2)."""
+    """Cut at any byte, a recording reads a prefix of its messages, or (cut in its run metadata) exits 2."""
     from recorder.mcap_io import RecordingError, read_recording
 
     full_path = tmp_path / "full.mcap"
