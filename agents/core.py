@@ -27,6 +27,10 @@ Rules (the core enforces them; the shells only move bytes and clocks):
 8. ``since_saturation`` holds ``(t, x, s)`` at every input change since the agent's input was
    last saturated: enough to give its state exactly at any time from its own ``saturated_until``
    on (:func:`state_at`), hence at T_sf, for the gauge drift.
+9. ``restart_psi`` is for clocks that can fire late (real time): the paper's Lemma keeps
+   psi > 0 only while every trigger fires on time; an agent that woke late (a paused process)
+   can find psi <= 0 after its broadcast, when F(0) = -theta g - psi >= 0 would make it fire
+   again at once, and again. The shell then restarts psi at psi0 and counts it.
 """
 
 from __future__ import annotations
@@ -72,6 +76,7 @@ class AgentReport:
     rejected: int
     received: int
     keepalives: int = 0
+    psi_restarts: int = 0
     finished_at: float = 0.0  # the horizon, or the crash time
     since_saturation: list[FlowPoint] = field(default_factory=list)
     crashed: float | None = None
@@ -148,6 +153,7 @@ class AgentCore:
     rejected: int = 0
     received: int = 0
     keepalives: int = 0
+    psi_restarts: int = 0
     trigger_times: list[float] = field(default_factory=list)
     since_saturation: list[FlowPoint] = field(default_factory=list)
     saturated_until: float = 0.0
@@ -287,6 +293,15 @@ class AgentCore:
         self._set_input(t)
         return out
 
+    def restart_psi(self) -> None:
+        """Set psi back to psi0 at the current time (rule 9): only when a late firing let it fall
+        to zero or below, which the trigger of eq. (9) never allows when it fires on time."""
+        self._require_started()
+        self.psi = self.config.protocol.psi0
+        self.psi_restarts += 1
+        self._interval = self._make_interval()
+        self._plan_from = self.t_ref
+
     def finish(self, t: float) -> AgentReport:
         """Flow to ``t`` and report (rule 7)."""
         self._require_started()
@@ -307,6 +322,7 @@ class AgentCore:
             rejected=self.rejected,
             received=self.received,
             keepalives=self.keepalives,
+            psi_restarts=self.psi_restarts,
             finished_at=t,
             since_saturation=list(self.since_saturation),
         )

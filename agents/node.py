@@ -22,6 +22,7 @@ Rules (what the lifecycle does; the steps are the driver's, the law the core's):
 from __future__ import annotations
 
 import gc
+import math
 import os
 import signal
 import sys
@@ -33,6 +34,7 @@ from typing import Any
 
 from agents.config import AgentConfig
 from agents.core import AgentCore, AgentReport
+from agents.realtime import RealtimeAgent
 from agents.runtime import AgentRuntime
 from agents.virtual import VirtualAgent
 from bus.clock import Clock, SystemClock
@@ -103,6 +105,9 @@ class JoinInfo:
     ranks: dict[str, int]
     faults: Any  # a bus.faults.FaultPlan, or None
     max_silence: float | None
+    clock: str = "virtual"
+    speed: float = 1.0
+    crash_at: float | None = None  # this agent's crash time in the plan (the real-time clock's)
 
 
 def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> JoinInfo:
@@ -123,19 +128,24 @@ def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> JoinInf
         ranks = {str(j): int(k) for j, k in data["ranks"].items()}
         if config.agent != agent or len(x0) != config.dimension or set(ranks) != set(config.neighbours):
             raise ValueError("configuration is for another agent or has a wrong x0")
+        clock = str(data.get("clock", "virtual"))
+        speed = float(data.get("speed", 1.0))
+        if clock not in ("virtual", "realtime") or not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"clock {clock!r} at speed {speed!r}")
         faults = None
         if data.get("faults") is not None:
             from bus.faults import FaultPlan
 
             faults = FaultPlan.from_dict(
                 data["faults"], agents=[str(a) for a in data["agents"]], horizon=config.t_end,
-                clock="virtual", label="fault plan from the coordinator",
+                clock=clock, label="fault plan from the coordinator",
             )  # fmt: skip
         silence = data.get("max_silence")
         max_silence = None if silence is None else float(silence)
     except (BadMessage, KeyError, TypeError, ValueError, AttributeError) as exc:
         raise AgentSetupError(f"bad configuration from the coordinator: {exc}") from None
-    return JoinInfo(config, x0, ranks, faults, max_silence)
+    crash_at = next((t for a, t in faults.crashes if a == agent), None) if faults is not None else None
+    return JoinInfo(config, x0, ranks, faults, max_silence, clock, speed, crash_at)
 
 
 class AgentNode:
@@ -166,7 +176,7 @@ class AgentNode:
         self._outcome: AgentOutcome | None = None
         self._released_by = float("inf")
         self._started = False
-        self._coordinator_seen = False
+        self._coordinator_seen = self._coordinator_gone = False
         self._held: list[tuple[str, bytes]] = []
         self.reasons: list[str] = []
         self.handler_cpu_s = 0.0  # CPU time spent handling state and clock messages
@@ -188,7 +198,16 @@ class AgentNode:
         info = fetch_config(self.bus, keys, self.agent, self.config_timeout)
         self._x0 = info.x0
         runtime = AgentRuntime(AgentCore(info.config, max_silence=info.max_silence), info.ranks, info.faults)
-        self._driver = VirtualAgent(self.bus, keys, runtime, self.clock, self._reject, self._die)
+        self._realtime = info.clock == "realtime"
+        self._runtime = runtime
+        self._driver: VirtualAgent | RealtimeAgent
+        if self._realtime:
+            self._driver = RealtimeAgent(
+                self.bus, keys, runtime, self.clock, self._reject, self._lock, info.crash_at,
+                self._reported, lambda: self._die(None),
+            )  # fmt: skip
+        else:
+            self._driver = VirtualAgent(self.bus, keys, runtime, self.clock, self._reject, self._die)
         self._core = runtime.core
         for j in info.config.neighbours:
             self.bus.subscribe(keys.state(j), self._guarded(self._on_state, timed=True))
@@ -235,8 +254,17 @@ class AgentNode:
             self._coordinator_seen = True
         elif self._outcome is not None:
             self._finished.set()
+        elif self._coordinator_seen and self._realtime and self._started:
+            self._coordinator_gone = True  # a started real-time run goes on to its horizon
         elif self._coordinator_seen:
             raise CoordinatorLost(f"the coordinator of run '{self.keys.run_id}' left before the stop")
+
+    def _reported(self, report: AgentReport) -> None:
+        """The real-time driver finished (horizon) or crashed: publish the summary."""
+        self._outcome = self._stop(report)
+        self._released_by = self.clock.monotonic() + self.release_timeout
+        if self._coordinator_gone and report.crashed is None:
+            self._finished.set()  # nobody is left to say done
 
     def _on_control(self, key: str, payload: bytes) -> None:
         try:
@@ -246,11 +274,16 @@ class AgentNode:
             return
         if ctl.kind == "start" and not self._started:
             self._started = True
-            self._driver.start(self._x0)
+            if isinstance(self._driver, RealtimeAgent):
+                if ctl.t0 is None:
+                    raise AgentSetupError("the real-time start message carries no t0")
+                self._driver.start(self._x0, ctl.t0, ctl.speed)
+            else:
+                self._driver.start(self._x0)
             for k, p in self._held:
                 self._on_state(k, p)
             self._held.clear()
-        elif ctl.kind == "stop" and self._started and self._outcome is None:
+        elif ctl.kind == "stop" and self._started and self._outcome is None and not self._realtime:
             self._outcome = self._stop(self._core.finish(max(ctl.t_end, self._core.t_ref)))
             self._released_by = self.clock.monotonic() + self.release_timeout
         elif ctl.kind == "done" and self._outcome is not None:
@@ -281,6 +314,9 @@ class AgentNode:
             return
         if grant.agent != self.agent:
             return
+        if isinstance(self._driver, RealtimeAgent):
+            self._driver.on_grant(grant)
+            return
         if grant.kind == "crash" and self._outcome is None:
             self._driver.on_grant(grant)
             report = self._driver.crash_report
@@ -290,13 +326,14 @@ class AgentNode:
             return
         self._driver.on_grant(grant)
 
-    def _die(self, report: AgentReport) -> None:
+    def _die(self, report: AgentReport | None) -> None:
         """The coordinator holds the crash report: die as a crashed process does (rule 4)."""
         self._finished.set()
         self.kill()
 
     def _stop(self, report: AgentReport) -> AgentOutcome:
-        runtime = self._driver.runtime
+        runtime = self._runtime
+        rt = self._driver if isinstance(self._driver, RealtimeAgent) else None
         total_rejected = self.rejected + report.rejected
         peak_kb, anon_kb = process_memory_kb()
         links = {s: vars(c) for s, c in runtime.inbox.counts.items()}
@@ -310,12 +347,15 @@ class AgentNode:
             rejected=total_rejected,
             received=report.received,
             received_from={s: c["delivered"] for s, c in links.items()},
-            lateness=[],
+            lateness=rt.lateness if rt is not None else [],
+            delivery_delay=rt.delivery_delay if rt is not None else [],
+            applied=rt.applied if rt is not None else [],
             handled=self.handled,
             handler_cpu_s=self.handler_cpu_s,
             max_rss_kb=peak_kb,
             rss_anon_kb=anon_kb,
             keepalives=report.keepalives,
+            psi_restarts=report.psi_restarts,
             crashed=report.crashed,
             finished_at=report.finished_at,
             links=links,

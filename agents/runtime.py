@@ -66,13 +66,14 @@ class AgentRuntime:
             return (held.t_apply, DELIVER, held.rank, held.seq)
         return None if t_fire == math.inf else (t_fire, FIRE, -1, 0)
 
-    def deliver(self) -> tuple[HeldCopy, str]:
-        """Apply the held copy due first (rule 3): the copy and "applied", "stale" or "rejected"."""
+    def deliver(self, t: float | None = None) -> tuple[HeldCopy, str]:
+        """Apply the held copy due first (rule 3) at its apply time (or at ``t``, on a clock that
+        may be late): the copy and "applied", "stale" or "rejected"."""
         copy = self.inbox.take()
         if self.inbox.is_stale(copy.sender, copy.seq):
             self.inbox.discard_stale(copy.sender)
             return copy, "stale"
-        return copy, self._apply(copy.t_apply, copy.sender, copy.seq, copy.x_hat)
+        return copy, self._apply(copy.t_apply if t is None else t, copy.sender, copy.seq, copy.x_hat)
 
     def fire(self, t: float) -> Broadcast:
         return self.core.fire(t)

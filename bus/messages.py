@@ -102,6 +102,9 @@ class ControlMsg(_Wire):
     kind: Literal["start", "stop", "done"]
     t_end: float = Field(gt=0.0)
     wall: float
+    # the real-time clock: sim time = speed (wall - t0), t0 on the coordinator's wall clock
+    t0: float | None = None
+    speed: float = Field(default=1.0, gt=0.0)
 
 
 class SummaryMsg(_Wire):
@@ -116,18 +119,22 @@ class SummaryMsg(_Wire):
     rejected: Count
     received: Count
     received_from: dict[Id, Count]
-    lateness: list[float]
+    lateness: list[float]  # real-time clock: per broadcast, wall fired - wall planned (s)
     max_rss_kb: int  # peak resident memory of the agent process (VmHWM)
     rss_anon_kb: int  # the process's own memory, without shared library pages
     wall: float
     handled: Count = 0  # state and clock messages handled, and the CPU time they took
     handler_cpu_s: float = 0.0
     keepalives: Count = 0
+    psi_restarts: Count = 0  # real time: psi restarted after a late firing (core rule 9)
     crashed: float | None = None  # the crash time of an agent that crashed
     finished_at: float = 0.0
     # sender -> its copies at this receiver: delivered, dropped, delayed, stale
     links: dict[Id, dict[Annotated[str, Field(max_length=16)], Count]] = Field(default_factory=dict)
     since_saturation: list[list[float]] = Field(default_factory=list)  # [t, *x, *s] rows
+    delivery_delay: list[float] = Field(default_factory=list)  # real time: per applied copy, sim s
+    # real time: every copy applied, as (sender, seq, sim time applied): what `report` replays
+    applied: list[tuple[Id, Seq, float]] = Field(default_factory=list)
 
 
 class _Strict(_Wire):

@@ -141,9 +141,15 @@ def build_parser() -> argparse.ArgumentParser:
     _protocol_overrides(p)
     _fault_options(p)
 
-    p = sub.add_parser("run", help="run the swarm as OS processes over zenoh (virtual clock)")
+    p = sub.add_parser("run", help="run the swarm as OS processes over zenoh (virtual or real-time clock)")
     p.add_argument("topology")
-    p.add_argument("--clock", choices=("virtual",), default="virtual", help="virtual (coordinator grants)")
+    p.add_argument(
+        "--clock", choices=("virtual", "realtime"), default="virtual",
+        help="virtual (the coordinator grants each event) or realtime (every agent on wall time)",
+    )  # fmt: skip
+    p.add_argument(
+        "--speed", type=float, default=1.0, metavar="K", help="realtime: sim time = K x wall time (default 1)"
+    )
     _initial_state_options(p)
     p.add_argument("--out", type=Path, metavar="DIR", help="summary, recording and figures (default out/RUN)")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
@@ -228,7 +234,8 @@ def load_x0(args: argparse.Namespace, topology: Topology) -> FloatArray:
     if args.x0 is None:
         return initial_states(topology, 0 if args.x0_seed is None else args.x0_seed)
     if not args.x0.is_file():
-        raise UsageError(f"--x0 {args.x0}: cannot read (no such file)")
+        why = "not a file" if args.x0.exists() else "no such file"
+        raise UsageError(f"--x0 {args.x0}: cannot read ({why})")
     text = read_text_bounded(args.x0, f"--x0 {args.x0}")  # the file size limit, before reading
     try:
         data = json.loads(text)
@@ -495,8 +502,8 @@ class _Progress:
 def _draw_from_recording(recording: Path, out: Path) -> int:
     """Figures from the recording alone; the number of broadcasts the replay disagreed with."""
     from recorder.mcap_io import read_recording
-    from recorder.plots import draw_figures
-    from recorder.replay import replay
+    from recorder.plots import draw_figures, draw_timing
+    from recorder.replay import replay, replay_applied
     from topology.load import topology_from_document
 
     rec = read_recording(recording)
@@ -504,18 +511,32 @@ def _draw_from_recording(recording: Path, out: Path) -> int:
         raise UsageError(f"{recording}: the recording holds no run description (topology, t_end)")
     topology = topology_from_document(rec.run["topology"], str(recording))
     t_end = float(rec.run["t_end"])
+    realtime = rec.run.get("clock") == "realtime"
+    silence = rec.run.get("max_silence")
+    max_silence = None if silence is None else float(silence)
     try:
-        silence = rec.run.get("max_silence")
-        rep = replay(topology, rec.states, t_end, rec.faults, None if silence is None else float(silence))
+        if realtime:
+            sums = rec.summaries
+            applied = {a: [(str(r[0]), int(r[1]), float(r[2])) for r in s.get("applied") or []]
+                       for a, s in sums.items()}  # fmt: skip
+            crashed = {a: float(s["crashed"]) for a, s in sums.items() if s.get("crashed") is not None}
+            rep = replay_applied(topology, rec.states, applied, t_end, crashed, max_silence)
+        else:
+            rep = replay(topology, rec.states, t_end, rec.faults, max_silence)
     except ValueError as exc:  # e.g. a file cut short before every initial broadcast
         raise UsageError(f"{recording}: cannot replay the broadcasts: {exc}") from None
     times = {r.agent: r.trigger_times for r in rep.reports}
     t_sf = max((r.saturated_until for r in rep.reports), default=0.0)
     draw_figures(topology, rep.traces, times, t_end, t_sf, out)
+    if realtime:
+        got = list(rec.summaries.values())
+        draw_timing([1e3 * v for s in got for v in s.get("lateness") or []],
+                    [1e3 * v for s in got for v in s.get("delivery_delay") or []], out)  # fmt: skip
     return rep.mismatches
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    import math
     import signal
     import uuid
 
@@ -525,6 +546,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     topology, document = _load_with_document(args)
     x0 = load_x0(args, topology)
     plan, max_silence = load_faults(args, topology, args.clock)
+    if not (math.isfinite(args.speed) and 0 < args.speed <= 1000):
+        raise UsageError(f"--speed {args.speed!r}: must be a number in (0, 1000]")
+    if args.speed != 1.0 and args.clock != "realtime":
+        raise UsageError("--speed: only the realtime clock has a speed")
+    if plan.pauses and args.external:
+        raise UsageError("--external: a pause needs the launcher to own the agent's process (SIGSTOP)")
     run_id = args.run_id or uuid.uuid4().hex[:8]
     out = args.out if args.out is not None else Path("out") / run_id
     _check_out_dir(out)
@@ -541,7 +568,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     opts = RunOptions(
         out=out, run_id=run_id, connect=args.connect, listen=args.listen, external=args.external,
         step_timeout=args.step_timeout, progress=progress, faults=plan if plan.active else None,
-        max_silence=max_silence,
+        max_silence=max_silence, clock=args.clock, speed=args.speed,
     )  # fmt: skip
     try:
         summary = run_swarm(topology, x0, t_end, document, opts)
@@ -575,6 +602,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         _print_run(summary, None)
         if plan.active or max_silence is not None:
             _print_faults(summary)
+        if args.clock == "realtime":
+            late, delay = summary["lateness_ms"], summary["delivery_delay_ms"]
+            if late["p50"] is not None and delay["p50"] is not None:
+                print(
+                    f"real time at speed {args.speed:g}: lateness p50 {late['p50']:.2f} ms, p99 "
+                    f"{late['p99']:.2f} ms, max {late['max']:.2f} ms; delivery delay p50 "
+                    f"{delay['p50']:.2f} ms, p99 {delay['p99']:.2f} ms, max {delay['max']:.2f} ms (sim time)"
+                )
         ok = summary["verification"]["ok"]
         print(
             f"recorder: {summary['recorded_broadcasts']} broadcasts recorded, "
@@ -609,7 +644,7 @@ def _read_recording(path: Path) -> Any:
     from recorder.mcap_io import RecordingError, read_recording
 
     if not path.is_file():
-        raise UsageError(f"{path}: no such file")
+        raise UsageError(f"{path}: {'not a file' if path.exists() else 'no such file'}")
     try:
         rec = read_recording(path)
     except RecordingError as exc:  # not MCAP, or not what the recorder writes
@@ -633,6 +668,19 @@ def _recorded_links(rec: Any) -> list[dict[str, Any]] | None:
     sums = rec.summaries
     sent = {a: int(s.get("broadcasts", 0)) for a, s in sums.items()}
     return link_rows(topology, sent, {a: s.get("links") or {} for a, s in sums.items()})
+
+
+def _recorded_timing(rec: Any) -> dict[str, Any]:
+    """lateness_ms and delivery_delay_ms {p50, p99, max} from a real-time run's recorded summaries."""
+    from coordinator.summary import percentiles
+
+    if rec.run.get("clock") != "realtime":
+        return {}
+    sums = list(rec.summaries.values())
+    return {
+        key: percentiles([1e3 * float(v) for s in sums for v in s.get(name) or []])
+        for key, name in (("lateness_ms", "lateness"), ("delivery_delay_ms", "delivery_delay"))
+    }
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
@@ -659,6 +707,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         "verification": rec.verification,
         "faults": {k: fault_counts.get(k, 0) for k in ("drop", "delay", "stale", "crash")},
         "links": _recorded_links(rec),
+        **_recorded_timing(rec),
     }
     if args.json:
         print(json.dumps(info, indent=2))
@@ -674,6 +723,10 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     print(f"control messages: {info['control_messages']}; rejected on the wire: {info['rejected']}")
     f = info["faults"]
     print(f"faults: {f['drop']} dropped, {f['delay']} delayed, {f['stale']} stale, {f['crash']} crashed")
+    for key, what in (("lateness_ms", "lateness (ms)"), ("delivery_delay_ms", "delivery delay (ms)")):
+        if info.get(key) and info[key]["p50"] is not None:
+            q = info[key]
+            print(f"{what}: p50 {q['p50']:.3f}, p99 {q['p99']:.3f}, max {q['max']:.3f}")
     if info["links"] is not None:
         print("links:   from     to    sent  delivered  dropped  delayed  stale")
         for row in info["links"]:

@@ -7,10 +7,12 @@ ended by that group's id on any exit path: success, failure, Ctrl-C or SIGTERM.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Collection
@@ -20,8 +22,9 @@ from typing import IO, Any
 
 from bus.keys import check_chunk
 from coordinator.lifecycle import LEASE_S, CoordinatorOutcome, RunFailed
+from coordinator.realtime import RealtimeClock, RealtimeCoordinator
 from coordinator.simulate import link_rows
-from coordinator.summary import build_summary
+from coordinator.summary import build_summary, percentiles
 from coordinator.virtual import VirtualCoordinator
 from topology.model import FloatArray, Topology
 
@@ -138,6 +141,38 @@ class RunOptions:
     progress: Callable[[float, int], None] | None = None
     faults: Any = None  # a bus.faults.FaultPlan
     max_silence: float | None = None
+    clock: str = "virtual"
+    speed: float = 1.0
+
+
+class Pauses:
+    """The plan's pauses on the real-time clock: SIGSTOP at ``at``, SIGCONT ``duration`` later
+    (sim seconds), sent by the launcher, which owns the processes, on its own thread."""
+
+    def __init__(self, group: ProcessGroup, pauses: tuple[tuple[str, float, float], ...]) -> None:
+        self.group = group
+        self.pauses = pauses
+        self.started = False
+        self._cancel = threading.Event()
+
+    def start(self, t0: float, speed: float) -> None:
+        self.started = True
+        for agent, at, duration in self.pauses:
+            proc = self.group.procs[f"agent-{agent}"]
+            threading.Thread(
+                target=self._pause, args=(proc, t0 + at / speed, duration / speed), daemon=True
+            ).start()
+
+    def _pause(self, proc: subprocess.Popen[bytes], at_wall: float, for_s: float) -> None:
+        if self._cancel.wait(max(0.0, at_wall - time.time())):
+            return
+        with contextlib.suppress(ProcessLookupError):
+            proc.send_signal(signal.SIGSTOP)
+            self._cancel.wait(for_s)
+            proc.send_signal(signal.SIGCONT)  # also when the run ends early: never leave it stopped
+
+    def cancel(self) -> None:
+        self._cancel.set()
 
 
 def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[dict[str, Any]]:
@@ -149,12 +184,13 @@ def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[dict[str, 
 
 def make_run_document(
     run_id: str, document: dict[str, Any], topology: Topology, x0: FloatArray, t_end: float,
-    faults: Any = None, max_silence: float | None = None,
+    faults: Any = None, max_silence: float | None = None, clock: str = "virtual", speed: float = 1.0,
 ) -> dict[str, Any]:  # fmt: skip
     """What the ``run`` queryable serves: enough for a recording to stand on its own."""
     return {
         "run_id": run_id,
-        "clock": "virtual",
+        "clock": clock,
+        "speed": speed,
         "topology": document,
         "agents": list(topology.agents),
         "x0": {a: x0[i].tolist() for i, a in enumerate(topology.agents)},
@@ -210,13 +246,18 @@ def run_swarm(
         except Exception as exc:  # zenoh.ZError: a bad endpoint, or the port is taken
             raise ValueError(f"--listen {endpoint}: cannot listen ({zenoh_error_text(exc)})") from None
     connect_to = endpoint.replace("0.0.0.0", "127.0.0.1")
-    run_document = make_run_document(run_id, document, topology, x0, t_end, opts.faults, opts.max_silence)
+    run_document = make_run_document(
+        run_id, document, topology, x0, t_end, opts.faults, opts.max_silence, opts.clock, opts.speed
+    )
     join_timeout = opts.join_timeout or (30.0 + 0.5 * topology.n)
-    coordinator = VirtualCoordinator(
-        bus, run_id, topology, x0, t_end, faults=opts.faults, max_silence=opts.max_silence,
-        run_document=run_document, expect_recorder=True, join_timeout=join_timeout,
-        step_timeout=opts.step_timeout, progress=opts.progress,
+    common: dict[str, Any] = dict(
+        faults=opts.faults, max_silence=opts.max_silence, run_document=run_document, expect_recorder=True,
+        join_timeout=join_timeout, step_timeout=opts.step_timeout, progress=opts.progress,
     )  # fmt: skip
+    if opts.clock == "realtime":
+        coordinator = RealtimeCoordinator(bus, run_id, topology, x0, t_end, speed=opts.speed, **common)
+    else:
+        coordinator = VirtualCoordinator(bus, run_id, topology, x0, t_end, **common)
     if opts.connect is not None:  # an embedded router is new: no other run can be on it
         try:
             coordinator.check_run_id_free()
@@ -226,6 +267,7 @@ def run_swarm(
     opts.out.mkdir(parents=True, exist_ok=True)
     group = ProcessGroup(opts.out / "logs")
     coordinator.describe_absence = lambda agent: group.stopped(f"agent-{agent}")
+    pauses = Pauses(group, opts.faults.pauses if opts.faults is not None else ())
     try:
         coordinator.serve()
         if not opts.external:
@@ -237,21 +279,27 @@ def run_swarm(
                 argv += ["--connect", connect_to, "--timeout", f"{join_timeout:g}"]
                 proc = group.start(f"agent-{a}", argv)
                 coordinator.pids[a] = proc.pid
-            coordinator.watch = lambda: group.check_alive(
-                [f"agent-{a}" for a in coordinator.crashed]
-            )
+            driver = coordinator.driver
+
+            def watch() -> None:
+                if isinstance(driver, RealtimeClock) and driver.t0 is not None and not pauses.started:
+                    pauses.start(driver.t0, driver.speed)
+                group.check_alive([f"agent-{a}" for a in coordinator.crashed])
+
+            coordinator.watch = watch
             coordinator.cpu_probe = group.cpu_seconds
         outcome = coordinator.run()
         if not opts.external and not group.wait(15.0):
             raise RunFailed("processes did not exit after the stop: " + ", ".join(
                 n for n, p in group.procs.items() if p.poll() is None))  # fmt: skip
     finally:
+        pauses.cancel()
         group.end()
         bus.close()
     report = outcome.recorder_report or {}
     return build_summary(
         topology,
-        "virtual",
+        opts.clock,
         t_end,
         outcome.reports,
         links=links_of(topology, outcome),
@@ -266,4 +314,19 @@ def run_swarm(
         timing=timing_of(outcome),
         max_rss_kb={a: outcome.summaries[a].max_rss_kb for a in topology.agents},
         rss_anon_kb={a: outcome.summaries[a].rss_anon_kb for a in topology.agents},
+        **(realtime_figures(outcome, opts.speed) if opts.clock == "realtime" else {}),
     )
+
+
+def realtime_figures(outcome: CoordinatorOutcome, speed: float) -> dict[str, Any]:
+    """lateness_ms (wall fired - wall planned, per broadcast after t = 0) and delivery_delay_ms
+    (sim time applied - stamp, per applied copy): over the run and per agent."""
+    restarts = {a: s.psi_restarts for a, s in outcome.summaries.items()}
+    out: dict[str, Any] = {"speed": speed, "psi_restarts": restarts}
+    for key, field_name in (("lateness_ms", "lateness"), ("delivery_delay_ms", "delivery_delay")):
+        per = {a: [1e3 * v for v in getattr(s, field_name)] for a, s in outcome.summaries.items()}
+        out[key] = {
+            **percentiles([v for vs in per.values() for v in vs]),
+            "per_agent": {a: percentiles(vs) for a, vs in per.items()},
+        }
+    return out

@@ -78,8 +78,17 @@ class ClockDriver(Protocol):
     def attach(self, run: RunCoordinator) -> None:
         """Declare the driver's subscriptions; ``run`` is the lifecycle it reports to."""
 
+    clock_name: str
+    speed: float
+
+    def start_fields(self) -> dict[str, Any]:
+        """What the start message carries for this clock (the real-time clock's t0 and speed)."""
+
     def begin(self) -> None:
         """The run has started (control start is out)."""
+
+    def tick(self) -> None:
+        """Called by the watchdog every quarter second while the steps run."""
 
     def on_crash_report(self, agent: int) -> bool:
         """The summary of a crashed agent has arrived; False if no crash of it was due."""
@@ -101,6 +110,7 @@ def report_of(agent: str, s: SummaryMsg) -> AgentReport:
         rejected=s.rejected,
         received=s.received,
         keepalives=s.keepalives,
+        psi_restarts=s.psi_restarts,
         finished_at=s.finished_at,
         since_saturation=[(r[0], tuple(r[1 : 1 + d]), tuple(r[1 + d :])) for r in s.since_saturation],
         crashed=s.crashed,
@@ -202,6 +212,8 @@ class RunCoordinator:
                 "agents": list(self.topology.agents),
                 "faults": self.faults,
                 "max_silence": self.max_silence,
+                "clock": self.driver.clock_name,
+                "speed": self.driver.speed,
             }
         )
 
@@ -219,6 +231,8 @@ class RunCoordinator:
                     self.fail(exc)
                     break
             with self.lock:
+                if self.phase == "steps":
+                    self.driver.tick()
                 limit = self.join_timeout if self.phase == "join" else self.step_timeout
                 if self.clock.monotonic() - self._progress_at > limit:
                     self.fail(RunFailed(self._stalled(limit)))
@@ -294,7 +308,7 @@ class RunCoordinator:
         if self.cpu_probe is not None:
             self._cpu_at_join = self.cpu_probe()
         self._advance_phase("steps")
-        self._publish_control("start")
+        self._publish_control("start", **self.driver.start_fields())
         self.driver.begin()
 
     def steps_over(self) -> None:
@@ -306,8 +320,8 @@ class RunCoordinator:
         self._publish_control("stop")
         self._maybe_finish()
 
-    def _publish_control(self, kind: str) -> None:
-        msg = ControlMsg(kind=kind, t_end=self.t_end, wall=self.clock.wall())  # type: ignore[arg-type]
+    def _publish_control(self, kind: str, **fields: Any) -> None:
+        msg = ControlMsg(kind=kind, t_end=self.t_end, wall=self.clock.wall(), **fields)  # type: ignore[arg-type]
         self.bus.publish(self.keys.control, encode(msg))
         self.control += 1
 
@@ -376,6 +390,6 @@ class RunCoordinator:
             if not self.driver.on_crash_report(self.index[agent]):
                 del self._summaries[agent], self.crashed[agent]  # no crash of it was due
             return
-        if self.phase in ("summaries", "report"):
+        if agent not in self._summaries:  # on the real-time clock agents report at their horizon
             self._summaries[agent] = summary
             self._maybe_finish()

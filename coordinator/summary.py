@@ -80,3 +80,11 @@ def build_summary(
     }
     summary.update(extra)
     return summary
+
+
+def percentiles(values: Sequence[float]) -> dict[str, float | None]:
+    """{p50, p99, max} of ``values`` (None for none), by nearest rank."""
+    if not values:
+        return {"p50": None, "p99": None, "max": None}
+    v = sorted(values)
+    return {"p50": v[(len(v) - 1) // 2], "p99": v[min(len(v) - 1, int(0.99 * len(v)))], "max": v[-1]}

@@ -30,6 +30,9 @@ _KINDS = {FIRE: "fire", DELIVER: "deliver", CRASH: "crash"}
 class VirtualClock:
     """Grants events and collects the answers (rules at the top of this module)."""
 
+    clock_name = "virtual"
+    speed = 1.0
+
     def __init__(self, topology: Topology, t_end: float, crashes: tuple[tuple[str, float], ...] = ()) -> None:
         self.topology = topology
         self.index = {a: i for i, a in enumerate(topology.agents)}
@@ -51,8 +54,14 @@ class VirtualClock:
         self.run = run
         run.bus.subscribe(f"{run.keys.root}/agent/*/plan", run.guarded(self._on_plan))
 
+    def start_fields(self) -> dict[str, Any]:
+        return {}
+
     def begin(self) -> None:
         """Rule 1: the initial plans are due (the sequencer awaits them from the start)."""
+
+    def tick(self) -> None:
+        """Progress is the answers' (rule 2): nothing to do on the watchdog's beat."""
 
     def stalled(self, limit: float) -> str:
         agents = self.topology.agents

@@ -105,3 +105,25 @@ def draw_figures(
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
     return paths
+
+
+def draw_timing(lateness_ms: Sequence[float], delivery_ms: Sequence[float], out: Path) -> None:
+    """timing.png: histograms of the real-time clock's lateness (wall fired - wall planned, per
+    broadcast) and delivery delay (sim time applied - stamp, per applied copy), log counts."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
+    for ax, values, title in (
+        (axes[0], lateness_ms, "lateness per broadcast (ms of wall time)"),
+        (axes[1], delivery_ms, "delivery delay per applied copy (ms of sim time)"),
+    ):
+        v = np.asarray(values, dtype=np.float64)
+        if v.size:
+            ax.hist(v, bins=60, color="tab:blue", log=True)
+            p50, p99 = np.percentile(v, [50, 99])
+            for q, name in ((p50, "p50"), (p99, "p99")):
+                ax.axvline(q, color="k", ls="--", lw=1)
+                ax.text(q, ax.get_ylim()[1] * 0.5, f" {name} {q:.2f}", fontsize=8)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("ms")
+        ax.set_ylabel("count")
+    fig.savefig(out / "timing.png", dpi=90)
+    plt.close(fig)

@@ -104,3 +104,45 @@ def replay(
         report.crashed = crashed.get(i)
         reports.append(report)
     return Replay(reports, [core.trace or [] for core in cores], mismatches)
+
+
+def replay_applied(
+    topology: Topology,
+    states: Sequence[tuple[str, dict[str, Any]]],
+    applied: dict[str, list[tuple[str, int, float]]],
+    t_end: float,
+    crashed: dict[str, float] | None = None,
+    max_silence: float | None = None,
+) -> Replay:
+    """Replay a real-time run: each agent on its own, its broadcasts at their stamps and every
+    copy it applied at the sim time it applied it (``applied``: its summary's log). An agent's
+    state depends only on its own sequence of events, so no order across agents is needed."""
+    index = {a: i for i, a in enumerate(topology.agents)}
+    x_hat_of = {(a, m["seq"]): m["x_hat"] for a, m in states if a in index}
+    crashed = crashed or {}
+    reports, traces, mismatches = [], [], 0
+    for i, a in enumerate(topology.agents):
+        if (a, 1) not in x_hat_of:
+            raise ValueError(f"the recording has no initial broadcast of agent {a}")
+        core = AgentCore(agent_config(topology, i, t_end), max_silence=max_silence, trace=[])
+        core.start(x_hat_of[(a, 1)])
+        events: list[tuple[float, int, str, int]] = [(t, 0, s, q) for s, q, t in applied.get(a, [])]
+        events += [(m["t"], 1, a, m["seq"]) for b, m in states if b == a and m["seq"] != 1]
+        for t, kind, who, seq in sorted(events):
+            if kind == 0:
+                x_hat = x_hat_of.get((who, seq))
+                if x_hat is not None:
+                    core.receive(t, who, seq, x_hat)
+                if not core.running and core.ready:
+                    core.begin()
+            elif core.running:
+                b = core.fire(t)
+                mismatches += list(b.x_hat) != x_hat_of[(a, seq)] or b.seq != seq
+                if core.psi <= 0.0:  # as the real-time driver does (core rule 9)
+                    core.restart_psi()
+        end = crashed.get(a, t_end)
+        report = core.finish(max(end, core.t_ref))
+        report.crashed = crashed.get(a)
+        reports.append(report)
+        traces.append(core.trace or [])
+    return Replay(reports, traces, mismatches)

@@ -1,0 +1,103 @@
+"""The real-time clock: nobody sequences anything (DESIGN section 4, real time).
+
+The clock driver of :class:`coordinator.lifecycle.RunCoordinator`. Rules:
+
+1. The start message carries ``t0``, a little ahead of now (so that no agent starts late),
+   and the speed: sim time = speed (wall - t0) on every host.
+2. No grants and no plans: each agent wakes at its own instants.
+3. A crashed agent's report is answered by ``kill`` (it may die now); it is an expected
+   absence from then on.
+4. At the horizon's wall time the steps are over: the lifecycle stops the run and collects
+   the summaries, which the agents send by themselves at their horizon.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from bus.messages import GrantMsg, encode
+from coordinator.lifecycle import RunCoordinator
+from topology.model import FloatArray, Topology
+
+
+def start_lead(n: int) -> float:
+    """How far ahead of now t0 is set: enough for the start message to reach every agent and
+    for each to broadcast x(0) and hear its neighbours' (measured: ~1 ms per agent here)."""
+    return 0.5 + 0.01 * n
+
+
+class RealtimeClock:
+    """The coordinator's part on the real-time clock (rules at the top of this module)."""
+
+    clock_name = "realtime"
+
+    def __init__(
+        self, topology: Topology, t_end: float, speed: float, crashes: tuple[tuple[str, float], ...]
+    ) -> None:
+        self.topology = topology
+        self.t_end = t_end
+        self.speed = speed
+        self._crashing = {topology.index(a) for a, _ in crashes}
+        self.plans = 0
+        self.bad_plans = 0
+        self.kills = 0
+        self.step_walls: list[float] = []
+        self.t0: float | None = None
+
+    @property
+    def grants(self) -> int:
+        """Messages on the clock keys: only the kills of crashed agents."""
+        return self.kills
+
+    def attach(self, run: RunCoordinator) -> None:
+        self.run = run
+
+    def start_fields(self) -> dict[str, Any]:
+        """Rule 1."""
+        self.t0 = self.run.clock.wall() + start_lead(self.topology.n)
+        return {"t0": self.t0, "speed": self.speed}
+
+    def begin(self) -> None:
+        self._end_wall = (self.t0 or 0.0) + self.t_end / self.speed
+
+    def tick(self) -> None:
+        """Rule 4; until then the run progresses by the clock alone."""
+        if self.run.clock.wall() >= self._end_wall:
+            self.run.steps_over()
+        else:
+            self.run.progressed()
+
+    def on_crash_report(self, agent: int) -> bool:
+        """Rule 3."""
+        if agent not in self._crashing:
+            return False
+        self._crashing.discard(agent)
+        name = self.topology.agents[agent]
+        msg = GrantMsg(step=0, agent=name, kind="kill", t=0.0, seq=0, wall=self.run.clock.wall())
+        self.run.bus.publish(self.run.keys.clock(name), encode(msg))
+        self.kills += 1
+        return True
+
+    def stalled(self, limit: float) -> str:
+        return f"the real-time run made no progress for {limit:g} s"
+
+
+def RealtimeCoordinator(
+    bus: Any,
+    run_id: str,
+    topology: Topology,
+    x0: FloatArray,
+    t_end: float,
+    *,
+    speed: float = 1.0,
+    faults: Any = None,
+    max_silence: float | None = None,
+    **options: Any,
+) -> RunCoordinator:
+    """The coordinator of a real-time run: the lifecycle with a :class:`RealtimeClock`."""
+    crashes = tuple(faults.crashes) if faults is not None else ()
+    driver = RealtimeClock(topology, t_end, speed, crashes)
+    plan_doc = faults.to_dict() if faults is not None and faults.active else None
+    return RunCoordinator(
+        bus, run_id, topology, x0, t_end, driver, faults=plan_doc, max_silence=max_silence, **options
+    )
