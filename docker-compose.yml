@@ -3,6 +3,7 @@
 # other machines: point --connect at the router's address.
 #
 #   docker compose up --build        (the summary and recording land in ./out/compose)
+#   ETSWARM_CLOCK=realtime docker compose up --build   (every agent on wall time)
 #
 # Every service runs the commands `etswarm run` starts locally (tests exercise them there):
 # `etswarm run --connect ... --external` starts no processes and waits for the agents and the
@@ -23,6 +24,7 @@ services:
   coordinator:
     <<: *etswarm
     command: ["etswarm", "run", "paper-g1", "--x0-seed", "0", "--run-id", "compose",
+              "--clock", "${ETSWARM_CLOCK:-virtual}",
               "--connect", "tcp/router:7447", "--external", "--out", "/out/compose"]
     volumes: ["./out:/out"]
 

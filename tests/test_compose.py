@@ -20,8 +20,10 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_compose_services_run_the_swarm_through_a_router(tmp_path: Path) -> None:
-    """Router, external coordinator, recorder and five agents joined only through the router."""
+@pytest.mark.parametrize("clock", ["virtual", "realtime"])
+def test_compose_services_run_the_swarm_through_a_router(clock: str, tmp_path: Path) -> None:
+    """Router, external coordinator, recorder and five agents joined only through the router,
+    on the clock ETSWARM_CLOCK selects (compose's ${VAR:-default} interpolation done here)."""
     compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
     services = compose["services"]
     assert services["router"]["image"].startswith("eclipse/zenoh")
@@ -30,8 +32,9 @@ def test_compose_services_run_the_swarm_through_a_router(tmp_path: Path) -> None
     def argv(name: str) -> list[str]:
         cmd = [
             c.replace("tcp/router:7447", endpoint).replace("/out", str(tmp_path))
+            .replace("${ETSWARM_CLOCK:-virtual}", clock)
             for c in services[name]["command"]
-        ]
+        ]  # fmt: skip
         assert cmd[0] == "etswarm"
         return [*CLI, *cmd[1:]]
 
@@ -67,6 +70,10 @@ def test_compose_services_run_the_swarm_through_a_router(tmp_path: Path) -> None
     assert summary["recorded_broadcasts"] == summary["total_broadcasts"]
     t = load_topology("paper-g1")
     exact = simulate(t, initial_states(t, 0))
-    assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
+    assert summary["clock"] == clock
+    if clock == "virtual":
+        assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
+    else:
+        assert summary["consensus_error"] < 1e-2
     assert (tmp_path / "compose" / "recording.mcap").is_file()
     assert (tmp_path / "compose" / "summary.json").is_file()
