@@ -107,7 +107,8 @@ class ProtocolViolation(RuntimeError):
 @dataclass
 class _Neighbour:
     index: int
-    seq: int = 0
+    seq: int = 0  # the last seq applied from it
+    applied: int = 0  # copies applied from it
     present: bool = False
 
 
@@ -194,6 +195,7 @@ class AgentCore:
         self._interval = self._make_interval()
         self._plan = math.inf
         self._trigger = math.inf
+        self._record_flow = self.since_saturation.append
         self._plan_from: float | None = None
 
     # -- queries -------------------------------------------------------------------------
@@ -235,6 +237,14 @@ class AgentCore:
         self.next_event_time  # noqa: B018 (brings the plan up to date)
         return self._trigger
 
+    def last_applied(self, sender: str) -> int:
+        """The seq of the last copy applied from neighbour ``sender`` (0: none)."""
+        return self._nb[sender].seq
+
+    def applied_from(self) -> dict[str, int]:
+        """Copies applied from each neighbour."""
+        return {j: nb.applied for j, nb in self._nb.items()}
+
     # -- inputs --------------------------------------------------------------------------
     def start(self, x0: Iterable[float]) -> Broadcast:
         """Take x(0) and return the broadcast at t = 0 (rule 1)."""
@@ -270,6 +280,7 @@ class AgentCore:
         t = t_apply
         self._advance(t)
         nb.seq = seq
+        nb.applied += 1
         self._stack[(nb.index + 1) * d : (nb.index + 2) * d] = values
         if not self._present[nb.index]:
             self._present[nb.index] = True
@@ -369,10 +380,10 @@ class AgentCore:
         self._saturated = s != u
         self.u_hat = tuple(u)
         self._s = tuple(s)
-        if self._saturated:
+        if not self._saturated:
+            self._record_flow((t, self.x, self._s))
+        elif self.since_saturation:
             self.since_saturation.clear()  # its end, a later input change, starts the record
-        else:
-            self.since_saturation.append((t, self.x, self._s))
         self._interval = self._make_interval()
         if self.trace is not None:
             self.trace.append((t, self.x, self.u_hat))

@@ -336,7 +336,7 @@ class AgentNode:
         rt = self._driver if isinstance(self._driver, RealtimeAgent) else None
         total_rejected = self.rejected + report.rejected
         peak_kb, anon_kb = process_memory_kb()
-        links = {s: vars(c) for s, c in runtime.inbox.counts.items()}
+        links = runtime.link_counts()
         msg = SummaryMsg(
             pid=os.getpid(),
             broadcasts=report.broadcasts,

@@ -35,7 +35,7 @@ from agents.core import AgentReport, Broadcast
 from agents.runtime import AgentRuntime
 from bus.clock import Clock
 from bus.keys import RunKeys
-from bus.messages import FaultMsg, GrantMsg, StateMsg, encode
+from bus.messages import FaultMsg, GrantMsg, StateMsg, encode, encode_state
 from bus.transport import Bus
 from coordinator.sequencer import DELIVER
 
@@ -198,8 +198,8 @@ class RealtimeAgent:
 
     # -- publications --------------------------------------------------------------------
     def _publish_state(self, b: Broadcast) -> None:
-        msg = StateMsg(seq=b.seq, t=b.t, x_hat=list(b.x_hat), wall=self.clock.wall())
-        self.bus.publish(self.keys.state(self.core.agent), encode(msg))
+        payload = encode_state(b.seq, b.t, list(b.x_hat), self.clock.wall())
+        self.bus.publish(self.keys.state(self.core.agent), payload)
 
     def _publish_fault(
         self, kind: str, sender: str | None, seq: int, t: float, t_apply: float | None = None

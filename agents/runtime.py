@@ -50,7 +50,7 @@ class AgentRuntime:
         """Take a neighbour's copy stamped ``t`` (rule 1): ("applied", t_apply), ("dropped", t),
         ("delayed", the time it will be applied) or ("rejected", t_apply)."""
         if not self._faulty:
-            return self._apply(t_apply, sender, seq, x_hat), t_apply
+            return ("applied" if self.core.receive(t_apply, sender, seq, x_hat) else "rejected"), t_apply
         delay = self.inbox.offer(sender, seq, t, x_hat)
         if delay is None:
             return "dropped", t
@@ -61,7 +61,9 @@ class AgentRuntime:
     def plan(self) -> Plan | None:
         """The next event of this agent (rule 2), or None."""
         t_fire = self.core.next_event_time
-        held = self.inbox.next_delivery() if self._faulty else None
+        if not self._faulty:
+            return None if t_fire == math.inf else (t_fire, FIRE, -1, 0)
+        held = self.inbox.next_delivery()
         if held is not None and held.t_apply <= t_fire and held.t_apply <= self.core.config.t_end:
             return (held.t_apply, DELIVER, held.rank, held.seq)
         return None if t_fire == math.inf else (t_fire, FIRE, -1, 0)
@@ -70,7 +72,7 @@ class AgentRuntime:
         """Apply the held copy due first (rule 3) at its apply time (or at ``t``, on a clock that
         may be late): the copy and "applied", "stale" or "rejected"."""
         copy = self.inbox.take()
-        if self.inbox.is_stale(copy.sender, copy.seq):
+        if copy.seq < self.core.last_applied(copy.sender):
             self.inbox.discard_stale(copy.sender)
             return copy, "stale"
         return copy, self._apply(copy.t_apply if t is None else t, copy.sender, copy.seq, copy.x_hat)
@@ -86,7 +88,11 @@ class AgentRuntime:
         return report
 
     def _apply(self, t_apply: float, sender: str, seq: int, x_hat: tuple[float, ...]) -> str:
-        if not self.core.receive(t_apply, sender, seq, x_hat):
-            return "rejected"
-        self.inbox.applied(sender, seq)
-        return "applied"
+        return "applied" if self.core.receive(t_apply, sender, seq, x_hat) else "rejected"
+
+    def link_counts(self) -> dict[str, dict[str, int]]:
+        """Per sender: its copies delivered (applied), dropped, delayed and stale here."""
+        out = {s: dict(vars(c)) for s, c in self.inbox.counts.items()}
+        for s, n in self.core.applied_from().items():
+            out[s]["delivered"] = n
+        return out

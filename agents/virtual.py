@@ -27,7 +27,7 @@ from agents.core import AgentReport, Broadcast
 from agents.runtime import AgentRuntime
 from bus.clock import Clock
 from bus.keys import RunKeys
-from bus.messages import FaultMsg, GrantMsg, PlanMsg, StateMsg, encode
+from bus.messages import FaultMsg, GrantMsg, StateMsg, encode, encode_plan, encode_state
 from bus.transport import Bus
 from coordinator.sequencer import DELIVER
 
@@ -51,6 +51,8 @@ class VirtualAgent:
         self._sender_of = runtime.sender_of_rank
         self._wire_seq: dict[str, int] = {}  # the last seq accepted off the wire, per sender
         self._crash_report: AgentReport | None = None
+        self._state_key = keys.state(runtime.agent)
+        self._plan_key = keys.plan(runtime.agent)
 
     def start(self, x0: list[float]) -> None:
         """Rule 1: the initial broadcast."""
@@ -127,20 +129,20 @@ class VirtualAgent:
 
     # -- publications --------------------------------------------------------------------
     def _publish_state(self, b: Broadcast) -> None:
-        msg = StateMsg(seq=b.seq, t=b.t, x_hat=list(b.x_hat), wall=self.clock.wall())
-        self.bus.publish(self.keys.state(self.core.agent), encode(msg))
+        payload = encode_state(b.seq, b.t, list(b.x_hat), self.clock.wall())
+        self.bus.publish(self._state_key, payload)
 
     def _publish_plan(self, cause: str, agent: str | None, seq: int) -> None:
         plan = self.runtime.plan()
+        wall = self.clock.wall()
         if plan is None:
-            nxt: dict[str, object] = {"t_next": None}
+            payload = encode_plan(cause, agent, seq, None, None, None, 0, wall)
         elif plan[1] == DELIVER:
-            nxt = {"t_next": plan[0], "next_kind": "deliver", "next_sender": self._sender_of[plan[2]],
-                   "next_seq": plan[3]}  # fmt: skip
+            sender = self._sender_of[plan[2]]
+            payload = encode_plan(cause, agent, seq, plan[0], "deliver", sender, plan[3], wall)
         else:
-            nxt = {"t_next": plan[0], "next_kind": "fire"}
-        msg = PlanMsg(cause=cause, cause_agent=agent, cause_seq=seq, wall=self.clock.wall(), **nxt)  # type: ignore[arg-type]
-        self.bus.publish(self.keys.plan(self.core.agent), encode(msg))
+            payload = encode_plan(cause, agent, seq, plan[0], "fire", None, 0, wall)
+        self.bus.publish(self._plan_key, payload)
 
     def _publish_fault(
         self, kind: str, sender: str | None, seq: int, t: float, t_apply: float | None = None

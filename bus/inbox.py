@@ -6,9 +6,10 @@ Rules:
    once (the caller applies it now), or held until ``stamp + delay``.
 2. Held copies leave in the order (apply time, sender's rank, seq): ``next_delivery`` is the
    earliest, ``take`` removes it.
-3. A copy older than one already applied from the same sender is stale: ``is_stale`` says
-   so, and the caller discards it instead of applying it.
-4. Every copy is counted on its link: delivered (applied), dropped, delayed, stale.
+3. A copy older than one already applied from the same sender is stale: the caller (which
+   knows what it applied) discards it instead of applying it, and counts it here.
+4. Every copy the fault layer touched is counted on its link: dropped, delayed, stale (the
+   copies applied are the receiver's count).
 """
 
 from __future__ import annotations
@@ -56,7 +57,6 @@ class Inbox:
         self.plan = plan
         self.rank = {s: rank[s] for s in senders}  # each sender's place in agent order
         self.counts = {s: LinkCounts() for s in senders}
-        self._applied = dict.fromkeys(senders, 0)
         self._held: list[HeldCopy] = []
 
     def offer(self, sender: str, seq: int, t: float, x_hat: tuple[float, ...]) -> float | None:
@@ -76,15 +76,6 @@ class Inbox:
     def take(self) -> HeldCopy:
         """Remove and return the held copy due first."""
         return heapq.heappop(self._held)
-
-    def is_stale(self, sender: str, seq: int) -> bool:
-        """True if a newer copy from ``sender`` was already applied (rule 3)."""
-        return seq < self._applied[sender]
-
-    def applied(self, sender: str, seq: int) -> None:
-        """Count a copy the receiver applied."""
-        self._applied[sender] = seq
-        self.counts[sender].delivered += 1
 
     def discard_stale(self, sender: str) -> None:
         """Count a stale copy the receiver discarded."""

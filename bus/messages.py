@@ -175,6 +175,35 @@ def encode(msg: _Wire) -> bytes:
     return out
 
 
+def encode_state(seq: int, t: float, x_hat: list[float], wall: float) -> bytes:
+    """msgpack of a :class:`StateMsg` from its fields, without building the model: the hot path
+    of every broadcast (the receivers validate it; a test checks it decodes as a StateMsg)."""
+    out: bytes = msgpack.packb({"seq": seq, "t": t, "x_hat": x_hat, "wall": wall})
+    return out
+
+
+def encode_plan(
+    cause: str, cause_agent: str | None, cause_seq: int, t_next: float | None, next_kind: str | None,
+    next_sender: str | None, next_seq: int, wall: float,
+) -> bytes:  # fmt: skip
+    """msgpack of a :class:`PlanMsg` from its fields (the hot path of every step, as above)."""
+    out: bytes = msgpack.packb(
+        {"cause": cause, "cause_agent": cause_agent, "cause_seq": cause_seq, "t_next": t_next,
+         "next_kind": next_kind, "next_sender": next_sender, "next_seq": next_seq, "wall": wall}
+    )  # fmt: skip
+    return out
+
+
+def encode_grant(
+    step: int, agent: str, kind: str, t: float, seq: int, sender: str | None, wall: float
+) -> bytes:
+    """msgpack of a :class:`GrantMsg` from its fields (the coordinator's hot path, as above)."""
+    out: bytes = msgpack.packb(
+        {"step": step, "agent": agent, "kind": kind, "t": t, "seq": seq, "sender": sender, "wall": wall}
+    )
+    return out
+
+
 def encode_obj(obj: Any) -> bytes:
     """msgpack of plain data (configs and run descriptions)."""
     out: bytes = msgpack.packb(obj, use_bin_type=True)

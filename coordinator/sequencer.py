@@ -58,6 +58,7 @@ class Sequencer:
     ) -> None:
         self._neighbours = [tuple(nb) for nb in neighbours]
         n = len(self._neighbours)
+        self._answering = [(i, *nb) for i, nb in enumerate(self._neighbours)]  # while all live
         self.t_end = t_end
         self._version = [0] * n
         # heap of (t, kind, agent, sender, seq, version); crashes carry version _NO_PLAN
@@ -79,6 +80,7 @@ class Sequencer:
         self._version[agent] += 1
         if tag[0] == CRASH:
             self.alive[agent] = False
+            self._answering = []
         elif plan is not None and plan[0] <= self.t_end:
             heapq.heappush(self._heap, (plan[0], plan[1], agent, plan[2], plan[3], self._version[agent]))
         return True
@@ -103,13 +105,14 @@ class Sequencer:
             self.grants += 1
             self._seq[agent] += 1
             q = self._seq[agent]
-            tag = (STATE, agent, q)
-            self.awaiting = {j: tag for j in self.replanners(agent)}
+            self.awaiting = dict.fromkeys(self.replanners(agent), (STATE, agent, q))
             return Event(t, FIRE, agent, -1, q)
         return None
 
     def replanners(self, agent: int) -> tuple[int, ...]:
         """The agents that answer a firing of ``agent``: itself, then its live neighbours."""
+        if self._answering:
+            return self._answering[agent]
         alive = self.alive
         return (agent, *(j for j in self._neighbours[agent] if alive[j]))
 

@@ -48,7 +48,7 @@ def links_table(
     return link_rows(
         topology,
         {r.agent: r.broadcasts for r in reports},
-        {rt.agent: {s: vars(c) for s, c in rt.inbox.counts.items()} for rt in runtimes},
+        {rt.agent: rt.link_counts() for rt in runtimes},
     )
 
 
@@ -107,6 +107,7 @@ def simulate(
         for i in range(n)
     ]
     runtimes = [AgentRuntime(core, index, faults) for core in cores]
+    plans = [rt.plan for rt in runtimes]
     nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(n)]
     log: list[Broadcast] = []
     reports: list[AgentReport | None] = [None] * n
@@ -137,11 +138,15 @@ def simulate(
             log.append(b)
             awaiting = sequencer.awaiting
             for j in nbrs[i]:
-                if j in awaiting:  # alive
+                if j not in awaiting:
+                    continue  # crashed
+                if faults is None:  # every copy applied at once: straight to the core
+                    cores[j].receive(b.t, b.agent, b.seq, b.x_hat)
+                else:
                     runtimes[j].on_copy(b.t, b.agent, b.seq, b.t, b.x_hat)
             tag = awaiting[i]
             for j in list(awaiting):
-                sequencer.answer(j, tag, runtimes[j].plan())
+                sequencer.answer(j, tag, plans[j]())
     for i, rt in enumerate(runtimes):
         if reports[i] is None:
             reports[i] = rt.core.finish(horizon)

@@ -18,7 +18,7 @@ import math
 import time
 from typing import Any
 
-from bus.messages import BadMessage, GrantMsg, PlanMsg, decode, encode
+from bus.messages import BadMessage, PlanMsg, decode, encode_grant
 from coordinator.lifecycle import RunCoordinator
 from coordinator.sequencer import CRASH, DELIVER, FIRE, START, STATE, Event, Plan, Sequencer, Tag
 from topology.model import FloatArray, Topology
@@ -52,6 +52,7 @@ class VirtualClock:
 
     def attach(self, run: RunCoordinator) -> None:
         self.run = run
+        self._clock_keys = [run.keys.clock(a) for a in self.topology.agents]
         run.bus.subscribe(f"{run.keys.root}/agent/*/plan", run.guarded(self._on_plan))
 
     def start_fields(self) -> dict[str, Any]:
@@ -134,11 +135,8 @@ class VirtualClock:
 
     def _grant_msg(self, agent: int, kind: str, t: float, seq: int, sender: str | None) -> None:
         name = self.topology.agents[agent]
-        msg = GrantMsg(
-            step=self.sequencer.events, agent=name, kind=kind, t=t, seq=seq, sender=sender,  # type: ignore[arg-type]
-            wall=self.run.clock.wall(),
-        )  # fmt: skip
-        self.run.bus.publish(self.run.keys.clock(name), encode(msg))
+        payload = encode_grant(self.sequencer.events, name, kind, t, seq, sender, self.run.clock.wall())
+        self.run.bus.publish(self._clock_keys[agent], payload)
 
 
 def VirtualCoordinator(

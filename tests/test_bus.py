@@ -120,3 +120,22 @@ def test_a_recorder_report_is_taken_only_in_its_schema() -> None:
                 {**good, "path": "/etc/passwd"}, [good]):  # fmt: skip
         with pytest.raises(BadMessage):
             decode(ReportMsg, msgpack.packb(bad))
+
+
+def test_the_hot_path_encoders_write_what_the_models_read() -> None:
+    """encode_state, encode_plan and encode_grant skip the model on the way out: they must decode."""
+    from bus.messages import encode_grant, encode_plan, encode_state
+
+    assert decode(StateMsg, encode_state(3, 0.5, [1.0, -2.0], 9.0)) == StateMsg(
+        seq=3, t=0.5, x_hat=[1.0, -2.0], wall=9.0
+    )
+    plan = decode(PlanMsg, encode_plan("deliver", "2", 4, 1.25, "deliver", "3", 7, 1.0))
+    assert (plan.cause, plan.cause_agent, plan.t_next, plan.next_sender, plan.next_seq) == (
+        "deliver",
+        "2",
+        1.25,
+        "3",
+        7,
+    )
+    grant = decode(GrantMsg, encode_grant(5, "1", "fire", 0.75, 9, None, 2.0))
+    assert (grant.step, grant.agent, grant.kind, grant.t, grant.seq) == (5, "1", "fire", 0.75, 9)

@@ -1,0 +1,123 @@
+"""A swarm across (simulated) machines: network namespaces joined by one bridge.
+
+The router in one namespace, the coordinator and the recorder in another, every agent in its
+own with its own address; they meet only through the router's TCP endpoint, as on real
+machines. The namespaces, veth pairs and the bridge (itself in a namespace of its own, so the
+test touches none of the host's interfaces) are made and removed by the test; where they
+cannot be made (no root, no `ip`), the test is skipped saying why.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from coordinator.simulate import initial_states, simulate
+from tests.procs import CLI
+from topology import load_topology
+
+pytestmark = pytest.mark.slow
+
+AGENTS = ["1", "2", "3", "4", "5"]
+SUBNET = "10.213.77"  # only inside the namespaces this test makes
+ROUTER = f"{SUBNET}.1"
+
+
+def _ip(*args: str) -> None:
+    subprocess.run(["ip", *args], check=True, capture_output=True, text=True, timeout=10)
+
+
+@pytest.fixture
+def hosts() -> Iterator[dict[str, str]]:
+    """Namespaces {role: name}: router, control (coordinator and recorder), agent-<id>."""
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2's `ip`")
+    tag = f"ets{os.getpid() % 100000}"
+    bridge = f"{tag}-br"
+    roles = {"router": f"{tag}-r", "control": f"{tag}-c", **{f"agent-{a}": f"{tag}-a{a}" for a in AGENTS}}
+    made: list[str] = []
+    try:
+        try:
+            _ip("netns", "add", bridge)
+        except subprocess.CalledProcessError as exc:
+            pytest.skip(f"cannot make a network namespace here: {exc.stderr.strip()}")
+        made.append(bridge)
+        _ip("-n", bridge, "link", "add", "br0", "type", "bridge")
+        _ip("-n", bridge, "link", "set", "br0", "up")
+        for k, ns in enumerate(roles.values(), start=1):
+            _ip("netns", "add", ns)
+            made.append(ns)
+            _ip("link", "add", f"v{k}", "netns", bridge, "type", "veth", "peer", "name", "eth0", "netns", ns)
+            _ip("-n", bridge, "link", "set", f"v{k}", "master", "br0", "up")
+            _ip("-n", ns, "addr", "add", f"{SUBNET}.{k}/24", "dev", "eth0")
+            _ip("-n", ns, "link", "set", "eth0", "up")
+            _ip("-n", ns, "link", "set", "lo", "up")
+        yield roles
+    finally:
+        for ns in reversed(made):
+            with contextlib.suppress(subprocess.CalledProcessError, subprocess.TimeoutExpired):
+                _ip("netns", "del", ns)
+
+
+def _in(ns: str, *argv: str) -> list[str]:
+    return ["ip", "netns", "exec", ns, *CLI, *argv]
+
+
+@pytest.mark.parametrize("clock", ["virtual", "realtime"])
+def test_a_swarm_across_namespaces_runs_through_the_router(
+    clock: str, hosts: dict[str, str], tmp_path: Path
+) -> None:
+    """paper-g1 with each agent on its own host: virtual matches simulate bit for bit; real time
+    verifies every count and reaches consensus."""
+    endpoint = f"tcp/{ROUTER}:7447"
+    run_id = f"ns-{clock}"
+    router = subprocess.Popen(
+        _in(hosts["router"], "router", "--listen", endpoint), stderr=subprocess.DEVNULL, process_group=0
+    )
+    group = router.pid
+    procs: list[subprocess.Popen[bytes]] = []
+    try:
+        coordinator = subprocess.Popen(
+            _in(hosts["control"], "run", "paper-g1", "--x0-seed", "0", "--clock", clock, "--run-id", run_id,
+                "--connect", endpoint, "--external", "--json", "--out", str(tmp_path / "out")),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, process_group=group,
+        )  # fmt: skip
+        procs.append(coordinator)
+        record = _in(hosts["control"], "record", "--run", run_id, "--connect", endpoint,
+                     "--out", str(tmp_path / "out" / "recording.mcap"), "--timeout", "60")  # fmt: skip
+        procs.append(subprocess.Popen(record, stderr=subprocess.DEVNULL, process_group=group))
+        for a in AGENTS:
+            argv = _in(hosts[f"agent-{a}"], "agent", "--run", run_id, "--id", a, "--connect", endpoint,
+                       "--timeout", "60")  # fmt: skip
+            procs.append(subprocess.Popen(argv, stderr=subprocess.DEVNULL, process_group=group))
+        out, err = coordinator.communicate(timeout=180)
+        assert coordinator.returncode == 0, err
+        for p in procs[1:]:
+            assert p.wait(timeout=60) == 0
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(group, signal.SIGTERM)
+        for p in [router, *procs]:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    summary = json.loads(out)
+    assert summary["verification"]["ok"]
+    assert summary["recorded_broadcasts"] == summary["total_broadcasts"]
+    t = load_topology("paper-g1")
+    if clock == "virtual":
+        exact = simulate(t, initial_states(t, 0))
+        assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
+    else:
+        assert summary["consensus_error"] < 1e-2
+        assert summary["delivery_delay_ms"]["p50"] is not None
