@@ -24,7 +24,6 @@ Rules (DESIGN section 4, real time; section 7, faults):
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import math
 import threading
 import time
@@ -46,6 +45,8 @@ KILL_WAIT_S = 5.0  # how long a crashed agent waits for the coordinator to hold 
 def lower_timer_slack() -> None:
     """Ask the kernel to wake this process within 1 ns of its timers (default 50 us slack):
     measured here, it halves the median wake-up lateness."""
+    import ctypes  # only the real-time clock needs it: the virtual clock's agents stay lean
+
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None).prctl(29, 1, 0, 0, 0)  # PR_SET_TIMERSLACK
 
