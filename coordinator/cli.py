@@ -122,6 +122,20 @@ def _fault_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--max-silence", type=float, metavar="T", help="keepalive: broadcast at least every T sim seconds"
     )
+    p.add_argument(
+        "--max-events", type=_event_budget, default=None, metavar="N",
+        help="stop with an error past N events (default 1,000,000)",
+    )  # fmt: skip
+
+
+def _event_budget(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= 10**12:
+        raise argparse.ArgumentTypeError(f"must be an integer from 1 to 10^12, got {text!r}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -412,10 +426,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     x0 = load_x0(args, topology)
     plan, max_silence = load_faults(args, topology, "exact")
     _check_out_dir(args.out)
-    result = simulate(
-        topology, x0, trace=args.out is not None, faults=plan if plan.active else None,
-        crashes=plan.crashes, max_silence=max_silence,
-    )  # fmt: skip
+    from coordinator.sequencer import MAX_EVENTS, EventBudgetExceeded
+
+    try:
+        result = simulate(
+            topology, x0, trace=args.out is not None, faults=plan if plan.active else None,
+            crashes=plan.crashes, max_silence=max_silence, max_events=args.max_events or MAX_EVENTS,
+        )  # fmt: skip
+    except EventBudgetExceeded as exc:
+        raise UsageError(f"{topology.name}: {exc}") from None
     summary = build_summary(topology, "exact", result.t_end, result.reports, links=result.links)
     if args.out is not None:
         from recorder.plots import draw_figures
@@ -568,7 +587,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     opts = RunOptions(
         out=out, run_id=run_id, connect=args.connect, listen=args.listen, external=args.external,
         step_timeout=args.step_timeout, progress=progress, faults=plan if plan.active else None,
-        max_silence=max_silence, clock=args.clock, speed=args.speed,
+        max_silence=max_silence, clock=args.clock, speed=args.speed, max_events=args.max_events,
     )  # fmt: skip
     try:
         summary = run_swarm(topology, x0, t_end, document, opts)

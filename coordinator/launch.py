@@ -143,6 +143,7 @@ class RunOptions:
     max_silence: float | None = None
     clock: str = "virtual"
     speed: float = 1.0
+    max_events: int | None = None
 
 
 class Pauses:
@@ -257,7 +258,8 @@ def run_swarm(
     if opts.clock == "realtime":
         coordinator = RealtimeCoordinator(bus, run_id, topology, x0, t_end, speed=opts.speed, **common)
     else:
-        coordinator = VirtualCoordinator(bus, run_id, topology, x0, t_end, **common)
+        budget = {"max_events": opts.max_events} if opts.max_events else {}
+        coordinator = VirtualCoordinator(bus, run_id, topology, x0, t_end, **common, **budget)
     if opts.connect is not None:  # an embedded router is new: no other run can be on it
         try:
             coordinator.check_run_id_free()

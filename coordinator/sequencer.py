@@ -16,6 +16,9 @@ Rules:
    ``(START, -1, 0)``. An answer with another tag is not the one due (stale or foreign) and
    is refused. No event is given while an answer is due.
 4. A crashed agent is dead from its crash on: it has no plan and answers nothing more.
+5. At most ``max_events`` events are given: a network within every input limit can still ask
+   for more events than any machine can follow (huge gains trigger every few nanoseconds);
+   past the budget :class:`EventBudgetExceeded` says where the run was.
 """
 
 from __future__ import annotations
@@ -34,6 +37,11 @@ Plan = tuple[float, int, int, int]  # (t, DELIVER or FIRE, sender index or -1, s
 Tag = tuple[int, int, int]  # (cause, agent index or -1, seq)
 
 _NO_PLAN = -1
+MAX_EVENTS = 1_000_000  # the default budget: about 80 s of simulate, far more than any example needs
+
+
+class EventBudgetExceeded(RuntimeError):
+    """More events than the budget before the horizon (rule 5); the text says when and how to raise it."""
 
 
 class Event(NamedTuple):
@@ -54,8 +62,13 @@ class Sequencer:
     """Gives the earliest event and knows which answers it awaits; pure, no clock, no I/O."""
 
     def __init__(
-        self, neighbours: Sequence[Sequence[int]], t_end: float, crashes: Sequence[tuple[float, int]] = ()
+        self,
+        neighbours: Sequence[Sequence[int]],
+        t_end: float,
+        crashes: Sequence[tuple[float, int]] = (),
+        max_events: int = MAX_EVENTS,
     ) -> None:
+        self.max_events = max_events
         self._neighbours = [tuple(nb) for nb in neighbours]
         n = len(self._neighbours)
         self._answering = [(i, *nb) for i, nb in enumerate(self._neighbours)]  # while all live
@@ -94,6 +107,11 @@ class Sequencer:
             t, kind, agent, sender, seq, version = heapq.heappop(heap)
             if not self.alive[agent] or (kind != CRASH and version != self._version[agent]):
                 continue
+            if self.events >= self.max_events:
+                raise EventBudgetExceeded(
+                    f"more than {self.max_events} events before t = {self.t_end:g} (the run had reached "
+                    f"t = {t:.6g}); raise --max-events if the network really needs them"
+                )
             self.events += 1
             if kind == CRASH:
                 self._version[agent] += 1  # its plan dies with it

@@ -12,7 +12,7 @@ from agents.config import agent_config
 from agents.core import AgentCore, AgentReport, Broadcast, TracePoint
 from agents.runtime import AgentRuntime
 from bus.inbox import Fates
-from coordinator.sequencer import CRASH, DELIVER, Sequencer
+from coordinator.sequencer import CRASH, DELIVER, MAX_EVENTS, Sequencer
 from topology.model import FloatArray, Topology
 
 
@@ -81,6 +81,7 @@ def simulate(
     faults: Fates | None = None,
     crashes: tuple[tuple[str, float], ...] = (),
     max_silence: float | None = None,
+    max_events: int = MAX_EVENTS,
 ) -> SimulationResult:
     """Run the whole swarm on the exact clock (DESIGN sections 4 and 7).
 
@@ -98,6 +99,8 @@ def simulate(
         Agents killed at sim time t.
     max_silence : float, optional
         Keepalive: an agent also broadcasts when it has not for this long.
+    max_events : int
+        The event budget (:class:`coordinator.sequencer.EventBudgetExceeded` past it).
     """
     horizon = topology.horizon if t_end is None else float(t_end)
     n = topology.n
@@ -112,7 +115,7 @@ def simulate(
     log: list[Broadcast] = []
     reports: list[AgentReport | None] = [None] * n
     result = SimulationResult(topology, np.asarray(x0, dtype=np.float64), horizon, log, [])
-    sequencer = Sequencer(nbrs, horizon, [(t, index[a]) for a, t in crashes])
+    sequencer = Sequencer(nbrs, horizon, [(t, index[a]) for a, t in crashes], max_events)
 
     for i, rt in enumerate(runtimes):
         log.append(rt.core.start(x0[i]))

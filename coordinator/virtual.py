@@ -19,8 +19,20 @@ import time
 from typing import Any
 
 from bus.messages import BadMessage, PlanMsg, decode, encode_grant
-from coordinator.lifecycle import RunCoordinator
-from coordinator.sequencer import CRASH, DELIVER, FIRE, START, STATE, Event, Plan, Sequencer, Tag
+from coordinator.lifecycle import RunCoordinator, RunFailed
+from coordinator.sequencer import (
+    CRASH,
+    DELIVER,
+    FIRE,
+    MAX_EVENTS,
+    START,
+    STATE,
+    Event,
+    EventBudgetExceeded,
+    Plan,
+    Sequencer,
+    Tag,
+)  # fmt: skip
 from topology.model import FloatArray, Topology
 
 _CAUSES = {"start": START, "state": STATE, "deliver": DELIVER}
@@ -33,11 +45,14 @@ class VirtualClock:
     clock_name = "virtual"
     speed = 1.0
 
-    def __init__(self, topology: Topology, t_end: float, crashes: tuple[tuple[str, float], ...] = ()) -> None:
+    def __init__(
+        self, topology: Topology, t_end: float, crashes: tuple[tuple[str, float], ...] = (),
+        max_events: int = MAX_EVENTS,
+    ) -> None:  # fmt: skip
         self.topology = topology
         self.index = {a: i for i, a in enumerate(topology.agents)}
         nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(topology.n)]
-        self.sequencer = Sequencer(nbrs, t_end, [(t, self.index[a]) for a, t in crashes])
+        self.sequencer = Sequencer(nbrs, t_end, [(t, self.index[a]) for a, t in crashes], max_events)
         self.plans = 0
         self.bad_plans = 0
         self.kills = 0
@@ -123,7 +138,10 @@ class VirtualClock:
             self.step_walls.append(time.perf_counter() - self._step_started)
             if run.progress is not None:
                 run.progress(self._event.t, self.topology.n + seqr.grants)
-        ev = seqr.next_event()
+        try:
+            ev = seqr.next_event()
+        except EventBudgetExceeded as exc:
+            raise RunFailed(str(exc)) from None
         if ev is None:
             run.steps_over()
             return
@@ -148,6 +166,7 @@ def VirtualCoordinator(
     *,
     faults: Any = None,
     max_silence: float | None = None,
+    max_events: int = MAX_EVENTS,
     **options: Any,
 ) -> RunCoordinator:
     """The coordinator of a virtual-clock run: the lifecycle with a :class:`VirtualClock`.
@@ -155,7 +174,7 @@ def VirtualCoordinator(
     ``faults`` is a :class:`bus.faults.FaultPlan` (or None); its crashes are the sequencer's.
     """
     crashes = tuple(faults.crashes) if faults is not None else ()
-    driver = VirtualClock(topology, t_end, crashes)
+    driver = VirtualClock(topology, t_end, crashes, max_events)
     plan_doc = faults.to_dict() if faults is not None and faults.active else None
     assert math.isfinite(t_end)
     return RunCoordinator(

@@ -303,6 +303,22 @@ CASES = [
         heavy=True,
     ),
     Case("t-end-1001", lambda tmp: ["simulate", "paper-g1", "--t-end", "1001"], "ETSWARM_MAX_HORIZON"),
+    # the event budget: within every input limit a network can still ask for endless events
+    Case(
+        "events-over-budget",
+        lambda tmp: ["simulate", "paper-g1", "--max-events", "50"],
+        "more than 50 events before t = 6",
+    ),
+    Case(
+        "events-budget-zero",
+        lambda tmp: ["simulate", "paper-g1", "--max-events", "0"],
+        "--max-events: must be an integer from 1",
+    ),
+    Case(
+        "keepalive-every-1e-300-s",
+        lambda tmp: ["simulate", "paper-g1", "--max-silence", "1e-300", "--max-events", "2000"],
+        "more than 2000 events",
+    ),
     Case("t-end-nan", lambda tmp: ["simulate", "paper-g1", "--t-end", "nan"], "horizon"),
     Case("t-end-inf", lambda tmp: ["simulate", "paper-g1", "--t-end", "inf"], "horizon must be finite"),
     Case("horizon-in-file-1e308", _mutated(lambda d: d.update(horizon=1e308)), "horizon 1e+308 s"),
