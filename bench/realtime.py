@@ -132,7 +132,6 @@ def main() -> None:
             s = run(name, tmp / name, "--t-end", "4")
             results[n] = s
             print(f"{name} (n = {n}, speed 1, t_end 4): {line(s)}")
-        plot(results, args.figures)
         largest = max((n for n in sizes if results[n]["lateness_ms"]["p99"] < 5.0), default=None)
         if not args.quick:
             for n in (30, 40, 75, 100):
@@ -140,8 +139,13 @@ def main() -> None:
                 ok = s["lateness_ms"]["p99"] < 5.0
                 print(f"random-{n} (t_end 3): {line(s)}{'' if ok else '  <- p99 over 5 ms'}")
                 results[n] = s
-            largest = max((n for n, s in results.items() if s["lateness_ms"]["p99"] < 5.0), default=None)
-        print(f"largest swarm with lateness p99 below 5 ms: {largest} agent processes")
+            largest = None  # the largest n such that it and every smaller swarm holds
+            for n in sorted(results):
+                if results[n]["lateness_ms"]["p99"] >= 5.0:
+                    break
+                largest = n
+        print(f"largest swarm with lateness p99 below 5 ms (and every smaller one): {largest} agent processes")
+        plot(results, args.figures)
         ref = exact("paper-g1", 6.0)
         best = None
         for speed in (1, 2, 4, 8) if args.quick else (1, 2, 4, 8, 16, 32):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 from pathlib import Path
@@ -93,3 +94,57 @@ def test_bad_realtime_options_are_one_line_and_exit_2(argv: list[str], needle: s
                           capture_output=True, text=True, timeout=60)  # fmt: skip
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and needle in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_a_started_realtime_run_completes_without_its_coordinator(tmp_path: Path) -> None:
+    """SIGKILL the coordinator once the run has started: every agent still runs to its horizon,
+    reports, and exits 0 (nobody sequences anything on this clock)."""
+    import os
+    import signal
+
+    import msgpack
+
+    from bus.keys import RunKeys
+    from bus.session import open_session
+    from bus.transport import ZenohBus
+
+    endpoint, run_id = fresh_endpoint(), "headless1"
+    router = subprocess.Popen([*CLI, "router", "--listen", endpoint], stderr=subprocess.DEVNULL,
+                              process_group=0)  # fmt: skip
+    group = router.pid
+    procs: list[subprocess.Popen[bytes]] = []
+    bus = None
+    try:
+        coordinator = subprocess.Popen(
+            [*CLI, "run", "paper-g1", "--clock", "realtime", "--t-end", "3", "--run-id", run_id,
+             "--connect", endpoint, "--external", "--out", str(tmp_path / "out")],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, process_group=group,
+        )  # fmt: skip
+        bus = ZenohBus(open_session("client", connect=[endpoint]))
+        fired: list[int] = []
+        bus.subscribe(RunKeys(run_id).state("1"), lambda k, p: fired.append(msgpack.unpackb(p)["seq"]))
+        agents = []
+        for a in ("1", "2", "3", "4", "5"):
+            argv = [*CLI, "agent", "--run", run_id, "--id", a, "--connect", endpoint, "--timeout", "60"]
+            agents.append(subprocess.Popen(argv, stderr=subprocess.PIPE, process_group=group))
+        record = [*CLI, "record", "--run", run_id, "--connect", endpoint, "--out", str(tmp_path / "r.mcap")]
+        procs = [*agents, subprocess.Popen(record, stderr=subprocess.DEVNULL, process_group=group)]
+        from tests.procs import wait_until
+
+        wait_until(lambda: any(seq >= 2 for seq in fired), 60, "the run to start")
+        coordinator.kill()
+        coordinator.wait(timeout=10)
+        results = [(p.wait(timeout=60), p.stderr.read().decode() if p.stderr else "") for p in agents]
+    finally:
+        if bus is not None:
+            bus.close()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(group, signal.SIGKILL)
+        for p in [router, *procs]:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(timeout=10)
+            if p.stderr:
+                p.stderr.close()
+    for code, err in results:
+        assert code == 0, err
+        assert "broadcasts" in err  # each reported its run to the horizon
