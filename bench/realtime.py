@@ -144,7 +144,7 @@ def main() -> None:
                 if results[n]["lateness_ms"]["p99"] >= 5.0:
                     break
                 largest = n
-        print(f"largest swarm with lateness p99 below 5 ms (and every smaller one): {largest} agent processes")
+        print(f"largest swarm with lateness p99 below 5 ms (and every smaller one): {largest} agents")
         plot(results, args.figures)
         ref = exact("paper-g1", 6.0)
         best = None
