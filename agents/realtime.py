@@ -29,16 +29,15 @@ import threading
 import time
 from collections.abc import Callable
 
-from agents.acceptance import refuse_state
-from agents.core import AgentReport, Broadcast
+from agents.core import AgentReport
+from agents.driver import Driver, Reject
 from agents.runtime import AgentRuntime
 from bus.clock import Clock
 from bus.keys import RunKeys
-from bus.messages import FaultMsg, GrantMsg, StateMsg, encode, encode_state
+from bus.messages import GrantMsg, StateMsg
 from bus.transport import Bus
 from coordinator.sequencer import DELIVER
 
-Reject = Callable[[str], None]
 KILL_WAIT_S = 5.0  # how long a crashed agent waits for the coordinator to hold its report
 
 
@@ -51,7 +50,7 @@ def lower_timer_slack() -> None:
         ctypes.CDLL(None).prctl(29, 1, 0, 0, 0)  # PR_SET_TIMERSLACK
 
 
-class RealtimeAgent:
+class RealtimeAgent(Driver):
     """Drives one agent's runtime on wall time (rules at the top of this module).
 
     ``lock`` is the node's: the message handlers and this driver's thread take turns under it.
@@ -62,12 +61,7 @@ class RealtimeAgent:
         lock: threading.Lock, crash_at: float | None, on_report: Callable[[AgentReport], None],
         on_kill: Callable[[], None],
     ) -> None:  # fmt: skip
-        self.bus = bus
-        self.keys = keys
-        self.runtime = runtime
-        self.core = runtime.core
-        self.clock = clock
-        self.reject = reject
+        super().__init__(bus, keys, runtime, clock, reject)
         self.lock = lock
         self.crash_at = crash_at
         self.on_report = on_report
@@ -78,7 +72,6 @@ class RealtimeAgent:
         self._wake = threading.Event()
         self._killed = threading.Event()
         self._done = False
-        self._wire_seq: dict[str, int] = {}
         self._t0 = math.inf
         self._speed = 1.0
         self._mono0 = 0.0
@@ -102,7 +95,7 @@ class RealtimeAgent:
         """Rule 2: broadcast x(0) and start the driver thread."""
         self._t0, self._speed = t0, speed
         self._mono0, self._wall_at_start = time.monotonic(), self.clock.wall()
-        self._publish_state(self.core.start(x0))
+        self.publish_state(self.core.start(x0))
         threading.Thread(target=self._drive, name="realtime-driver", daemon=True).start()
 
     def on_state(self, sender: str, msg: StateMsg) -> None:
@@ -114,14 +107,8 @@ class RealtimeAgent:
         if now >= core.config.t_end or (self.crash_at is not None and now >= self.crash_at):
             self._wake.set()  # past the horizon or the crash: nothing more is received
             return
-        why = refuse_state(
-            msg.seq, msg.x_hat, dimension=core.config.dimension, last_seq=self._wire_seq.get(sender, 0),
-            t=msg.t, not_before=0.0, t_end=core.config.t_end,
-        )  # fmt: skip
-        if why is not None:
-            self.reject(f"state from {sender}: {why}")
+        if not self.accept(sender, msg, not_before=0.0):
             return
-        self._wire_seq[sender] = msg.seq
         outcome, t_apply = self.runtime.on_copy(now, sender, msg.seq, msg.t, tuple(msg.x_hat))
         if outcome == "applied":
             if msg.seq > 1:  # the initial broadcasts are set-up, before t0
@@ -130,9 +117,9 @@ class RealtimeAgent:
             if not core.running and core.ready:
                 core.begin()
         elif outcome == "dropped":
-            self._publish_fault("drop", sender, msg.seq, msg.t)
+            self.publish_fault("drop", sender, msg.seq, msg.t)
         elif outcome == "delayed":
-            self._publish_fault("delay", sender, msg.seq, msg.t, t_apply)
+            self.publish_fault("delay", sender, msg.seq, msg.t, t_apply)
         else:
             self.reject(f"state from {sender}: seq {msg.seq} not above the last applied")
         self._wake.set()
@@ -180,30 +167,19 @@ class RealtimeAgent:
             if plan[1] == DELIVER:
                 copy, outcome = self.runtime.deliver(t)  # now: it may have arrived after stamp + delay
                 if outcome == "stale":
-                    self._publish_fault("stale", copy.sender, copy.seq, copy.t, copy.t_apply)
+                    self.publish_fault("stale", copy.sender, copy.seq, copy.t, copy.t_apply)
                 elif outcome == "applied":
                     self.delivery_delay.append(t - copy.t)
                     self.applied.append((copy.sender, copy.seq, t))
                 continue
             b = self.runtime.fire(t)
             self.lateness.append((t - plan[0]) / self._speed)  # wall fired - wall planned
-            self._publish_state(b)
+            self.publish_state(b)
             if core.psi <= 0.0:  # it fired late enough for psi to fall: core rule 9
                 core.restart_psi()
 
     def _crash(self, t: float) -> None:
         self._done = True
         self._crash_report = self.runtime.crash(t)
-        self._publish_fault("crash", None, 0, t)
+        self.publish_fault("crash", None, 0, t)
         self.on_report(self._crash_report)
-
-    # -- publications --------------------------------------------------------------------
-    def _publish_state(self, b: Broadcast) -> None:
-        payload = encode_state(b.seq, b.t, list(b.x_hat), self.clock.wall())
-        self.bus.publish(self.keys.state(self.core.agent), payload)
-
-    def _publish_fault(
-        self, kind: str, sender: str | None, seq: int, t: float, t_apply: float | None = None
-    ) -> None:
-        msg = FaultMsg(kind=kind, sender=sender, seq=seq, t=t, t_apply=t_apply, wall=self.clock.wall())  # type: ignore[arg-type]
-        self.bus.publish(self.keys.fault(self.core.agent), encode(msg))

@@ -22,55 +22,40 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from agents.acceptance import refuse_state
-from agents.core import AgentReport, Broadcast
+from agents.core import AgentReport
+from agents.driver import Driver, Reject
 from agents.runtime import AgentRuntime
 from bus.clock import Clock
 from bus.keys import RunKeys
-from bus.messages import FaultMsg, GrantMsg, StateMsg, encode, encode_plan, encode_state
+from bus.messages import GrantMsg, StateMsg, encode_plan
 from bus.transport import Bus
 from coordinator.sequencer import DELIVER
 
-Reject = Callable[[str], None]
 
-
-class VirtualAgent:
+class VirtualAgent(Driver):
     """Drives one agent's runtime on the virtual clock (rules at the top of this module)."""
 
     def __init__(
         self, bus: Bus, keys: RunKeys, runtime: AgentRuntime, clock: Clock, reject: Reject,
         on_crash: Callable[[AgentReport], None],
     ) -> None:  # fmt: skip
-        self.bus = bus
-        self.keys = keys
-        self.runtime = runtime
-        self.core = runtime.core
-        self.clock = clock
-        self.reject = reject
+        super().__init__(bus, keys, runtime, clock, reject)
         self.on_crash = on_crash
         self._sender_of = runtime.sender_of_rank
-        self._wire_seq: dict[str, int] = {}  # the last seq accepted off the wire, per sender
         self._crash_report: AgentReport | None = None
-        self._state_key = keys.state(runtime.agent)
         self._plan_key = keys.plan(runtime.agent)
 
     def start(self, x0: list[float]) -> None:
         """Rule 1: the initial broadcast."""
-        self._publish_state(self.core.start(x0))
+        self.publish_state(self.core.start(x0))
 
     def on_state(self, sender: str, msg: StateMsg) -> None:
         """Rule 2."""
         core = self.core
         if self.runtime.crashed is not None:
             return  # a crashed agent receives nothing
-        why = refuse_state(
-            msg.seq, msg.x_hat, dimension=core.config.dimension, last_seq=self._wire_seq.get(sender, 0),
-            t=msg.t, not_before=core.t_ref, t_end=core.config.t_end,
-        )  # fmt: skip
-        if why is not None:
-            self.reject(f"state from {sender}: {why}")
+        if not self.accept(sender, msg, not_before=core.t_ref):
             return
-        self._wire_seq[sender] = msg.seq
         x_hat = tuple(msg.x_hat)
         outcome, t_apply = self.runtime.on_copy(msg.t, sender, msg.seq, msg.t, x_hat)
         if outcome == "rejected":
@@ -82,9 +67,9 @@ class VirtualAgent:
             core.begin()
             self._publish_plan("start", None, 0)
         if outcome == "dropped":
-            self._publish_fault("drop", sender, msg.seq, msg.t)
+            self.publish_fault("drop", sender, msg.seq, msg.t)
         elif outcome == "delayed":
-            self._publish_fault("delay", sender, msg.seq, msg.t, t_apply)
+            self.publish_fault("delay", sender, msg.seq, msg.t, t_apply)
 
     def on_grant(self, grant: GrantMsg) -> None:
         """Rules 3 and 5."""
@@ -100,7 +85,7 @@ class VirtualAgent:
             return
         if grant.kind == "crash":
             self._crash_report = self.runtime.crash(grant.t)
-            self._publish_fault("crash", None, 0, grant.t)
+            self.publish_fault("crash", None, 0, grant.t)
             return
         plan = self.runtime.plan()
         if grant.kind == "fire":
@@ -108,7 +93,7 @@ class VirtualAgent:
                 self.reject(f"clock: grant {grant.step} (fire, seq {grant.seq}, t {grant.t!r}) does not fit")
                 return
             b = self.runtime.fire(grant.t)
-            self._publish_state(b)
+            self.publish_state(b)
             self._publish_plan("state", self.core.agent, b.seq)
             return
         expected = None
@@ -120,7 +105,7 @@ class VirtualAgent:
         copy, outcome = self.runtime.deliver()
         self._publish_plan("deliver", copy.sender, copy.seq)
         if outcome == "stale":
-            self._publish_fault("stale", copy.sender, copy.seq, copy.t, copy.t_apply)
+            self.publish_fault("stale", copy.sender, copy.seq, copy.t, copy.t_apply)
 
     @property
     def crash_report(self) -> AgentReport | None:
@@ -128,10 +113,6 @@ class VirtualAgent:
         return self._crash_report
 
     # -- publications --------------------------------------------------------------------
-    def _publish_state(self, b: Broadcast) -> None:
-        payload = encode_state(b.seq, b.t, list(b.x_hat), self.clock.wall())
-        self.bus.publish(self._state_key, payload)
-
     def _publish_plan(self, cause: str, agent: str | None, seq: int) -> None:
         plan = self.runtime.plan()
         wall = self.clock.wall()
@@ -143,9 +124,3 @@ class VirtualAgent:
         else:
             payload = encode_plan(cause, agent, seq, plan[0], "fire", None, 0, wall)
         self.bus.publish(self._plan_key, payload)
-
-    def _publish_fault(
-        self, kind: str, sender: str | None, seq: int, t: float, t_apply: float | None = None
-    ) -> None:
-        msg = FaultMsg(kind=kind, sender=sender, seq=seq, t=t, t_apply=t_apply, wall=self.clock.wall())  # type: ignore[arg-type]
-        self.bus.publish(self.keys.fault(self.core.agent), encode(msg))
