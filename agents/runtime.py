@@ -19,7 +19,7 @@ import math
 from collections.abc import Mapping
 
 from agents.core import AgentCore, AgentReport, Broadcast
-from bus.inbox import Fates, HeldCopy, Inbox
+from bus.inbox import Fates, HeldCopy, Inbox, LinkCounts
 from coordinator.sequencer import DELIVER, FIRE, Plan
 
 
@@ -38,7 +38,6 @@ class AgentRuntime:
         self.inbox = Inbox(core.agent, core.config.neighbours, rank, plan or NoFaults())
         self._faulty = plan is not None  # without a plan every copy is applied at once
         self.crashed: float | None = None
-        self.sender_of_rank = {k: j for j, k in self.inbox.rank.items()}
 
     @property
     def agent(self) -> str:
@@ -90,9 +89,17 @@ class AgentRuntime:
     def _apply(self, t_apply: float, sender: str, seq: int, x_hat: tuple[float, ...]) -> str:
         return "applied" if self.core.receive(t_apply, sender, seq, x_hat) else "rejected"
 
+    @property
+    def sender_of_rank(self) -> dict[int, str]:
+        """The neighbour at each rank (agent order)."""
+        return {self.inbox.rank[j]: j for j in self.core.config.neighbours}
+
     def link_counts(self) -> dict[str, dict[str, int]]:
         """Per sender: its copies delivered (applied), dropped, delayed and stale here."""
-        out = {s: dict(vars(c)) for s, c in self.inbox.counts.items()}
-        for s, n in self.core.applied_from().items():
-            out[s]["delivered"] = n
-        return out
+        counts = self.inbox.counts
+        none = LinkCounts()
+        return {
+            s: {"delivered": n, "dropped": (c := counts.get(s, none)).dropped, "delayed": c.delayed,
+                "stale": c.stale}
+            for s, n in self.core.applied_from().items()
+        }  # fmt: skip

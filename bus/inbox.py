@@ -29,9 +29,8 @@ class Fates(Protocol):
 
 @dataclass
 class LinkCounts:
-    """The copies of one sender's broadcasts at one receiver."""
+    """The copies of one sender's broadcasts that the fault layer touched at one receiver."""
 
-    delivered: int = 0
     dropped: int = 0
     delayed: int = 0
     stale: int = 0
@@ -55,17 +54,24 @@ class Inbox:
     def __init__(self, receiver: str, senders: Sequence[str], rank: Mapping[str, int], plan: Fates) -> None:
         self.receiver = receiver
         self.plan = plan
-        self.rank = {s: rank[s] for s in senders}  # each sender's place in agent order
-        self.counts = {s: LinkCounts() for s in senders}
+        self.senders = senders
+        self.rank = rank  # each sender's place in agent order (shared, not copied: n receivers)
+        self.counts: dict[str, LinkCounts] = {}  # made on a link's first fault
         self._held: list[HeldCopy] = []
+
+    def _count(self, sender: str) -> LinkCounts:
+        counts = self.counts.get(sender)
+        if counts is None:
+            counts = self.counts[sender] = LinkCounts()
+        return counts
 
     def offer(self, sender: str, seq: int, t: float, x_hat: tuple[float, ...]) -> float | None:
         """The fate of a copy stamped ``t`` (rule 1): None dropped, 0.0 apply now, > 0 held."""
         delay = self.plan.fate(sender, self.receiver, seq, t)
         if delay is None:
-            self.counts[sender].dropped += 1
+            self._count(sender).dropped += 1
         elif delay > 0.0:
-            self.counts[sender].delayed += 1
+            self._count(sender).delayed += 1
             heapq.heappush(self._held, HeldCopy(t + delay, self.rank[sender], seq, sender, t, x_hat))
         return delay
 
@@ -79,7 +85,7 @@ class Inbox:
 
     def discard_stale(self, sender: str) -> None:
         """Count a stale copy the receiver discarded."""
-        self.counts[sender].stale += 1
+        self._count(sender).stale += 1
 
     @property
     def held(self) -> int:
