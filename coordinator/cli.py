@@ -9,14 +9,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
 
 from topology.errors import TopologyError
+from topology.limits import MAX_DIMENSION
 from topology.model import FloatArray, Topology
 
 EXIT_USAGE = 2
@@ -37,24 +39,26 @@ MAX_SEED = 2**64 - 1
 MAX_WAIT_S = 1e6  # threading waits refuse timeouts past about 9e9 s; no wait needs days
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"must be an integer from 0 to 2^64 - 1, got {text!r}")
-    return value
+def _in_range(parse: Callable[[str], Any], ok: Callable[[Any], bool], want: str) -> Callable[[str], Any]:
+    """An argparse type: ``parse`` the text and refuse it unless ``ok``, saying what is wanted."""
+
+    def convert(text: str) -> Any:
+        try:
+            value = parse(text)
+        except ValueError:
+            value = None
+        if value is None or not ok(value):
+            raise argparse.ArgumentTypeError(f"must be {want}, got {text!r}")
+        return value
+
+    return convert
 
 
-def _wait_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not 0 < value <= MAX_WAIT_S:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds in (0, {MAX_WAIT_S:g}], got {text!r}")
-    return value
+_seed = _in_range(int, lambda v: 0 <= v <= MAX_SEED, "an integer from 0 to 2^64 - 1")
+_wait_seconds = _in_range(float, lambda v: 0 < v <= MAX_WAIT_S, f"a number of seconds in (0, {MAX_WAIT_S:g}]")
+_degree = _in_range(float, lambda v: 0 <= v < math.inf, "a finite number >= 0")
+_dimension = _in_range(int, lambda v: 1 <= v <= MAX_DIMENSION, f"an integer from 1 to {MAX_DIMENSION}")
+_event_budget = _in_range(int, lambda v: 1 <= v <= 10**12, "an integer from 1 to 10^12")
 
 
 def _agent_count(text: str) -> int:
@@ -72,28 +76,6 @@ def _agent_count(text: str) -> int:
         raise argparse.ArgumentTypeError(
             f"must be an integer from 2 to {limit}, got {text!r} ({AGENTS.hint()})"
         )
-    return value
-
-
-def _dimension(text: str) -> int:
-    from topology.limits import MAX_DIMENSION
-
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if not 1 <= value <= MAX_DIMENSION:
-        raise argparse.ArgumentTypeError(f"must be an integer from 1 to {MAX_DIMENSION}, got {text!r}")
-    return value
-
-
-def _degree(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not 0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
     return value
 
 
@@ -126,16 +108,6 @@ def _fault_options(p: argparse.ArgumentParser) -> None:
         "--max-events", type=_event_budget, default=None, metavar="N",
         help="stop with an error past N events (default 1,000,000)",
     )  # fmt: skip
-
-
-def _event_budget(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if not 1 <= value <= 10**12:
-        raise argparse.ArgumentTypeError(f"must be an integer from 1 to 10^12, got {text!r}")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -286,8 +258,6 @@ def load_x0(args: argparse.Namespace, topology: Topology) -> FloatArray:
 
 def load_faults(args: argparse.Namespace, topology: Topology, clock: str) -> tuple[Any, float | None]:
     """The fault plan (:class:`bus.faults.FaultPlan`) and the keepalive of ``args``."""
-    import math
-
     from bus.faults import FaultPlanError, build_plan, load_fault_document
 
     silence = args.max_silence
@@ -555,7 +525,6 @@ def _draw_from_recording(recording: Path, out: Path) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    import math
     import signal
     import uuid
 
