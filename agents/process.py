@@ -7,15 +7,19 @@ coordinator within the timeout), 1 when the run broke off (coordinator lost).
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from agents.node import AgentNode, AgentSetupError, CoordinatorLost
 
 
-def agent_main(run_id: str, agent: str, connect: str, config_timeout: float) -> int:
+def agent_main(
+    run_id: str, agent: str, connect: str, config_timeout: float, credentials: Path | None = None
+) -> int:
     """Run one agent until the coordinator stops it; the exit status is returned."""
     from bus.session import join_as
 
-    bus = join_as(f"agent {agent}", connect, config_timeout, {"run id": run_id, "agent id": agent})
+    ids = {"run id": run_id, "agent id": agent}
+    bus = join_as(f"agent {agent}", connect, config_timeout, ids, credentials)
     if bus is None:
         return 2
     try:
@@ -47,8 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--id", required=True)
     parser.add_argument("--connect", required=True)
     parser.add_argument("--timeout", type=float, default=10.0)
+    parser.add_argument("--credentials", type=Path)
     args = parser.parse_args(argv)
-    return agent_main(args.run, args.id, args.connect, args.timeout)
+    return agent_main(args.run, args.id, args.connect, args.timeout, args.credentials)
 
 
 if __name__ == "__main__":

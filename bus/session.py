@@ -20,11 +20,18 @@ def session_config(
     listen: list[str] | None = None,
     connect: list[str] | None = None,
     connect_timeout_ms: int = 10_000,
+    credentials: dict[str, Any] | None = None,
 ) -> Any:
-    """A ``zenoh.Config`` for ``mode`` with the given endpoints and scouting off."""
+    """A ``zenoh.Config`` for ``mode`` with the given endpoints and scouting off; with
+    ``credentials`` (:mod:`bus.security`: a member's user and password, or the router's user
+    dictionary and access control)."""
     import zenoh
 
     cfg = zenoh.Config()
+    if credentials is not None:
+        from bus.security import apply
+
+        apply(cfg, credentials)
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "true" if mode == "router" else "false")
@@ -46,12 +53,16 @@ def open_session(
     listen: list[str] | None = None,
     connect: list[str] | None = None,
     connect_timeout_ms: int = 10_000,
+    credentials: dict[str, Any] | None = None,
 ) -> Any:
     """Open a zenoh session (close it, or use it as a context manager)."""
     import zenoh
 
     return zenoh.open(
-        session_config(mode, listen=listen, connect=connect, connect_timeout_ms=connect_timeout_ms)
+        session_config(
+            mode, listen=listen, connect=connect, connect_timeout_ms=connect_timeout_ms,
+            credentials=credentials,
+        )
     )
 
 
@@ -72,33 +83,44 @@ def zenoh_error_text(exc: BaseException) -> str:
     return str(exc).split(" at ", 1)[0]
 
 
-def connect_bus(connect: str, timeout_s: float) -> Any:
+def connect_bus(connect: str, timeout_s: float, credentials: dict[str, Any] | None = None) -> Any:
     """A :class:`bus.transport.ZenohBus` on a client session to the router at ``connect``."""
     from bus.transport import ZenohBus
 
     try:
-        session = open_session("client", connect=[connect], connect_timeout_ms=int(timeout_s * 1000))
+        session = open_session(
+            "client", connect=[connect], connect_timeout_ms=int(timeout_s * 1000), credentials=credentials
+        )
     except Exception as exc:  # zenoh.ZError is the only kind raised here
-        raise RouterUnreachable(f"cannot reach a router at {connect} ({zenoh_error_text(exc)})") from None
+        why = zenoh_error_text(exc)
+        if credentials is not None:  # a router that refuses a login looks the same as none
+            user = credentials["transport"]["auth"]["usrpwd"]["user"]
+            why += f"; or it refused the credentials of '{user}'"
+        raise RouterUnreachable(f"cannot reach a router at {connect} ({why})") from None
     return ZenohBus(session)
 
 
-def join_as(who: str, connect: str, timeout_s: float, ids: dict[str, str]) -> Any | None:
+def join_as(
+    who: str, connect: str, timeout_s: float, ids: dict[str, str], credentials: Any = None
+) -> Any | None:
     """The start of a process shell: check the ids that go into keys, exit on SIGTERM, join.
 
     Returns the bus, or None after a one-line error on stderr (the shell then exits 2).
+    ``credentials``: the path of the member's credentials file (:mod:`bus.security`).
     """
     from bus.keys import check_chunk
+    from bus.security import CredentialsError, read_member
 
     try:
         for what, value in ids.items():
             check_chunk(what, value)
-    except ValueError as exc:
+        doc = None if credentials is None else read_member(credentials)
+    except (ValueError, CredentialsError) as exc:
         print(f"etswarm: error: {exc}", file=sys.stderr)
         return None
     exit_on_sigterm()
     try:
-        return connect_bus(connect, timeout_s)
+        return connect_bus(connect, timeout_s, doc)
     except RouterUnreachable as exc:
         print(f"etswarm: error: {who}: {exc}", file=sys.stderr)
         return None

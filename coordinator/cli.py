@@ -148,6 +148,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--external", action="store_true", help="start no processes: agents and recorder join")
     p.add_argument(
+        "--secure", action="store_true",
+        help="authenticated members, per-key access control on the router (credentials: OUT/credentials)",
+    )  # fmt: skip
+    p.add_argument(
+        "--credentials", type=Path, metavar="DIR", help="with --secure: a folder from `etswarm credentials`"
+    )
+    p.add_argument(
         "--step-timeout", type=_wait_seconds, default=20.0, metavar="S", help="longest wait for a step"
     )
     _protocol_overrides(p)
@@ -160,6 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--timeout", type=_wait_seconds, default=10.0, metavar="S", help="wait for the coordinator"
     )
+    p.add_argument("--credentials", type=Path, metavar="FILE", help="this member's file of a secure run")
 
     p = sub.add_parser("record", help="record a run to MCAP (started by `run`)")
     p.add_argument("--run", required=True, metavar="RUN")
@@ -168,6 +176,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--timeout", type=_wait_seconds, default=10.0, metavar="S", help="wait for the coordinator"
     )
+    p.add_argument("--credentials", type=Path, metavar="FILE", help="this member's file of a secure run")
+
+    p = sub.add_parser("credentials", help="make a secure run's credentials: the router's and each member's")
+    p.add_argument("topology")
+    p.add_argument("--run-id", required=True, metavar="RUN")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR")
 
     p = sub.add_parser("inspect", help="what a recording holds: topics, counts, verification")
     p.add_argument("recording", type=Path, metavar="FILE.mcap")
@@ -540,6 +554,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--speed: only the realtime clock has a speed")
     if plan.pauses and args.external:
         raise UsageError("--external: a pause needs the launcher to own the agent's process (SIGSTOP)")
+    if args.credentials is not None and not args.secure:
+        raise UsageError("--credentials: only a --secure run uses credentials")
     run_id = args.run_id or uuid.uuid4().hex[:8]
     out = args.out if args.out is not None else Path("out") / run_id
     _check_out_dir(out)
@@ -557,6 +573,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         out=out, run_id=run_id, connect=args.connect, listen=args.listen, external=args.external,
         step_timeout=args.step_timeout, progress=progress, faults=plan if plan.active else None,
         max_silence=max_silence, clock=args.clock, speed=args.speed, max_events=args.max_events,
+        secure=args.secure, credentials=args.credentials,
     )  # fmt: skip
     try:
         summary = run_swarm(topology, x0, t_end, document, opts)
@@ -619,13 +636,30 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_agent(args: argparse.Namespace) -> int:
     from agents.process import agent_main
 
-    return agent_main(args.run, args.id, args.connect, args.timeout)
+    return agent_main(args.run, args.id, args.connect, args.timeout, args.credentials)
 
 
 def cmd_record(args: argparse.Namespace) -> int:
     from recorder.process import record_main
 
-    return record_main(args.run, args.connect, args.out, args.timeout)
+    return record_main(args.run, args.connect, args.out, args.timeout, args.credentials)
+
+
+def cmd_credentials(args: argparse.Namespace) -> int:
+    from bus.keys import check_chunk
+    from bus.security import CredentialsError, members, write_credentials
+    from coordinator.launch import neighbour_ids
+    from topology.load import load_topology
+
+    topology = load_topology(args.topology)
+    try:
+        check_chunk("run id", args.run_id)
+        write_credentials(args.out, args.run_id, neighbour_ids(topology))
+    except (ValueError, CredentialsError) as exc:
+        raise UsageError(str(exc)) from None
+    count = len(members(topology.agents))
+    print(f"wrote {args.out}/router.json5 and the files of {count} members (mode 0600)")
+    return 0
 
 
 def _read_recording(path: Path) -> Any:
@@ -777,6 +811,7 @@ COMMANDS = {
     "run": cmd_run,
     "agent": cmd_agent,
     "record": cmd_record,
+    "credentials": cmd_credentials,
     "inspect": cmd_inspect,
     "report": cmd_report,
     "router": cmd_router,

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from bus.keys import check_chunk
+from bus.security import ROUTER_FILE, read_member, read_router
 from coordinator.lifecycle import LEASE_S, CoordinatorOutcome, RunFailed
 from coordinator.realtime import RealtimeClock, RealtimeCoordinator
 from coordinator.simulate import link_rows
@@ -129,6 +130,29 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "coordinator.cli", *args]
 
 
+def _member(folder: Path | None, member: str) -> list[str]:
+    """The credentials argument of a member's process: a file's path, never a password."""
+    return [] if folder is None else ["--credentials", str(folder / f"{member}.json5")]
+
+
+def neighbour_ids(topology: Topology) -> dict[str, list[str]]:
+    """Each agent's neighbours, by id."""
+    return {a: [topology.agents[j] for j, _ in topology.neighbours(i)] for i, a in enumerate(topology.agents)}
+
+
+def secure_folder(opts: RunOptions, run_id: str, topology: Topology) -> Path:
+    """The run's credentials: the given folder (checked) or a new one in OUT/credentials."""
+    from bus.security import CredentialsError, check_folder, write_credentials
+
+    try:
+        if opts.credentials is not None:
+            check_folder(opts.credentials, run_id, topology.agents)
+            return opts.credentials
+        return write_credentials(opts.out / "credentials", run_id, neighbour_ids(topology))
+    except CredentialsError as exc:
+        raise ValueError(str(exc)) from None
+
+
 @dataclass
 class RunOptions:
     out: Path
@@ -144,6 +168,8 @@ class RunOptions:
     clock: str = "virtual"
     speed: float = 1.0
     max_events: int | None = None
+    secure: bool = False
+    credentials: Path | None = None  # a folder made by `etswarm credentials` (else OUT/credentials)
 
 
 class Pauses:
@@ -234,16 +260,19 @@ def run_swarm(
     for a in topology.agents:
         check_chunk("agent id", a)
     recording = opts.out / "recording.mcap"
+    folder = secure_folder(opts, run_id, topology) if opts.secure else None
     if opts.connect is not None:
         endpoint = opts.connect
         try:
-            bus = connect_bus(endpoint, 10.0)
+            member = None if folder is None else read_member(folder / "coordinator.json5")
+            bus = connect_bus(endpoint, 10.0, member)
         except RouterUnreachable as exc:
             raise ValueError(f"--connect: {exc}") from None
     else:
         endpoint = opts.listen or free_tcp_endpoint()
+        router_doc = None if folder is None else read_router(folder / ROUTER_FILE)
         try:
-            bus = ZenohBus(open_session("router", listen=[endpoint]))
+            bus = ZenohBus(open_session("router", listen=[endpoint], credentials=router_doc))
         except Exception as exc:  # zenoh.ZError: a bad endpoint, or the port is taken
             raise ValueError(f"--listen {endpoint}: cannot listen ({zenoh_error_text(exc)})") from None
     connect_to = endpoint.replace("0.0.0.0", "127.0.0.1")
@@ -274,11 +303,12 @@ def run_swarm(
         coordinator.serve()
         if not opts.external:
             record = _cli("record", "--run", run_id, "--connect", connect_to, "--out", str(recording))
-            group.start("recorder", [*record, "--timeout", f"{join_timeout:g}"])
+            group.start("recorder", [*record, "--timeout", f"{join_timeout:g}", *_member(folder, "recorder")])
             for a in topology.agents:
                 # agents.process is the lean entry point: no YAML, schema or plotting imported.
                 argv = [sys.executable, "-m", "agents.process", "--run", run_id, "--id", a]
                 argv += ["--connect", connect_to, "--timeout", f"{join_timeout:g}"]
+                argv += _member(folder, f"agent-{a}")
                 proc = group.start(f"agent-{a}", argv)
                 coordinator.pids[a] = proc.pid
             driver = coordinator.driver
@@ -309,6 +339,7 @@ def run_swarm(
         processes={a: outcome.summaries[a].pid for a in topology.agents},
         control_messages=outcome.grants + outcome.plans + outcome.control,
         recording=str(recording),  # our own path: never one that came off the wire
+        security="off" if folder is None else "usrpwd",
         run_id=run_id,
         verification={"ok": report.get("ok"), "rejected": report.get("rejected")},
         rejected={a: outcome.summaries[a].rejected for a in topology.agents},

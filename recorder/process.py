@@ -8,13 +8,13 @@ from pathlib import Path
 from recorder.node import RecorderFailed, RecorderNode, RecorderSetupError
 
 
-def record_main(run_id: str, connect: str, out: Path, timeout: float) -> int:
+def record_main(run_id: str, connect: str, out: Path, timeout: float, credentials: Path | None = None) -> int:
     from bus.session import join_as
 
     if out.exists() and out.is_dir():
         print(f"etswarm: error: --out {out}: is a directory", file=sys.stderr)
         return 2
-    bus = join_as("recorder", connect, timeout, {"run id": run_id})
+    bus = join_as("recorder", connect, timeout, {"run id": run_id}, credentials)
     if bus is None:
         return 2
     try:

@@ -1,0 +1,153 @@
+"""Secure runs (issue 10): authenticated members and per-key access control on the router.
+
+Each test is a real run over zenoh on loopback, attacked during the run by an outside client
+with no credentials, a wrong password, an agent's credentials used on another agent's key, and
+the recorder's used to grant or stop; and the same attacks on a run without --secure, to show
+the threat model's other column.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import pytest
+
+from bus.keys import RunKeys
+from bus.messages import ControlMsg, GrantMsg, StateMsg, encode
+from bus.security import read_member
+from bus.session import RouterUnreachable, connect_bus
+from coordinator.simulate import initial_states, simulate
+from tests.procs import CLI, fresh_endpoint, start_run, wait_until
+from topology import load_topology
+
+pytestmark = pytest.mark.slow
+
+FORGED = StateMsg(seq=10**6, t=0.5, x_hat=[9.0, 9.0, 9.0], wall=0.0)
+
+
+def _exact(t_end: float) -> dict[str, list[float]]:
+    t = load_topology("paper-g1", {"horizon": t_end})
+    return {r.agent: r.trigger_times for r in simulate(t, initial_states(t, 0)).reports}
+
+
+def _started(endpoint: str, run_id: str, credentials: Any) -> Any:
+    """A bus that has seen agent 1 broadcast after t = 0 (the run is stepping)."""
+    bus = connect_bus(endpoint, 10.0, credentials)
+    seen: list[int] = []
+    bus.subscribe(RunKeys(run_id).state("1"), lambda k, p: seen.append(msgpack.unpackb(p)["seq"]))
+    wait_until(lambda: any(s >= 2 for s in seen), 60, "the run to start stepping")
+    return bus
+
+
+def test_a_secure_run_refuses_outsiders_and_drops_what_members_may_not_send(tmp_path: Path) -> None:
+    """--secure: no credentials or a wrong password cannot join; agent 3 forging agent 2's state
+    and the recorder granting or stopping are dropped by the router: the run equals simulate."""
+    endpoint, run_id, out = fresh_endpoint(), "secure1", tmp_path / "run"
+    proc = start_run(["paper-g1", "--secure", "--x0-seed", "0", "--t-end", "30", "--json", "--listen",
+                      endpoint, "--run-id", run_id], out)  # fmt: skip
+    keys = RunKeys(run_id)
+    folder = out / "credentials"
+    try:
+        wait_until(lambda: (folder / "recorder.json5").exists(), 30, "the credentials")
+        watcher = _started(endpoint, run_id, read_member(folder / "recorder.json5"))
+        agent3 = connect_bus(endpoint, 5.0, read_member(folder / "agent-3.json5"))
+        agent3.publish(keys.state("2"), encode(FORGED))  # (c) on another agent's key
+        grant = GrantMsg(step=1, agent="1", kind="fire", t=0.1, seq=2, wall=0.0)
+        watcher.publish(keys.clock("1"), encode(grant))  # (d) the recorder granting, stopping
+        watcher.publish(keys.control, encode(ControlMsg(kind="stop", t_end=30.0, wall=0.0)))
+        with pytest.raises(RouterUnreachable):  # (a) no credentials
+            connect_bus(endpoint, 0.5)
+        wrong = read_member(folder / "agent-3.json5")
+        wrong["transport"]["auth"]["usrpwd"]["password"] = "not-the-password"
+        with pytest.raises(RouterUnreachable, match="refused the credentials of 'agent-3'"):  # (b)
+            connect_bus(endpoint, 0.5, wrong)
+        assert proc.poll() is None  # the run was still going: the router refused them
+        stdout, stderr = proc.communicate(timeout=120)
+        agent3.close()
+        watcher.close()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, stderr
+    summary = json.loads(stdout)
+    assert summary["security"] == "usrpwd" and summary["verification"]["ok"]
+    assert summary["recorded_broadcasts"] == summary["total_broadcasts"]
+    assert summary["trigger_times"] == _exact(30.0)  # nothing the attacks sent got through
+    assert sum(summary["rejected"].values()) == 0  # not even to be refused: the router dropped it
+    for f in folder.iterdir():
+        assert f.stat().st_mode & 0o777 == 0o600
+    assert folder.stat().st_mode & 0o777 == 0o700
+    passwords = [read_member(f)["transport"]["auth"]["usrpwd"]["password"] for f in folder.glob("*-*.json5")]
+    passwords += [read_member(folder / f"{m}.json5")["transport"]["auth"]["usrpwd"]["password"]
+                  for m in ("coordinator", "recorder")]  # fmt: skip
+    written = [p for p in out.rglob("*") if p.is_file() and p.parent != folder]
+    for p in written:  # summary, recording, figures, logs
+        data = p.read_bytes()
+        assert not any(pw.encode() in data for pw in passwords), p
+    assert not any(any(pw in a for a in _cmdlines(run_id)) for pw in passwords)
+
+
+def _cmdlines(run_id: str) -> list[str]:
+    """Command lines of the run's live processes (there should be none by now)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            except OSError:
+                continue
+            if run_id in cmd:
+                found.append(cmd)
+    return found
+
+
+def test_without_secure_anyone_joins_and_a_forged_state_silences_an_agent(tmp_path: Path) -> None:
+    """The other column: no credentials are needed, and a state forged on agent 2's key with a
+    high seq is accepted by its neighbours, which then refuse the real agent 2's next broadcast
+    as old: the run stalls and fails (exit 1)."""
+    endpoint, run_id = fresh_endpoint(), "open1"
+    proc = start_run(["paper-g1", "--x0-seed", "0", "--t-end", "30", "--json", "--listen", endpoint,
+                      "--run-id", run_id, "--step-timeout", "3"], tmp_path / "run")  # fmt: skip
+    try:
+        outsider = _started(endpoint, run_id, None)  # (a) joins with no credentials at all
+        outsider.publish(RunKeys(run_id).state("2"), encode(FORGED))
+        time.sleep(0.2)
+        _, stderr = proc.communicate(timeout=120)
+        outsider.close()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 1
+    assert "no answer within 3 s" in stderr
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["run", "paper-g1", "--secure", "--credentials", "{tmp}/none"], "not a folder"),
+        (["run", "paper-g1", "--credentials", "{tmp}/none"], "only a --secure run uses credentials"),
+        (["run", "paper-g1", "--secure", "--credentials", "{tmp}/other"], "made for another run id"),
+        (["agent", "--run", "r", "--id", "1", "--connect", "tcp/127.0.0.1:9", "--credentials",
+          "{tmp}/b.json5"], "not JSON5"),
+        (["record", "--run", "r", "--connect", "tcp/127.0.0.1:9", "--out", "{tmp}/r.mcap", "--credentials",
+          "{tmp}/none"], "cannot read"),
+    ],
+)
+def test_bad_credentials_are_one_line_and_exit_2(argv: list[str], needle: str, tmp_path: Path) -> None:
+    """A missing or foreign credentials folder, a file that is not one: one line, exit 2."""
+    (tmp_path / "b.json5").write_text("{not json")
+    other = [*CLI, "credentials", "paper-g1", "--run-id", "someone-else", "--out", str(tmp_path / "other")]
+    subprocess.run(other, check=True, capture_output=True, timeout=60)
+    args = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    if args[0] == "run":
+        args += ["--run-id", "mine", "--out", str(tmp_path / "o")]
+    proc = subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and needle in proc.stderr and "Traceback" not in proc.stderr
