@@ -63,7 +63,9 @@ def _rule(
     }
 
 
-def access_control(run_id: str, neighbours: Mapping[str, Sequence[str]]) -> dict[str, Any]:
+def access_control(
+    run_id: str, neighbours: Mapping[str, Sequence[str]], subject: str = "usernames"
+) -> dict[str, Any]:
     """The router's ``access_control`` for a run: least privilege, default deny."""
     k = RunKeys(run_id)
     root = k.root
@@ -105,7 +107,7 @@ def access_control(run_id: str, neighbours: Mapping[str, Sequence[str]]) -> dict
             [k.alive("coordinator", "*")],
         ),
     ]
-    subjects = [{"id": m, "usernames": [m]} for m in members(list(neighbours))]
+    subjects = [{"id": m, subject: [m]} for m in members(list(neighbours))]  # usernames or cert names
     policies = [
         {
             "id": "coordinator",
@@ -175,35 +177,98 @@ def _write_private(path: Path, text: str) -> None:
     os.chmod(path, 0o600)
 
 
-def write_credentials(out: Path, run_id: str, neighbours: Mapping[str, Sequence[str]]) -> Path:
-    """Make a run's credentials folder (module docstring); ``neighbours``: agent -> its neighbours."""
+def write_credentials(
+    out: Path,
+    run_id: str,
+    neighbours: Mapping[str, Sequence[str]],
+    tls: bool = False,
+    router_hosts: Sequence[str] = ("127.0.0.1", "localhost"),
+    mount: Path | None = None,
+) -> Path:
+    """Make a run's credentials folder (module docstring); ``neighbours``: agent -> its neighbours.
+
+    With ``tls`` every member is a certificate of a run CA (:mod:`bus.tls`) instead of a user
+    and password, and the access control names members by their certificates' common names;
+    ``router_hosts`` are the names and addresses the members reach the router by. ``mount``
+    is where the members will find these files, if not here (a container's ``/run/secrets``).
+    """
+    everyone = members(list(neighbours))
     try:
         out.mkdir(parents=True, exist_ok=True, mode=0o700)
         os.chmod(out, 0o700)
-        passwords = {m: secrets.token_urlsafe(24) for m in members(list(neighbours))}
-        _write_private(out / USERS_FILE, "".join(f"{m}:{pw}\n" for m, pw in passwords.items()))
-        router = {
-            "transport": {"auth": {"usrpwd": {"dictionary_file": str((out / USERS_FILE).resolve())}}},
-            "access_control": access_control(run_id, neighbours),
-        }
+        folder = mount if mount is not None else out.resolve()
+        acl = access_control(run_id, neighbours, "cert_common_names" if tls else "usernames")
+        if tls:
+            from bus.tls import write_certificates
+
+            write_certificates(out, everyone, router_hosts)
+            ca = str(folder / "ca.pem")
+            router_tls = {
+                "root_ca_certificate": ca,
+                "listen_private_key": str(folder / "router.key"),
+                "listen_certificate": str(folder / "router.pem"),
+                "enable_mtls": True,
+            }
+            router: dict[str, Any] = {"transport": {"link": {"tls": router_tls}}, "access_control": acl}
+            fragments = {
+                m: {
+                    "transport": {
+                        "link": {
+                            "tls": {
+                                "root_ca_certificate": ca,
+                                "connect_private_key": str(folder / f"{m}.key"),
+                                "connect_certificate": str(folder / f"{m}.pem"),
+                                "enable_mtls": True,  # else the client presents no certificate
+                            }
+                        }
+                    }
+                }
+                for m in everyone
+            }
+        else:
+            passwords = {m: secrets.token_urlsafe(24) for m in everyone}
+            _write_private(out / USERS_FILE, "".join(f"{m}:{pw}\n" for m, pw in passwords.items()))
+            usrpwd = {"dictionary_file": str(folder / USERS_FILE)}
+            router = {"transport": {"auth": {"usrpwd": usrpwd}}, "access_control": acl}
+            fragments = {
+                m: {"transport": {"auth": {"usrpwd": {"user": m, "password": pw}}}}
+                for m, pw in passwords.items()
+            }
         _write_private(out / ROUTER_FILE, json.dumps(router, indent=2) + "\n")
-        for m, pw in passwords.items():
-            member = {"transport": {"auth": {"usrpwd": {"user": m, "password": pw}}}}
-            _write_private(out / f"{m}.json5", json.dumps(member, indent=2) + "\n")
+        for m, fragment in fragments.items():
+            _write_private(out / f"{m}.json5", json.dumps(fragment, indent=2) + "\n")
     except OSError as exc:
         raise CredentialsError(f"{out}: cannot write the credentials ({exc.strerror or exc})") from None
     return out
 
 
+def kind_of(doc: dict[str, Any]) -> str:
+    """``usrpwd`` or ``tls``: how a credentials document authenticates."""
+    return "tls" if "link" in doc.get("transport", {}) else "usrpwd"
+
+
+def who(doc: dict[str, Any]) -> str:
+    """The member a fragment names (its user, or its certificate's file name)."""
+    transport = doc["transport"]
+    if "link" in transport:
+        return Path(transport["link"]["tls"]["connect_certificate"]).stem
+    return str(transport["auth"]["usrpwd"]["user"])
+
+
 def read_member(path: Path) -> dict[str, Any]:
-    """A member's fragment (its user and password), checked; CredentialsError names the file."""
+    """A member's fragment (user and password, or TLS files), checked; CredentialsError names it."""
     doc: dict[str, Any] = _read(path)
-    usrpwd = doc.get("transport", {}).get("auth", {}).get("usrpwd", {}) if isinstance(doc, dict) else {}
-    if (
-        not isinstance(usrpwd, dict)
-        or not isinstance(usrpwd.get("user"), str)
-        or not isinstance(usrpwd.get("password"), str)
-    ):
+    transport = doc.get("transport") if isinstance(doc, dict) else None
+    if isinstance(transport, dict) and isinstance(transport.get("link"), dict):
+        tls = transport["link"].get("tls")
+        files = ("root_ca_certificate", "connect_private_key", "connect_certificate")
+        if not isinstance(tls, dict) or not all(isinstance(tls.get(k), str) for k in files):
+            raise CredentialsError(f"{path}: not a member's credentials (transport/link/tls files)")
+        for k in files:
+            _readable(path, Path(tls[k]))
+        return doc
+    usrpwd = transport.get("auth", {}).get("usrpwd", {}) if isinstance(transport, dict) else None
+    if not isinstance(usrpwd, dict) or not all(isinstance(usrpwd.get(k), str) for k in ("user", "password")):
         raise CredentialsError(
             f"{path}: not a member's credentials (transport/auth/usrpwd user and password)"
         )
@@ -211,21 +276,32 @@ def read_member(path: Path) -> dict[str, Any]:
 
 
 def read_router(path: Path) -> dict[str, Any]:
-    """The router's auth and access control, checked; the dictionary file exists and is readable."""
+    """The router's auth (a user dictionary or TLS files) and access control, checked."""
     doc: dict[str, Any] = _read(path)
+    if not isinstance(doc, dict) or not isinstance(doc.get("access_control"), dict):
+        raise CredentialsError(f"{path}: not a router's credentials (no access_control)")
     try:
-        dictionary = Path(doc["transport"]["auth"]["usrpwd"]["dictionary_file"])
-        acl = doc["access_control"]
+        if kind_of(doc) == "tls":
+            tls = doc["transport"]["link"]["tls"]
+            for k in ("root_ca_certificate", "listen_private_key", "listen_certificate"):
+                _readable(path, Path(tls[k]))
+        else:
+            usrpwd = doc["transport"]["auth"]["usrpwd"]
+            dictionary = Path(usrpwd["dictionary_file"])
+            if not dictionary.is_absolute():
+                dictionary = path.parent / dictionary
+            _readable(path, dictionary)
+            usrpwd["dictionary_file"] = str(dictionary)
     except (KeyError, TypeError):
         raise CredentialsError(
-            f"{path}: not a router's credentials (usrpwd dictionary_file, access_control)"
+            f"{path}: not a router's credentials (usrpwd dictionary or TLS files)"
         ) from None
-    if not dictionary.is_absolute():
-        dictionary = path.parent / dictionary
-    if not os.access(dictionary, os.R_OK) or not isinstance(acl, dict):
-        raise CredentialsError(f"{path}: its user dictionary {dictionary} cannot be read")
-    doc["transport"]["auth"]["usrpwd"]["dictionary_file"] = str(dictionary)
     return doc
+
+
+def _readable(source: Path, path: Path) -> None:
+    if not os.access(path, os.R_OK):
+        raise CredentialsError(f"{source}: {path} cannot be read")
 
 
 def _read(path: Path) -> Any:
@@ -253,8 +329,9 @@ def check_folder(folder: Path, run_id: str, agents: Sequence[str]) -> None:
 
 def apply(cfg: Any, doc: dict[str, Any]) -> None:
     """Insert a credentials document (member or router) into a ``zenoh.Config``."""
-    usrpwd = doc["transport"]["auth"]["usrpwd"]
-    for key, value in usrpwd.items():
-        cfg.insert_json5(f"transport/auth/usrpwd/{key}", json.dumps(value))
+    section = "link/tls" if kind_of(doc) == "tls" else "auth/usrpwd"
+    a, b = section.split("/")
+    for key, value in doc["transport"][a][b].items():
+        cfg.insert_json5(f"transport/{section}/{key}", json.dumps(value))
     if "access_control" in doc:
         cfg.insert_json5("access_control", json.dumps(doc["access_control"]))

@@ -94,8 +94,9 @@ def connect_bus(connect: str, timeout_s: float, credentials: dict[str, Any] | No
     except Exception as exc:  # zenoh.ZError is the only kind raised here
         why = zenoh_error_text(exc)
         if credentials is not None:  # a router that refuses a login looks the same as none
-            user = credentials["transport"]["auth"]["usrpwd"]["user"]
-            why += f"; or it refused the credentials of '{user}'"
+            from bus.security import who
+
+            why += f"; or it refused the credentials of '{who(credentials)}'"
         raise RouterUnreachable(f"cannot reach a router at {connect} ({why})") from None
     return ZenohBus(session)
 

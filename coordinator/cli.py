@@ -154,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--credentials", type=Path, metavar="DIR", help="with --secure: a folder from `etswarm credentials`"
     )
+    p.add_argument("--tls", action="store_true", help="--secure over mutual TLS: a run CA, certificates")
     p.add_argument(
         "--step-timeout", type=_wait_seconds, default=20.0, metavar="S", help="longest wait for a step"
     )
@@ -182,6 +183,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("topology")
     p.add_argument("--run-id", required=True, metavar="RUN")
     p.add_argument("--out", required=True, type=Path, metavar="DIR")
+    p.add_argument("--tls", action="store_true", help="certificates of a run CA instead of passwords")
+    p.add_argument(
+        "--router-host", action="append", metavar="HOST",
+        help="with --tls: a name or address of the router, for its certificate (repeatable)",
+    )  # fmt: skip
+    p.add_argument(
+        "--mount", type=Path, metavar="DIR", help="where the members find these files (e.g. /run/secrets)"
+    )
 
     p = sub.add_parser("inspect", help="what a recording holds: topics, counts, verification")
     p.add_argument("recording", type=Path, metavar="FILE.mcap")
@@ -193,6 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("router", help="a zenoh router for agents on other machines")
     p.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT")
+    p.add_argument(
+        "--credentials", type=Path, metavar="FILE", help="a secure run's router.json5 (auth, access control)"
+    )
 
     p = sub.add_parser("generate", help="write a random structurally balanced network as YAML")
     p.add_argument("--agents", type=_agent_count, required=True, metavar="N")
@@ -554,7 +566,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--speed: only the realtime clock has a speed")
     if plan.pauses and args.external:
         raise UsageError("--external: a pause needs the launcher to own the agent's process (SIGSTOP)")
-    if args.credentials is not None and not args.secure:
+    if args.credentials is not None and not (args.secure or args.tls):
         raise UsageError("--credentials: only a --secure run uses credentials")
     run_id = args.run_id or uuid.uuid4().hex[:8]
     out = args.out if args.out is not None else Path("out") / run_id
@@ -573,7 +585,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         out=out, run_id=run_id, connect=args.connect, listen=args.listen, external=args.external,
         step_timeout=args.step_timeout, progress=progress, faults=plan if plan.active else None,
         max_silence=max_silence, clock=args.clock, speed=args.speed, max_events=args.max_events,
-        secure=args.secure, credentials=args.credentials,
+        secure=args.secure or args.tls, credentials=args.credentials, tls=args.tls,
     )  # fmt: skip
     try:
         summary = run_swarm(topology, x0, t_end, document, opts)
@@ -654,7 +666,8 @@ def cmd_credentials(args: argparse.Namespace) -> int:
     topology = load_topology(args.topology)
     try:
         check_chunk("run id", args.run_id)
-        write_credentials(args.out, args.run_id, neighbour_ids(topology))
+        hosts = args.router_host or ["127.0.0.1", "localhost"]
+        write_credentials(args.out, args.run_id, neighbour_ids(topology), args.tls, hosts, args.mount)
     except (ValueError, CredentialsError) as exc:
         raise UsageError(str(exc)) from None
     count = len(members(topology.agents))
@@ -727,6 +740,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         "rejected": rec.rejected,
         "truncated": rec.truncated,
         "verification": rec.verification,
+        "security": rec.run.get("security", "off"),
         "faults": {k: fault_counts.get(k, 0) for k in ("drop", "delay", "stale", "crash")},
         "links": _recorded_links(rec),
         **_recorded_timing(rec),
@@ -742,7 +756,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         print(f"  {n:7d}  {topic}")
     per_agent = ", ".join(f"{a}: {n}" for a, n in info["broadcasts"].items())
     print(f"broadcasts: {info['total_broadcasts']} ({per_agent})")
-    print(f"control messages: {info['control_messages']}; rejected on the wire: {info['rejected']}")
+    print(f"control messages: {info['control_messages']}; rejected on the wire: {info['rejected']}; "
+          f"security: {info['security']}")  # fmt: skip
     f = info["faults"]
     print(f"faults: {f['drop']} dropped, {f['delay']} delayed, {f['stale']} stale, {f['crash']} crashed")
     for key, what in (("lateness_ms", "lateness (ms)"), ("delivery_delay_ms", "delivery delay (ms)")):
@@ -785,10 +800,15 @@ def cmd_router(args: argparse.Namespace) -> int:
     import signal
     import threading
 
+    from bus.security import CredentialsError, read_router
     from bus.session import open_session, zenoh_error_text
 
     try:
-        session = open_session("router", listen=[args.listen])
+        doc = None if args.credentials is None else read_router(args.credentials)
+    except CredentialsError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        session = open_session("router", listen=[args.listen], credentials=doc)
     except Exception as exc:
         raise UsageError(f"--listen {args.listen}: cannot listen ({zenoh_error_text(exc)})") from None
     stop = threading.Event()

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from bus.keys import check_chunk
-from bus.security import ROUTER_FILE, read_member, read_router
+from bus.security import ROUTER_FILE, kind_of, read_member, read_router
 from coordinator.lifecycle import LEASE_S, CoordinatorOutcome, RunFailed
 from coordinator.realtime import RealtimeClock, RealtimeCoordinator
 from coordinator.simulate import link_rows
@@ -145,10 +145,13 @@ def secure_folder(opts: RunOptions, run_id: str, topology: Topology) -> Path:
     from bus.security import CredentialsError, check_folder, write_credentials
 
     try:
+        if opts.credentials is not None and opts.external and opts.connect is not None:
+            read_member(opts.credentials / "coordinator.json5")  # the others bring their own files
+            return opts.credentials
         if opts.credentials is not None:
             check_folder(opts.credentials, run_id, topology.agents)
             return opts.credentials
-        return write_credentials(opts.out / "credentials", run_id, neighbour_ids(topology))
+        return write_credentials(opts.out / "credentials", run_id, neighbour_ids(topology), opts.tls)
     except CredentialsError as exc:
         raise ValueError(str(exc)) from None
 
@@ -170,6 +173,7 @@ class RunOptions:
     max_events: int | None = None
     secure: bool = False
     credentials: Path | None = None  # a folder made by `etswarm credentials` (else OUT/credentials)
+    tls: bool = False
 
 
 class Pauses:
@@ -212,6 +216,7 @@ def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[dict[str, 
 def make_run_document(
     run_id: str, document: dict[str, Any], topology: Topology, x0: FloatArray, t_end: float,
     faults: Any = None, max_silence: float | None = None, clock: str = "virtual", speed: float = 1.0,
+    security: str = "off",
 ) -> dict[str, Any]:  # fmt: skip
     """What the ``run`` queryable serves: enough for a recording to stand on its own."""
     return {
@@ -223,6 +228,7 @@ def make_run_document(
         "x0": {a: x0[i].tolist() for i, a in enumerate(topology.agents)},
         "t_end": t_end,
         "faults": faults.to_dict() if faults is not None and faults.active else None,
+        "security": security,
         "max_silence": max_silence,
     }
 
@@ -271,13 +277,16 @@ def run_swarm(
     else:
         endpoint = opts.listen or free_tcp_endpoint()
         router_doc = None if folder is None else read_router(folder / ROUTER_FILE)
+        if router_doc is not None and kind_of(router_doc) == "tls" and endpoint.startswith("tcp/"):
+            endpoint = "tls/" + endpoint[len("tcp/") :]  # every link of a TLS run is on tls/
         try:
             bus = ZenohBus(open_session("router", listen=[endpoint], credentials=router_doc))
         except Exception as exc:  # zenoh.ZError: a bad endpoint, or the port is taken
             raise ValueError(f"--listen {endpoint}: cannot listen ({zenoh_error_text(exc)})") from None
     connect_to = endpoint.replace("0.0.0.0", "127.0.0.1")
+    security = "off" if folder is None else kind_of(read_member(folder / "coordinator.json5"))
     run_document = make_run_document(
-        run_id, document, topology, x0, t_end, opts.faults, opts.max_silence, opts.clock, opts.speed
+        run_id, document, topology, x0, t_end, opts.faults, opts.max_silence, opts.clock, opts.speed, security
     )
     join_timeout = opts.join_timeout or (30.0 + 0.5 * topology.n)
     common: dict[str, Any] = dict(
@@ -339,7 +348,7 @@ def run_swarm(
         processes={a: outcome.summaries[a].pid for a in topology.agents},
         control_messages=outcome.grants + outcome.plans + outcome.control,
         recording=str(recording),  # our own path: never one that came off the wire
-        security="off" if folder is None else "usrpwd",
+        security=security,
         run_id=run_id,
         verification={"ok": report.get("ok"), "rejected": report.get("rejected")},
         rejected={a: outcome.summaries[a].rejected for a in topology.agents},

@@ -1,0 +1,64 @@
+# The secure variant of docker-compose.yml: mutual TLS on every link, each member known to the
+# router by its certificate, and the router's access control (least privilege, default deny).
+#
+#   etswarm credentials paper-g1 --run-id compose --tls --router-host router --mount /run/secrets \
+#       --out ./secrets
+#   docker compose -f docker-compose.yml -f docker-compose.secure.yml up --build
+#
+# Each service gets only its own files as compose secrets (mounted under /run/secrets); no
+# password or key is on a command line. tests/test_compose.py runs these commands locally.
+x-member: &member
+  environment:
+    PYTHONUNBUFFERED: "1"
+
+services:
+  router:
+    command: ["-c", "/run/secrets/router.json5", "--listen", "tls/0.0.0.0:7447", "--no-multicast-scouting"]
+    secrets: [router.json5, router.pem, router.key, ca.pem]
+
+  coordinator:
+    <<: *member
+    command: ["etswarm", "run", "paper-g1", "--x0-seed", "0", "--run-id", "compose",
+              "--clock", "${ETSWARM_CLOCK:-virtual}", "--secure", "--tls", "--credentials", "/run/secrets",
+              "--connect", "tls/router:7447", "--external", "--out", "/out/compose"]
+    secrets: [coordinator.json5, coordinator.pem, coordinator.key, ca.pem]
+
+  recorder:
+    <<: *member
+    command: ["etswarm", "record", "--run", "compose", "--connect", "tls/router:7447",
+              "--credentials", "/run/secrets/recorder.json5",
+              "--out", "/out/compose/recording.mcap", "--timeout", "60"]
+    secrets: [recorder.json5, recorder.pem, recorder.key, ca.pem]
+
+  agent-1: {<<: *member, secrets: [agent-1.json5, agent-1.pem, agent-1.key, ca.pem], command: ["etswarm", "agent", "--run", "compose", "--id", "1", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-1.json5", "--timeout", "60"]}
+  agent-2: {<<: *member, secrets: [agent-2.json5, agent-2.pem, agent-2.key, ca.pem], command: ["etswarm", "agent", "--run", "compose", "--id", "2", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-2.json5", "--timeout", "60"]}
+  agent-3: {<<: *member, secrets: [agent-3.json5, agent-3.pem, agent-3.key, ca.pem], command: ["etswarm", "agent", "--run", "compose", "--id", "3", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-3.json5", "--timeout", "60"]}
+  agent-4: {<<: *member, secrets: [agent-4.json5, agent-4.pem, agent-4.key, ca.pem], command: ["etswarm", "agent", "--run", "compose", "--id", "4", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-4.json5", "--timeout", "60"]}
+  agent-5: {<<: *member, secrets: [agent-5.json5, agent-5.pem, agent-5.key, ca.pem], command: ["etswarm", "agent", "--run", "compose", "--id", "5", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-5.json5", "--timeout", "60"]}
+
+secrets:
+  ca.pem: {file: ./secrets/ca.pem}
+  router.json5: {file: ./secrets/router.json5}
+  router.pem: {file: ./secrets/router.pem}
+  router.key: {file: ./secrets/router.key}
+  coordinator.json5: {file: ./secrets/coordinator.json5}
+  coordinator.pem: {file: ./secrets/coordinator.pem}
+  coordinator.key: {file: ./secrets/coordinator.key}
+  recorder.json5: {file: ./secrets/recorder.json5}
+  recorder.pem: {file: ./secrets/recorder.pem}
+  recorder.key: {file: ./secrets/recorder.key}
+  agent-1.json5: {file: ./secrets/agent-1.json5}
+  agent-1.pem: {file: ./secrets/agent-1.pem}
+  agent-1.key: {file: ./secrets/agent-1.key}
+  agent-2.json5: {file: ./secrets/agent-2.json5}
+  agent-2.pem: {file: ./secrets/agent-2.pem}
+  agent-2.key: {file: ./secrets/agent-2.key}
+  agent-3.json5: {file: ./secrets/agent-3.json5}
+  agent-3.pem: {file: ./secrets/agent-3.pem}
+  agent-3.key: {file: ./secrets/agent-3.key}
+  agent-4.json5: {file: ./secrets/agent-4.json5}
+  agent-4.pem: {file: ./secrets/agent-4.pem}
+  agent-4.key: {file: ./secrets/agent-4.key}
+  agent-5.json5: {file: ./secrets/agent-5.json5}
+  agent-5.pem: {file: ./secrets/agent-5.pem}
+  agent-5.key: {file: ./secrets/agent-5.key}
