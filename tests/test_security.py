@@ -138,6 +138,10 @@ def test_without_secure_anyone_joins_and_a_forged_state_silences_an_agent(tmp_pa
           "{tmp}/b.json5"], "not JSON5"),
         (["record", "--run", "r", "--connect", "tcp/127.0.0.1:9", "--out", "{tmp}/r.mcap", "--credentials",
           "{tmp}/none"], "cannot read"),
+        (["agent", "--run", "r", "--id", "1", "--connect", "tls/127.0.0.1:9", "--credentials",
+          "{tmp}/tls/agent-1.json5"], "agent-1.pem cannot be read"),
+        (["router", "--listen", "tls/127.0.0.1:9", "--credentials", "{tmp}/tls/router.json5"],
+         "router.key cannot be read"),
     ],
 )
 def test_bad_credentials_are_one_line_and_exit_2(argv: list[str], needle: str, tmp_path: Path) -> None:
@@ -145,6 +149,10 @@ def test_bad_credentials_are_one_line_and_exit_2(argv: list[str], needle: str, t
     (tmp_path / "b.json5").write_text("{not json")
     other = [*CLI, "credentials", "paper-g1", "--run-id", "someone-else", "--out", str(tmp_path / "other")]
     subprocess.run(other, check=True, capture_output=True, timeout=60)
+    tls = [*CLI, "credentials", "paper-g1", "--run-id", "r", "--tls", "--out", str(tmp_path / "tls")]
+    subprocess.run(tls, check=True, capture_output=True, timeout=60)
+    (tmp_path / "tls" / "agent-1.pem").unlink()  # an unreadable certificate, a missing key
+    (tmp_path / "tls" / "router.key").unlink()
     args = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     if args[0] == "run":
         args += ["--run-id", "mine", "--out", str(tmp_path / "o")]
