@@ -189,9 +189,9 @@ class RunCoordinator:
         keys = self.keys
         self.bus.serve(f"{keys.root}/config/*", self._config_reply)
         self.bus.serve(keys.run, lambda _k: (True, encode_obj(self.run_document)))
-        self.bus.subscribe(f"{keys.root}/agent/*/summary", self._guarded(self._on_summary))
-        self.bus.subscribe(keys.recorder_report, self._guarded(self._on_recorder_report))
-        self.bus.watch_tokens(f"{keys.root}/alive/*/*", self._guarded(self._on_token))
+        self.bus.subscribe(f"{keys.root}/agent/*/summary", self.guarded(self._on_summary))
+        self.bus.subscribe(keys.recorder_report, self.guarded(self._on_recorder_report))
+        self.bus.watch_tokens(f"{keys.root}/alive/*/*", self.guarded(self._on_token))
         self.driver.attach(self)
         self.bus.declare_token(keys.alive("coordinator", keys.run_id))
 
@@ -281,7 +281,9 @@ class RunCoordinator:
         return f"the recorder sent no verification within {limit:g} s"
 
     # -- the lifecycle (under the lock) --------------------------------------------------
-    def _guarded(self, handler: Callable[[str, Any], None]) -> Callable[[str, Any], None]:
+    def guarded(self, handler: Callable[[str, Any], None]) -> Callable[[str, Any], None]:
+        """``handler`` run under the lock; a RunFailed it raises ends the run (drivers use it too)."""
+
         def deliver(key: str, payload: Any) -> None:
             with self.lock:
                 if self._finished.is_set():
@@ -292,8 +294,6 @@ class RunCoordinator:
                     self.fail(exc)
 
         return deliver
-
-    guarded = _guarded
 
     def _advance_phase(self, phase: str) -> None:
         self.phase = phase
