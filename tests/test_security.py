@@ -44,12 +44,18 @@ def _started(endpoint: str, run_id: str, credentials: Any) -> Any:
     return bus
 
 
-def test_a_secure_run_refuses_outsiders_and_drops_what_members_may_not_send(tmp_path: Path) -> None:
-    """--secure: no credentials or a wrong password cannot join; agent 3 forging agent 2's state
-    and the recorder granting or stopping are dropped by the router: the run equals simulate."""
-    endpoint, run_id, out = fresh_endpoint(), "secure1", tmp_path / "run"
-    proc = start_run(["paper-g1", "--secure", "--x0-seed", "0", "--t-end", "30", "--json", "--listen",
-                      endpoint, "--run-id", run_id], out)  # fmt: skip
+@pytest.mark.parametrize("mode", ["--secure", "--tls"])
+def test_a_secure_run_refuses_outsiders_and_drops_what_members_may_not_send(
+    mode: str, tmp_path: Path
+) -> None:
+    """--secure (passwords) or --tls (certificates): no credentials or wrong ones cannot join;
+    agent 3 forging agent 2's state and the recorder granting or stopping are dropped by the
+    router: the run equals simulate."""
+    listen, run_id, out = fresh_endpoint(), "secure1", tmp_path / "run"
+    tls = mode == "--tls"
+    endpoint = "tls/" + listen[len("tcp/") :] if tls else listen  # a TLS run listens on tls/
+    proc = start_run(["paper-g1", mode, "--x0-seed", "0", "--t-end", "30", "--json", "--listen",
+                      listen, "--run-id", run_id], out)  # fmt: skip
     keys = RunKeys(run_id)
     folder = out / "credentials"
     try:
@@ -62,9 +68,15 @@ def test_a_secure_run_refuses_outsiders_and_drops_what_members_may_not_send(tmp_
         watcher.publish(keys.control, encode(ControlMsg(kind="stop", t_end=30.0, wall=0.0)))
         with pytest.raises(RouterUnreachable):  # (a) no credentials
             connect_bus(endpoint, 0.5)
-        wrong = read_member(folder / "agent-3.json5")
-        wrong["transport"]["auth"]["usrpwd"]["password"] = "not-the-password"
-        with pytest.raises(RouterUnreachable, match="refused the credentials of 'agent-3'"):  # (b)
+        if tls:  # (b) a certificate of another run's CA
+            other = [*CLI, "credentials", "paper-g1", "--run-id", run_id, "--tls"]
+            other += ["--out", str(tmp_path / "o")]
+            subprocess.run(other, check=True, capture_output=True, timeout=60)
+            wrong = read_member(tmp_path / "o" / "agent-3.json5")
+        else:  # (b) a wrong password
+            wrong = read_member(folder / "agent-3.json5")
+            wrong["transport"]["auth"]["usrpwd"]["password"] = "not-the-password"
+        with pytest.raises(RouterUnreachable, match="refused the credentials of 'agent-3'"):
             connect_bus(endpoint, 0.5, wrong)
         assert proc.poll() is None  # the run was still going: the router refused them
         stdout, stderr = proc.communicate(timeout=120)
@@ -76,21 +88,26 @@ def test_a_secure_run_refuses_outsiders_and_drops_what_members_may_not_send(tmp_
             proc.communicate()
     assert proc.returncode == 0, stderr
     summary = json.loads(stdout)
-    assert summary["security"] == "usrpwd" and summary["verification"]["ok"]
+    assert summary["security"] == ("tls" if tls else "usrpwd") and summary["verification"]["ok"]
     assert summary["recorded_broadcasts"] == summary["total_broadcasts"]
     assert summary["trigger_times"] == _exact(30.0)  # nothing the attacks sent got through
     assert sum(summary["rejected"].values()) == 0  # not even to be refused: the router dropped it
     for f in folder.iterdir():
         assert f.stat().st_mode & 0o777 == 0o600
     assert folder.stat().st_mode & 0o777 == 0o700
-    passwords = [read_member(f)["transport"]["auth"]["usrpwd"]["password"] for f in folder.glob("*-*.json5")]
-    passwords += [read_member(folder / f"{m}.json5")["transport"]["auth"]["usrpwd"]["password"]
-                  for m in ("coordinator", "recorder")]  # fmt: skip
+    passwords = _secrets(folder)
     written = [p for p in out.rglob("*") if p.is_file() and p.parent != folder]
     for p in written:  # summary, recording, figures, logs
         data = p.read_bytes()
         assert not any(pw.encode() in data for pw in passwords), p
     assert not any(any(pw in a for a in _cmdlines(run_id)) for pw in passwords)
+
+
+def _secrets(folder: Path) -> list[str]:
+    """Every password, or every private key's body, in a credentials folder."""
+    if (folder / "users.txt").exists():
+        return [line.split(":", 1)[1] for line in (folder / "users.txt").read_text().splitlines()]
+    return [k.read_text().splitlines()[1] for k in folder.glob("*.key")]
 
 
 def _cmdlines(run_id: str) -> list[str]:
