@@ -195,7 +195,6 @@ class AgentCore:
         self._interval = self._make_interval()
         self._plan = math.inf
         self._trigger = math.inf
-        self._record_flow = self.since_saturation.append
         self._plan_from: float | None = None
 
     # -- queries -------------------------------------------------------------------------
@@ -381,7 +380,7 @@ class AgentCore:
         self.u_hat = tuple(u)
         self._s = tuple(s)
         if not self._saturated:
-            self._record_flow((t, self.x, self._s))
+            self.since_saturation.append((t, self.x, self._s))
         elif self.since_saturation:
             self.since_saturation.clear()  # its end, a later input change, starts the record
         self._interval = self._make_interval()

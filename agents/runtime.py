@@ -15,12 +15,11 @@ about faults. Rules:
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
 from agents.core import AgentCore, AgentReport, Broadcast
 from bus.inbox import Fates, HeldCopy, Inbox, LinkCounts
-from coordinator.sequencer import DELIVER, FIRE, Plan
+from coordinator.sequencer import DELIVER, Plan, fire_plan
 
 
 class NoFaults:
@@ -49,7 +48,7 @@ class AgentRuntime:
         """Take a neighbour's copy stamped ``t`` (rule 1): ("applied", t_apply), ("dropped", t),
         ("delayed", the time it will be applied) or ("rejected", t_apply)."""
         if not self._faulty:
-            return ("applied" if self.core.receive(t_apply, sender, seq, x_hat) else "rejected"), t_apply
+            return self._apply(t_apply, sender, seq, x_hat), t_apply
         delay = self.inbox.offer(sender, seq, t, x_hat)
         if delay is None:
             return "dropped", t
@@ -60,12 +59,10 @@ class AgentRuntime:
     def plan(self) -> Plan | None:
         """The next event of this agent (rule 2), or None."""
         t_fire = self.core.next_event_time
-        if not self._faulty:
-            return None if t_fire == math.inf else (t_fire, FIRE, -1, 0)
-        held = self.inbox.next_delivery()
+        held = self.inbox.next_delivery() if self._faulty else None
         if held is not None and held.t_apply <= t_fire and held.t_apply <= self.core.config.t_end:
             return (held.t_apply, DELIVER, held.rank, held.seq)
-        return None if t_fire == math.inf else (t_fire, FIRE, -1, 0)
+        return fire_plan(t_fire)
 
     def deliver(self, t: float | None = None) -> tuple[HeldCopy, str]:
         """Apply the held copy due first (rule 3) at its apply time (or at ``t``, on a clock that

@@ -86,8 +86,3 @@ class Inbox:
     def discard_stale(self, sender: str) -> None:
         """Count a stale copy the receiver discarded."""
         self._count(sender).stale += 1
-
-    @property
-    def held(self) -> int:
-        """Copies still held (in flight at the end of a run)."""
-        return len(self._held)

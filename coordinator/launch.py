@@ -22,7 +22,7 @@ from typing import IO, Any
 
 from bus.keys import check_chunk
 from bus.security import ROUTER_FILE, kind_of, read_member, read_router
-from coordinator.lifecycle import LEASE_S, CoordinatorOutcome, RunFailed
+from coordinator.lifecycle import LEASE_S, CoordinatorOutcome, RunFailed, plan_document
 from coordinator.realtime import RealtimeClock, RealtimeCoordinator
 from coordinator.simulate import link_rows
 from coordinator.summary import build_summary, percentiles
@@ -227,7 +227,7 @@ def make_run_document(
         "agents": list(topology.agents),
         "x0": {a: x0[i].tolist() for i, a in enumerate(topology.agents)},
         "t_end": t_end,
-        "faults": faults.to_dict() if faults is not None and faults.active else None,
+        "faults": plan_document(faults),
         "security": security,
         "max_silence": max_silence,
     }

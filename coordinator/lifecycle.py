@@ -38,6 +38,16 @@ from topology.model import FloatArray, Topology
 LEASE_S = 10.0  # zenoh's transport/link/tx/lease default: a silent peer is dropped after it
 
 
+def plan_document(faults: Any) -> dict[str, Any] | None:
+    """A fault plan (``bus.faults.FaultPlan`` or None) as plain data, if it does anything."""
+    return faults.to_dict() if faults is not None and faults.active else None
+
+
+def crashes_of(faults: Any) -> tuple[tuple[str, float], ...]:
+    """The crashes of a fault plan (``bus.faults.FaultPlan`` or None): the clock driver's events."""
+    return tuple(faults.crashes) if faults is not None else ()
+
+
 class RunFailed(RuntimeError):
     """The distributed run cannot go on; the message names the agent and the reason."""
 
@@ -135,7 +145,7 @@ class RunCoordinator:
         step_timeout: float = 20.0,
         progress: Progress | None = None,
         clock: Clock | None = None,
-        faults: dict[str, Any] | None = None,
+        faults: Any = None,
         max_silence: float | None = None,
     ) -> None:
         self.bus = bus
@@ -150,7 +160,7 @@ class RunCoordinator:
         self.step_timeout = step_timeout
         self.progress = progress
         self.clock = clock or SystemClock()
-        self.faults = faults
+        self.faults = plan_document(faults)  # what config/<id> serves of the plan
         self.max_silence = max_silence
         self.pids: dict[str, int] = {}
         # what is known of an agent whose token vanished (e.g. "its process is stopped")

@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from bus.messages import GrantMsg, encode
-from coordinator.lifecycle import RunCoordinator
+from coordinator.lifecycle import RunCoordinator, crashes_of
 from topology.model import FloatArray, Topology
 
 
@@ -95,9 +95,7 @@ def RealtimeCoordinator(
     **options: Any,
 ) -> RunCoordinator:
     """The coordinator of a real-time run: the lifecycle with a :class:`RealtimeClock`."""
-    crashes = tuple(faults.crashes) if faults is not None else ()
-    driver = RealtimeClock(topology, t_end, speed, crashes)
-    plan_doc = faults.to_dict() if faults is not None and faults.active else None
+    driver = RealtimeClock(topology, t_end, speed, crashes_of(faults))
     return RunCoordinator(
-        bus, run_id, topology, x0, t_end, driver, faults=plan_doc, max_silence=max_silence, **options
+        bus, run_id, topology, x0, t_end, driver, faults=faults, max_silence=max_silence, **options
     )

@@ -21,8 +21,8 @@ class SimulationResult:
     """The outcome of a run: the broadcast log in order, each agent's report, optional traces.
 
     ``traces[i]`` is agent i's list of ``(t, x, u_hat)`` at every input change (when traced).
-    ``applied`` lists every copy a receiver applied after a delay, as ``(t_apply, receiver,
-    sender, seq)``; ``stale`` the delayed copies discarded as stale, the same way.
+    ``delayed_applied`` lists every copy a receiver applied after a delay, as ``(t_apply,
+    receiver, sender, seq)``; ``stale`` the delayed copies discarded as stale, the same way.
     """
 
     topology: Topology

@@ -14,12 +14,11 @@ The clock driver of :class:`coordinator.lifecycle.RunCoordinator`. Rules:
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
 from bus.messages import BadMessage, PlanMsg, decode, encode_grant
-from coordinator.lifecycle import RunCoordinator, RunFailed
+from coordinator.lifecycle import RunCoordinator, RunFailed, crashes_of
 from coordinator.sequencer import (
     CRASH,
     DELIVER,
@@ -173,10 +172,7 @@ def VirtualCoordinator(
 
     ``faults`` is a :class:`bus.faults.FaultPlan` (or None); its crashes are the sequencer's.
     """
-    crashes = tuple(faults.crashes) if faults is not None else ()
-    driver = VirtualClock(topology, t_end, crashes, max_events)
-    plan_doc = faults.to_dict() if faults is not None and faults.active else None
-    assert math.isfinite(t_end)
+    driver = VirtualClock(topology, t_end, crashes_of(faults), max_events)
     return RunCoordinator(
-        bus, run_id, topology, x0, t_end, driver, faults=plan_doc, max_silence=max_silence, **options
+        bus, run_id, topology, x0, t_end, driver, faults=faults, max_silence=max_silence, **options
     )
