@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -64,3 +66,17 @@ def start_run(args: list[str], out: Path) -> subprocess.Popen[str]:
         stderr=subprocess.PIPE,
         text=True,
     )
+
+
+def end_group(group: int, procs: list[subprocess.Popen[bytes]], sig: int = signal.SIGTERM) -> None:
+    """End a test's process group by its id (``sig``, then SIGKILL what is left) and reap all."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(group, sig)
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+        if p.stderr:
+            p.stderr.close()

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import signal
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -14,7 +11,7 @@ import pytest
 import yaml
 
 from coordinator.simulate import initial_states, simulate
-from tests.procs import CLI, fresh_endpoint
+from tests.procs import CLI, end_group, fresh_endpoint
 from topology import load_topology
 
 pytestmark = pytest.mark.slow
@@ -58,13 +55,7 @@ def _run_services(services: dict[str, Any], replace: dict[str, str], router: lis
         for p in procs[1:]:
             assert p.wait(timeout=60) == 0
     finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(router_proc.pid, signal.SIGTERM)
-        for p in [router_proc, *procs]:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        end_group(router_proc.pid, [router_proc, *procs])
     summary: dict[str, Any] = json.loads(out)
     assert summary["verification"]["ok"]
     assert summary["recorded_broadcasts"] == summary["total_broadcasts"]

@@ -13,7 +13,6 @@ import contextlib
 import json
 import os
 import shutil
-import signal
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from coordinator.simulate import initial_states, simulate
-from tests.procs import CLI
+from tests.procs import CLI, end_group
 from topology import load_topology
 
 pytestmark = pytest.mark.slow
@@ -103,14 +102,7 @@ def test_a_swarm_across_namespaces_runs_through_the_router(
         for p in procs[1:]:
             assert p.wait(timeout=60) == 0
     finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(group, signal.SIGTERM)
-        for p in [router, *procs]:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        end_group(group, [router, *procs])
     summary = json.loads(out)
     assert summary["verification"]["ok"]
     assert summary["recorded_broadcasts"] == summary["total_broadcasts"]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import subprocess
 from pathlib import Path
@@ -12,7 +11,7 @@ import pytest
 
 from coordinator.simulate import initial_states, simulate
 from coordinator.summary import build_summary
-from tests.procs import CLI, fresh_endpoint, processes_of_run
+from tests.procs import CLI, end_group, fresh_endpoint, processes_of_run
 from topology import load_topology
 
 pytestmark = pytest.mark.slow
@@ -99,7 +98,6 @@ def test_bad_realtime_options_are_one_line_and_exit_2(argv: list[str], needle: s
 def test_a_started_realtime_run_completes_without_its_coordinator(tmp_path: Path) -> None:
     """SIGKILL the coordinator once the run has started: every agent still runs to its horizon,
     reports, and exits 0 (nobody sequences anything on this clock)."""
-    import os
     import signal
 
     import msgpack
@@ -138,13 +136,7 @@ def test_a_started_realtime_run_completes_without_its_coordinator(tmp_path: Path
     finally:
         if bus is not None:
             bus.close()
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(group, signal.SIGKILL)
-        for p in [router, *procs]:
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                p.wait(timeout=10)
-            if p.stderr:
-                p.stderr.close()
+        end_group(group, [router, *procs], signal.SIGKILL)
     for code, err in results:
         assert code == 0, err
         assert "broadcasts" in err  # each reported its run to the horizon
