@@ -1,0 +1,91 @@
+"""The sequencer's rules (DESIGN sections 4 and 7) and the virtual driver's answer to a dropped copy."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import msgpack
+
+from agents.config import agent_config
+from agents.core import AgentCore
+from agents.runtime import AgentRuntime
+from agents.virtual import VirtualAgent
+from bus.clock import ManualClock
+from bus.faults import parse_fault_plan
+from bus.keys import RunKeys
+from bus.messages import StateMsg
+from coordinator.sequencer import CRASH, DELIVER, FIRE, START, STATE, Sequencer
+from coordinator.simulate import initial_states
+from topology import load_topology
+
+LINE = [(1,), (0, 2), (1,)]  # agents 0 - 1 - 2
+
+
+def _started(seq: Sequencer, plans: dict[int, Any]) -> None:
+    for i in range(3):
+        assert seq.answer(i, (START, -1, 0), plans.get(i))
+
+
+def test_ties_go_crashes_then_deliveries_then_firings() -> None:
+    """At one sim time: the crash first, then deliveries by receiver, then firings by agent."""
+    seq = Sequencer(LINE, 10.0, crashes=[(1.0, 2)])
+    _started(seq, {0: (1.0, FIRE, -1, 0), 1: (1.0, DELIVER, 0, 3)})
+    ev = seq.next_event()
+    assert ev is not None and (ev.kind, ev.agent) == (CRASH, 2)
+    assert seq.answer(2, (CRASH, 2, 0), None)
+    ev = seq.next_event()
+    assert ev is not None and (ev.kind, ev.agent, ev.sender, ev.seq) == (DELIVER, 1, 0, 3)
+    assert seq.answer(1, (DELIVER, 0, 3), None)
+    ev = seq.next_event()
+    assert ev is not None and (ev.kind, ev.agent, ev.seq) == (FIRE, 0, 2)
+    assert seq.awaiting == {0: (STATE, 0, 2), 1: (STATE, 0, 2)}  # the crashed agent answers nothing
+
+
+def test_deliveries_at_one_time_go_by_receiver_then_sender_then_seq() -> None:
+    """Two receivers with a delivery due at the same instant: the lower receiver first."""
+    seq = Sequencer(LINE, 10.0)
+    _started(seq, {2: (0.5, DELIVER, 1, 4), 0: (0.5, DELIVER, 1, 9)})
+    first, second = seq.next_event(), None
+    assert first is not None and first.agent == 0
+    assert seq.answer(0, (DELIVER, 1, 9), None)
+    second = seq.next_event()
+    assert second is not None and second.agent == 2
+
+
+def test_an_answer_with_another_tag_is_refused() -> None:
+    """A plan answering another step (stale or forged) does not count as the one due."""
+    seq = Sequencer(LINE, 10.0)
+    _started(seq, {0: (1.0, FIRE, -1, 0)})
+    seq.next_event()
+    assert not seq.answer(1, (STATE, 0, 7), (2.0, FIRE, -1, 0))
+    assert seq.answer(1, (STATE, 0, 2), (2.0, FIRE, -1, 0))
+
+
+class _Recording:
+    def __init__(self) -> None:
+        self.sent: list[tuple[str, dict[str, Any]]] = []
+
+    def publish(self, key: str, payload: bytes) -> None:
+        self.sent.append((key, msgpack.unpackb(payload)))
+
+
+def test_a_dropped_copy_is_still_answered_with_a_plan() -> None:
+    """Virtual clock: a neighbour whose copy the plan drops re-publishes its plan, tagged with
+    that broadcast, so the step it belongs to never waits for it."""
+    t = load_topology("paper-g1")
+    plan = parse_fault_plan({"links": [{"from": "1", "to": "2", "drop": 1.0}]}, agents=t.agents,
+                            horizon=t.horizon, clock="virtual")  # fmt: skip
+    core = AgentCore(agent_config(t, 1))
+    runtime = AgentRuntime(core, {a: i for i, a in enumerate(t.agents)}, plan)
+    bus = _Recording()
+    driver = VirtualAgent(bus, RunKeys("r"), runtime, ManualClock(), lambda why: None, lambda r: None)  # type: ignore[arg-type]
+    x0 = initial_states(t, 0)
+    driver.start(list(x0[1]))
+    for j in core.config.neighbours:
+        driver.on_state(j, StateMsg(seq=1, t=0.0, x_hat=list(x0[t.index(j)]), wall=0.0))
+    bus.sent.clear()
+    driver.on_state("1", StateMsg(seq=2, t=0.0, x_hat=[0.1, 0.2, 0.3], wall=0.0))
+    plans = [m for k, m in bus.sent if k.endswith("/plan")]
+    assert [(p["cause"], p["cause_agent"], p["cause_seq"]) for p in plans] == [("state", "1", 2)]
+    assert [m["kind"] for k, m in bus.sent if k.endswith("/fault")] == ["drop"]
+    assert runtime.link_counts()["1"] == {"delivered": 1, "dropped": 1, "delayed": 0, "stale": 0}
