@@ -27,7 +27,9 @@ from topology import load_topology
 
 pytestmark = pytest.mark.slow
 
-FORGED = StateMsg(seq=10**6, t=0.5, x_hat=[9.0, 9.0, 9.0], wall=0.0)
+# A forgery every receiver's acceptance rule lets through: a high seq, a stamp ahead of any
+# receiver's time (the run is somewhere before t = 29 when it arrives) and within the horizon (30).
+FORGED = StateMsg(seq=10**6, t=29.0, x_hat=[9.0, 9.0, 9.0], wall=0.0)
 
 
 def _exact(t_end: float) -> dict[str, list[float]]:
@@ -125,9 +127,9 @@ def _cmdlines(run_id: str) -> list[str]:
 
 
 def test_without_secure_anyone_joins_and_a_forged_state_silences_an_agent(tmp_path: Path) -> None:
-    """The other column: no credentials are needed, and a state forged on agent 2's key with a
-    high seq is accepted by its neighbours, which then refuse the real agent 2's next broadcast
-    as old: the run stalls and fails (exit 1)."""
+    """The other column: no credentials are needed, and a state forged on agent 2's key is
+    accepted by its neighbours, which jump to its time and refuse what the run sends them next:
+    the run stalls and fails (exit 1)."""
     endpoint, run_id = fresh_endpoint(), "open1"
     proc = start_run(["paper-g1", "--x0-seed", "0", "--t-end", "30", "--json", "--listen", endpoint,
                       "--run-id", run_id, "--step-timeout", "3"], tmp_path / "run")  # fmt: skip
