@@ -1,5 +1,6 @@
-"""The agent shell's lifecycle, over any :class:`bus.transport.Bus`; the clock driver
-(:mod:`agents.virtual`) does the steps.
+"""The agent shell's lifecycle, over any :class:`bus.transport.Bus`, whatever the clock; the
+clock driver (:mod:`agents.driver`: :mod:`agents.virtual` or :mod:`agents.realtime`) does the
+steps through one interface.
 
 Rules (what the lifecycle does; the steps are the driver's, the law the core's):
 
@@ -10,12 +11,14 @@ Rules (what the lifecycle does; the steps are the driver's, the law the core's):
 2. ``control`` start: the driver broadcasts x(0). Neighbour states that arrive before the
    start are held and handed to the driver right after it. Every state message is decoded
    and checked at the edge; a bad one is rejected and counted.
-3. ``control`` stop: flow to the horizon and publish the summary; then wait for ``done``
-   (the coordinator holds every summary) before leaving, so that closing the session cannot
-   lose the summary. If the coordinator's token disappears first, leave with an error; the
-   wait for ``done`` is bounded too: nothing waits forever.
-4. A crash (the driver's, at a grant): the summary is published at once, with the crash
-   time; on the coordinator's ``kill`` the agent dies (:attr:`AgentNode.kill`: SIGKILL).
+3. ``control`` stop goes to the driver; whenever the driver has its final report (at the
+   stop, at its own horizon, at a crash) the summary is published, then the agent waits for
+   ``done`` (the coordinator holds every summary) before leaving, so that closing the session
+   cannot lose the summary. If the coordinator's token disappears first, leave with an error,
+   unless the driver outlives it (a started real-time run); the wait for ``done`` is bounded
+   too: nothing waits forever.
+4. After a crash report, on the coordinator's ``kill`` the driver says die
+   (:attr:`AgentNode.kill`: SIGKILL).
 5. Time is injected (:class:`bus.clock.Clock`): a test drives a node without sleeping.
 """
 
@@ -30,26 +33,24 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from agents.config import AgentConfig
 from agents.core import AgentCore, AgentReport
+from agents.driver import AgentSetupError, Driver, DriverContext
 from agents.realtime import RealtimeAgent
 from agents.runtime import AgentRuntime
+from agents.summary import summary_message
 from agents.virtual import VirtualAgent
-from bus.clock import Clock, SystemClock
+from bus.clock import Clock, ClockKind, SystemClock
 from bus.keys import RunKeys
-from bus.messages import (
-    BadMessage,
-    ControlMsg,
-    GrantMsg,
-    StateMsg,
-    SummaryMsg,
-    decode,
-    decode_obj,
-    encode,
-)
+from bus.messages import BadMessage, ControlMsg, GrantMsg, StateMsg, decode, decode_obj, encode
 from bus.transport import Bus, ask
+
+if TYPE_CHECKING:
+    from faults.plan import FaultPlan
+
+DRIVERS: dict[ClockKind, type[Driver]] = {ClockKind.VIRTUAL: VirtualAgent, ClockKind.REALTIME: RealtimeAgent}
 
 
 def process_memory_kb() -> tuple[int, int]:
@@ -78,10 +79,6 @@ def kill_this_process() -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
-class AgentSetupError(RuntimeError):
-    """The agent cannot join the run (unknown id, no coordinator, bad configuration)."""
-
-
 class CoordinatorLost(RuntimeError):
     """The coordinator left before stopping the run."""
 
@@ -103,9 +100,9 @@ class JoinInfo:
     config: AgentConfig
     x0: list[float]
     ranks: dict[str, int]
-    faults: Any  # a bus.faults.FaultPlan, or None
+    faults: FaultPlan | None
     max_silence: float | None
-    clock: str = "virtual"
+    clock: ClockKind = ClockKind.VIRTUAL
     speed: float = 1.0
     crash_at: float | None = None  # this agent's crash time in the plan (the real-time clock's)
 
@@ -128,15 +125,16 @@ def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> JoinInf
         ranks = {str(j): int(k) for j, k in data["ranks"].items()}
         if config.agent != agent or len(x0) != config.dimension or set(ranks) != set(config.neighbours):
             raise ValueError("configuration is for another agent or has a wrong x0")
-        clock = str(data.get("clock", "virtual"))
+        name = str(data.get("clock", ClockKind.VIRTUAL))
         speed = float(data.get("speed", 1.0))
-        if clock not in ("virtual", "realtime") or not (math.isfinite(speed) and speed > 0):
-            raise ValueError(f"clock {clock!r} at speed {speed!r}")
+        if name not in DRIVERS or not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"clock {name!r} at speed {speed!r}")
+        clock = ClockKind(name)
         faults = None
         if data.get("faults") is not None:
-            from bus.faults import FaultPlan
+            from faults.parse import parse_fault_plan
 
-            faults = FaultPlan.from_dict(
+            faults = parse_fault_plan(
                 data["faults"], agents=[str(a) for a in data["agents"]], horizon=config.t_end,
                 clock=clock, label="fault plan from the coordinator",
             )  # fmt: skip
@@ -198,17 +196,12 @@ class AgentNode:
         info = fetch_config(self.bus, keys, self.agent, self.config_timeout)
         self._x0 = info.x0
         runtime = AgentRuntime(AgentCore(info.config, max_silence=info.max_silence), info.ranks, info.faults)
-        self._realtime = info.clock == "realtime"
         self._runtime = runtime
-        self._driver: VirtualAgent | RealtimeAgent
-        if self._realtime:
-            self._driver = RealtimeAgent(
-                self.bus, keys, runtime, self.clock, self._reject, self._lock, info.crash_at,
-                self._reported, lambda: self._die(None),
-            )  # fmt: skip
-        else:
-            self._driver = VirtualAgent(self.bus, keys, runtime, self.clock, self._reject, self._die)
-        self._core = runtime.core
+        ctx = DriverContext(
+            self.bus, keys, runtime, self.clock, self._lock, self._reject, self._reported, self._die,
+            info.crash_at,
+        )  # fmt: skip
+        self._driver = DRIVERS[info.clock](ctx)
         for j in info.config.neighbours:
             self.bus.subscribe(keys.state(j), self._guarded(self._on_state, timed=True))
         self.bus.subscribe(keys.clock(self.agent), self._guarded(self._on_grant, timed=True))
@@ -254,14 +247,14 @@ class AgentNode:
             self._coordinator_seen = True
         elif self._outcome is not None:
             self._finished.set()
-        elif self._coordinator_seen and self._realtime and self._started:
-            self._coordinator_gone = True  # a started real-time run goes on to its horizon
+        elif self._coordinator_seen and self._started and self._driver.outlives_coordinator:
+            self._coordinator_gone = True  # the run goes on to its horizon
         elif self._coordinator_seen:
             raise CoordinatorLost(f"the coordinator of run '{self.keys.run_id}' left before the stop")
 
     def _reported(self, report: AgentReport) -> None:
-        """The real-time driver finished (horizon) or crashed: publish the summary."""
-        self._outcome = self._stop(report)
+        """The driver has its final report (stop, horizon or crash): publish the summary."""
+        self._outcome = self._publish_summary(report)
         self._released_by = self.clock.monotonic() + self.release_timeout
         if self._coordinator_gone and report.crashed is None:
             self._finished.set()  # nobody is left to say done
@@ -274,18 +267,12 @@ class AgentNode:
             return
         if ctl.kind == "start" and not self._started:
             self._started = True
-            if isinstance(self._driver, RealtimeAgent):
-                if ctl.t0 is None:
-                    raise AgentSetupError("the real-time start message carries no t0")
-                self._driver.start(self._x0, ctl.t0, ctl.speed)
-            else:
-                self._driver.start(self._x0)
+            self._driver.start(self._x0, ctl)
             for k, p in self._held:
                 self._on_state(k, p)
             self._held.clear()
-        elif ctl.kind == "stop" and self._started and self._outcome is None and not self._realtime:
-            self._outcome = self._stop(self._core.finish(max(ctl.t_end, self._core.t_ref)))
-            self._released_by = self.clock.monotonic() + self.release_timeout
+        elif ctl.kind == "stop" and self._started and self._outcome is None:
+            self._driver.on_stop(ctl.t_end)
         elif ctl.kind == "done" and self._outcome is not None:
             self._finished.set()
 
@@ -312,55 +299,25 @@ class AgentNode:
         except BadMessage as exc:
             self._reject(f"clock: {exc}")
             return
-        if grant.agent != self.agent:
-            return
-        if isinstance(self._driver, RealtimeAgent):
+        if grant.agent == self.agent and (self._outcome is None or grant.kind == "kill"):
             self._driver.on_grant(grant)
-            return
-        if grant.kind == "crash" and self._outcome is None:
-            self._driver.on_grant(grant)
-            report = self._driver.crash_report
-            if report is not None:
-                self._outcome = self._stop(report)
-                self._released_by = self.clock.monotonic() + self.release_timeout
-            return
-        self._driver.on_grant(grant)
 
-    def _die(self, report: AgentReport | None) -> None:
+    def _die(self) -> None:
         """The coordinator holds the crash report: die as a crashed process does (rule 4)."""
         self._finished.set()
         self.kill()
 
-    def _stop(self, report: AgentReport) -> AgentOutcome:
-        runtime = self._runtime
-        rt = self._driver if isinstance(self._driver, RealtimeAgent) else None
-        total_rejected = self.rejected + report.rejected
+    def _publish_summary(self, report: AgentReport) -> AgentOutcome:
+        links = self._runtime.link_counts()
+        timing = self._driver.timing()
         peak_kb, anon_kb = process_memory_kb()
-        links = runtime.link_counts()
-        msg = SummaryMsg(
-            pid=os.getpid(),
-            broadcasts=report.broadcasts,
-            trigger_times=report.trigger_times,
-            final_state=report.final_state,
-            psi=report.psi,
-            saturated_until=report.saturated_until,
-            rejected=total_rejected,
-            received=report.received,
-            received_from={s: c["delivered"] for s, c in links.items()},
-            lateness=rt.lateness if rt is not None else [],
-            delivery_delay=rt.delivery_delay if rt is not None else [],
-            applied=rt.applied if rt is not None else [],
-            handled=self.handled,
-            handler_cpu_s=self.handler_cpu_s,
-            max_rss_kb=peak_kb,
-            rss_anon_kb=anon_kb,
-            keepalives=report.keepalives,
-            psi_restarts=report.psi_restarts,
-            crashed=report.crashed,
-            finished_at=report.finished_at,
-            links=links,
-            since_saturation=[[t, *x, *s] for t, x, s in report.since_saturation],
-            wall=self.clock.wall(),
-        )
+        total_rejected = self.rejected + report.rejected
+        msg = summary_message(
+            report, rejected=total_rejected, pid=os.getpid(),
+            received_from={s: c["delivered"] for s, c in links.items()}, links=links,
+            lateness=timing.lateness, delivery_delay=timing.delivery_delay, applied=timing.applied,
+            handled=self.handled, handler_cpu_s=self.handler_cpu_s, max_rss_kb=peak_kb,
+            rss_anon_kb=anon_kb, wall=self.clock.wall(),
+        )  # fmt: skip
         self.bus.publish(self.keys.summary(self.agent), encode(msg))
         return AgentOutcome(report, total_rejected, msg.received_from, list(self.reasons))

@@ -9,14 +9,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from agents.node import AgentNode, AgentSetupError, CoordinatorLost
+from agents.driver import AgentSetupError
+from agents.node import AgentNode, CoordinatorLost
 
 
 def agent_main(
     run_id: str, agent: str, connect: str, config_timeout: float, credentials: Path | None = None
 ) -> int:
     """Run one agent until the coordinator stops it; the exit status is returned."""
-    from bus.session import join_as
+    from security.member import join_as
 
     ids = {"run id": run_id, "agent id": agent}
     bus = join_as(f"agent {agent}", connect, config_timeout, ids, credentials)

@@ -17,8 +17,9 @@ Rules (DESIGN section 4, real time; section 7, faults):
    and it would broadcast again at once, as fast as it can (seen: 26,000 broadcasts after a
    0.5 s pause).
 4. At its crash time the agent reports and waits for the coordinator's ``kill`` (bounded);
-   then it dies. At the horizon it finishes and reports by itself: a run started completes
-   without the coordinator.
+   then it dies. At the horizon it finishes and reports by itself (``control`` stop changes
+   nothing): a run started completes without the coordinator.
+5. Every reading of time and every wait is the injected clock's (:mod:`bus.clock`).
 """
 
 from __future__ import annotations
@@ -26,17 +27,12 @@ from __future__ import annotations
 import contextlib
 import math
 import threading
-import time
-from collections.abc import Callable
 
-from agents.core import AgentReport
-from agents.driver import Driver, Reject
-from agents.runtime import AgentRuntime
-from bus.clock import Clock
-from bus.keys import RunKeys
-from bus.messages import GrantMsg, StateMsg
-from bus.transport import Bus
-from coordinator.sequencer import DELIVER
+from agents.driver import AgentSetupError, Driver, DriverContext, Timing
+from agents.runtime import CopyOutcome
+from bus.clock import ClockKind
+from bus.messages import ControlMsg, GrantMsg, StateMsg
+from bus.plan import EventKind
 
 KILL_WAIT_S = 5.0  # how long a crashed agent waits for the coordinator to hold its report
 
@@ -53,34 +49,31 @@ def lower_timer_slack() -> None:
 class RealtimeAgent(Driver):
     """Drives one agent's runtime on wall time (rules at the top of this module).
 
-    ``lock`` is the node's: the message handlers and this driver's thread take turns under it.
+    ``ctx.lock`` is the node's: the message handlers and this driver's thread take turns under it.
     """
 
-    def __init__(
-        self, bus: Bus, keys: RunKeys, runtime: AgentRuntime, clock: Clock, reject: Reject,
-        lock: threading.Lock, crash_at: float | None, on_report: Callable[[AgentReport], None],
-        on_kill: Callable[[], None],
-    ) -> None:  # fmt: skip
-        super().__init__(bus, keys, runtime, clock, reject)
-        self.lock = lock
-        self.crash_at = crash_at
-        self.on_report = on_report
-        self.on_kill = on_kill
+    kind = ClockKind.REALTIME
+
+    def __init__(self, ctx: DriverContext) -> None:
+        super().__init__(ctx)
+        self.lock = ctx.lock
+        self.crash_at = ctx.crash_at
         self.lateness: list[float] = []
         self.delivery_delay: list[float] = []
         self.applied: list[tuple[str, int, float]] = []  # (sender, seq, sim time applied), for replay
         self._wake = threading.Event()
         self._killed = threading.Event()
+        self._started = False
         self._done = False
         self._t0 = math.inf
         self._speed = 1.0
         self._mono0 = 0.0
-        self._crash_report: AgentReport | None = None
+        self._wall_at_start = 0.0
 
     # -- time ----------------------------------------------------------------------------
     def _wall_now(self) -> float:
         """The wall clock as it was at the start, moved on by the monotonic clock."""
-        return self._wall_at_start + (time.monotonic() - self._mono0)
+        return self._wall_at_start + (self.clock.monotonic() - self._mono0)
 
     def sim_now(self) -> float:
         """Rule 1."""
@@ -90,13 +83,24 @@ class RealtimeAgent(Driver):
         """The monotonic instant of sim time ``t``."""
         return self._mono0 + (self._t0 + t / self._speed - self._wall_at_start)
 
-    # -- inputs (under the lock) ---------------------------------------------------------
-    def start(self, x0: list[float], t0: float, speed: float) -> None:
+    # -- the interface (under the lock) --------------------------------------------------
+    def start(self, x0: list[float], ctl: ControlMsg) -> None:
         """Rule 2: broadcast x(0) and start the driver thread."""
-        self._t0, self._speed = t0, speed
-        self._mono0, self._wall_at_start = time.monotonic(), self.clock.wall()
+        if ctl.t0 is None:
+            raise AgentSetupError("the real-time start message carries no t0")
+        self._t0, self._speed = ctl.t0, ctl.speed
+        self._mono0, self._wall_at_start = self.clock.monotonic(), self.clock.wall()
+        self._started = True
         self.publish_state(self.core.start(x0))
         threading.Thread(target=self._drive, name="realtime-driver", daemon=True).start()
+
+    @property
+    def outlives_coordinator(self) -> bool:
+        """A started real-time run goes on to its horizon without the coordinator."""
+        return self._started
+
+    def timing(self) -> Timing:
+        return Timing(self.lateness, self.delivery_delay, self.applied)
 
     def on_state(self, sender: str, msg: StateMsg) -> None:
         """Rule 2."""
@@ -110,18 +114,16 @@ class RealtimeAgent(Driver):
         if not self.accept(sender, msg, not_before=0.0):
             return
         outcome, t_apply = self.runtime.on_copy(now, sender, msg.seq, msg.t, tuple(msg.x_hat))
-        if outcome == "applied":
+        if outcome == CopyOutcome.APPLIED:
             if msg.seq > 1:  # the initial broadcasts are set-up, before t0
                 self.delivery_delay.append(now - msg.t)
             self.applied.append((sender, msg.seq, now))
             if not core.running and core.ready:
                 core.begin()
-        elif outcome == "dropped":
-            self.publish_fault("drop", sender, msg.seq, msg.t)
-        elif outcome == "delayed":
-            self.publish_fault("delay", sender, msg.seq, msg.t, t_apply)
+        elif outcome == CopyOutcome.REJECTED:
+            self.refused_copy(sender, msg.seq)
         else:
-            self.reject(f"state from {sender}: seq {msg.seq} not above the last applied")
+            self.record_outcome(outcome, sender, msg.seq, msg.t, t_apply)
         self._wake.set()
 
     def on_grant(self, grant: GrantMsg) -> None:
@@ -139,11 +141,11 @@ class RealtimeAgent(Driver):
                 wake_at = self._step()
             if wake_at is None:
                 break
-            self._wake.wait(max(0.0, wake_at - time.monotonic()))
+            self.clock.wait(self._wake, max(0.0, wake_at - self.clock.monotonic()))
             self._wake.clear()
         if self._crash_report is not None:
-            self._killed.wait(KILL_WAIT_S)
-            self.on_kill()
+            self.clock.wait(self._killed, KILL_WAIT_S)
+            self.ctx.die()
 
     def _step(self) -> float | None:
         """Do what is due (rule 3, 4); the monotonic instant to wake at, or None when done."""
@@ -152,34 +154,29 @@ class RealtimeAgent(Driver):
         while True:
             now = self.sim_now()
             if self.crash_at is not None and now >= self.crash_at:
-                self._crash(max(self.crash_at, core.t_ref))
+                self._done = True
+                self.crash(max(self.crash_at, core.t_ref))
                 return None
             if now >= t_end:
                 self._done = True
-                self.on_report(core.finish(max(t_end, core.t_ref)))
+                self.ctx.report(core.finish(max(t_end, core.t_ref)))
                 return None
             plan = self.runtime.plan() if core.running else None
             due = [t_end] + ([] if self.crash_at is None else [self.crash_at])
-            if plan is None or plan[0] > now:
-                nxt = min([*due, *([] if plan is None else [plan[0]])])
+            if plan is None or plan.t > now:
+                nxt = min([*due, *([] if plan is None else [plan.t])])
                 return self._wall_of(nxt)
             t = max(now, core.t_ref)
-            if plan[1] == DELIVER:
+            if plan.kind == EventKind.DELIVER:
                 copy, outcome = self.runtime.deliver(t)  # now: it may have arrived after stamp + delay
-                if outcome == "stale":
-                    self.publish_fault("stale", copy.sender, copy.seq, copy.t, copy.t_apply)
-                elif outcome == "applied":
+                if outcome == CopyOutcome.APPLIED:
                     self.delivery_delay.append(t - copy.t)
                     self.applied.append((copy.sender, copy.seq, t))
+                else:
+                    self.record_outcome(outcome, copy.sender, copy.seq, copy.t, copy.t_apply)
                 continue
             b = self.runtime.fire(t)
-            self.lateness.append((t - plan[0]) / self._speed)  # wall fired - wall planned
+            self.lateness.append((t - plan.t) / self._speed)  # wall fired - wall planned
             self.publish_state(b)
             if core.psi <= 0.0:  # it fired late enough for psi to fall: core rule 9
                 core.restart_psi()
-
-    def _crash(self, t: float) -> None:
-        self._done = True
-        self._crash_report = self.runtime.crash(t)
-        self.publish_fault("crash", None, 0, t)
-        self.on_report(self._crash_report)

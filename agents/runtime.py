@@ -4,10 +4,10 @@ The exact clock (``simulate``) and the agent shells drive this same object, so t
 apply the same copies at the same times (DESIGN section 7); the core and the law never know
 about faults. Rules:
 
-1. A neighbour's copy goes through the inbox first (:mod:`bus.inbox`): dropped, held, or
+1. A neighbour's copy goes through the inbox first (:mod:`faults.inbox`): dropped, held, or
    applied at once at the time the caller gives.
 2. The plan is the earliest of the core's own firing and the inbox's next held delivery, in
-   the sequencer's form ``(t, kind, sender rank, seq)``; a delivery before a firing at one
+   the sequencer's form :class:`bus.plan.Plan`; a delivery before a firing at one
    sim time.
 3. A granted delivery applies the held copy at its apply time, unless it is stale.
 4. A crash finishes the core at the crash time; the agent does nothing after.
@@ -16,10 +16,21 @@ about faults. Rules:
 from __future__ import annotations
 
 from collections.abc import Mapping
+from enum import StrEnum
 
 from agents.core import AgentCore, AgentReport, Broadcast
-from bus.inbox import Fates, HeldCopy, Inbox, LinkCounts
-from coordinator.sequencer import DELIVER, Plan, fire_plan
+from bus.plan import EventKind, Plan, fire_plan
+from faults.inbox import Fates, HeldCopy, Inbox, LinkCounts
+
+
+class CopyOutcome(StrEnum):
+    """What became of a neighbour's copy at this receiver."""
+
+    APPLIED = "applied"  # given to the core
+    DROPPED = "dropped"  # lost by the fault plan
+    DELAYED = "delayed"  # held until its apply time
+    REJECTED = "rejected"  # refused by the core (not above the last applied)
+    STALE = "stale"  # a held copy overtaken by a newer one from the same sender
 
 
 class NoFaults:
@@ -44,16 +55,16 @@ class AgentRuntime:
 
     def on_copy(
         self, t_apply: float, sender: str, seq: int, t: float, x_hat: tuple[float, ...]
-    ) -> tuple[str, float]:
-        """Take a neighbour's copy stamped ``t`` (rule 1): ("applied", t_apply), ("dropped", t),
-        ("delayed", the time it will be applied) or ("rejected", t_apply)."""
+    ) -> tuple[CopyOutcome, float]:
+        """Take a neighbour's copy stamped ``t`` (rule 1): (APPLIED, t_apply), (DROPPED, t),
+        (DELAYED, the time it will be applied) or (REJECTED, t_apply)."""
         if not self._faulty:
             return self._apply(t_apply, sender, seq, x_hat), t_apply
         delay = self.inbox.offer(sender, seq, t, x_hat)
         if delay is None:
-            return "dropped", t
+            return CopyOutcome.DROPPED, t
         if delay > 0.0:
-            return "delayed", t + delay
+            return CopyOutcome.DELAYED, t + delay
         return self._apply(t_apply, sender, seq, x_hat), t_apply
 
     def plan(self) -> Plan | None:
@@ -61,16 +72,16 @@ class AgentRuntime:
         t_fire = self.core.next_event_time
         held = self.inbox.next_delivery() if self._faulty else None
         if held is not None and held.t_apply <= t_fire and held.t_apply <= self.core.config.t_end:
-            return (held.t_apply, DELIVER, held.rank, held.seq)
+            return Plan(held.t_apply, EventKind.DELIVER, held.rank, held.seq)
         return fire_plan(t_fire)
 
-    def deliver(self, t: float | None = None) -> tuple[HeldCopy, str]:
+    def deliver(self, t: float | None = None) -> tuple[HeldCopy, CopyOutcome]:
         """Apply the held copy due first (rule 3) at its apply time (or at ``t``, on a clock that
-        may be late): the copy and "applied", "stale" or "rejected"."""
+        may be late): the copy and APPLIED, STALE or REJECTED."""
         copy = self.inbox.take()
         if copy.seq < self.core.last_applied(copy.sender):
             self.inbox.discard_stale(copy.sender)
-            return copy, "stale"
+            return copy, CopyOutcome.STALE
         return copy, self._apply(copy.t_apply if t is None else t, copy.sender, copy.seq, copy.x_hat)
 
     def fire(self, t: float) -> Broadcast:
@@ -83,8 +94,9 @@ class AgentRuntime:
         report.crashed = t
         return report
 
-    def _apply(self, t_apply: float, sender: str, seq: int, x_hat: tuple[float, ...]) -> str:
-        return "applied" if self.core.receive(t_apply, sender, seq, x_hat) else "rejected"
+    def _apply(self, t_apply: float, sender: str, seq: int, x_hat: tuple[float, ...]) -> CopyOutcome:
+        ok = self.core.receive(t_apply, sender, seq, x_hat)
+        return CopyOutcome.APPLIED if ok else CopyOutcome.REJECTED
 
     @property
     def sender_of_rank(self) -> dict[int, str]:

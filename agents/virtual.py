@@ -10,42 +10,36 @@ fault layer in :class:`agents.runtime.AgentRuntime`):
    or delayed copy is answered too, so no step waits for a plan that never comes.
 3. A grant ``fire`` at t: fire, broadcast, publish the plan tagged with its own broadcast.
    A grant ``deliver``: apply the held copy due first (or discard it as stale), publish the
-   plan tagged ``deliver``. A grant ``crash``: report at the crash time and wait for the
-   coordinator's ``kill``; then die (:attr:`kill`, SIGKILL in a process).
+   plan tagged ``deliver``. A grant ``crash``: report at the crash time; at the coordinator's
+   ``kill``, die (SIGKILL in a process).
 4. Whatever the fault layer did (drop, delay, stale, crash) is published on
    ``agent/<id>/fault`` after the plan, off the critical path: it is on the record.
 5. A grant that does not fit the agent's plan is rejected and counted.
+6. ``control`` stop: flow to the horizon and report.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
-from agents.core import AgentReport
-from agents.driver import Driver, Reject
-from agents.runtime import AgentRuntime
-from bus.clock import Clock
-from bus.keys import RunKeys
-from bus.messages import GrantMsg, StateMsg, encode_plan
-from bus.transport import Bus
-from coordinator.sequencer import DELIVER
+from agents.driver import Driver, DriverContext
+from agents.runtime import CopyOutcome
+from bus.clock import ClockKind
+from bus.messages import ControlMsg, GrantMsg, StateMsg
+from bus.plan import Cause, EventKind, encode_answer
 
 
 class VirtualAgent(Driver):
     """Drives one agent's runtime on the virtual clock (rules at the top of this module)."""
 
-    def __init__(
-        self, bus: Bus, keys: RunKeys, runtime: AgentRuntime, clock: Clock, reject: Reject,
-        on_crash: Callable[[AgentReport], None],
-    ) -> None:  # fmt: skip
-        super().__init__(bus, keys, runtime, clock, reject)
-        self.on_crash = on_crash
-        self._sender_of = runtime.sender_of_rank
-        self._crash_report: AgentReport | None = None
-        self._plan_key = keys.plan(runtime.agent)
+    kind = ClockKind.VIRTUAL
 
-    def start(self, x0: list[float]) -> None:
+    def __init__(self, ctx: DriverContext) -> None:
+        super().__init__(ctx)
+        self._sender_of = ctx.runtime.sender_of_rank
+        self._plan_key = ctx.keys.plan(ctx.runtime.agent)
+
+    def start(self, x0: list[float], ctl: ControlMsg) -> None:
         """Rule 1: the initial broadcast."""
         self.publish_state(self.core.start(x0))
 
@@ -56,27 +50,23 @@ class VirtualAgent(Driver):
             return  # a crashed agent receives nothing
         if not self.accept(sender, msg, not_before=core.t_ref):
             return
-        x_hat = tuple(msg.x_hat)
-        outcome, t_apply = self.runtime.on_copy(msg.t, sender, msg.seq, msg.t, x_hat)
-        if outcome == "rejected":
-            self.reject(f"state from {sender}: seq {msg.seq} not above the last applied")
+        outcome, t_apply = self.runtime.on_copy(msg.t, sender, msg.seq, msg.t, tuple(msg.x_hat))
+        if outcome == CopyOutcome.REJECTED:
+            self.refused_copy(sender, msg.seq)
             return
         if core.running:
-            self._publish_plan("state", sender, msg.seq)
+            self._publish_plan(Cause.STATE, sender, msg.seq)
         elif core.ready:
             core.begin()
-            self._publish_plan("start", None, 0)
-        if outcome == "dropped":
-            self.publish_fault("drop", sender, msg.seq, msg.t)
-        elif outcome == "delayed":
-            self.publish_fault("delay", sender, msg.seq, msg.t, t_apply)
+            self._publish_plan(Cause.START, None, 0)
+        self.record_outcome(outcome, sender, msg.seq, msg.t, t_apply)
 
     def on_grant(self, grant: GrantMsg) -> None:
         """Rules 3 and 5."""
         core = self.core
         if grant.kind == "kill":
             if self._crash_report is not None:
-                self.on_crash(self._crash_report)
+                self.ctx.die()
             return
         if self.runtime.crashed is not None:
             return
@@ -84,43 +74,32 @@ class VirtualAgent(Driver):
             self.reject(f"clock: grant {grant.step} ({grant.kind} at t {grant.t!r}) does not fit")
             return
         if grant.kind == "crash":
-            self._crash_report = self.runtime.crash(grant.t)
-            self.publish_fault("crash", None, 0, grant.t)
+            self.crash(grant.t)
             return
         plan = self.runtime.plan()
         if grant.kind == "fire":
-            if grant.seq != core.seq + 1 or plan is None or plan[0] != grant.t or plan[1] == DELIVER:
+            fits = plan is not None and plan.t == grant.t and plan.kind == EventKind.FIRE
+            if grant.seq != core.seq + 1 or not fits:
                 self.reject(f"clock: grant {grant.step} (fire, seq {grant.seq}, t {grant.t!r}) does not fit")
                 return
             b = self.runtime.fire(grant.t)
             self.publish_state(b)
-            self._publish_plan("state", self.core.agent, b.seq)
+            self._publish_plan(Cause.STATE, self.core.agent, b.seq)
             return
         expected = None
-        if plan is not None and plan[1] == DELIVER:
-            expected = (plan[0], self._sender_of[plan[2]], plan[3])
+        if plan is not None and plan.kind == EventKind.DELIVER:
+            expected = (plan.t, self._sender_of[plan.sender], plan.seq)
         if expected != (grant.t, grant.sender, grant.seq):
             self.reject(f"clock: grant {grant.step} (deliver {grant.sender}/{grant.seq}) does not fit")
             return
         copy, outcome = self.runtime.deliver()
-        self._publish_plan("deliver", copy.sender, copy.seq)
-        if outcome == "stale":
-            self.publish_fault("stale", copy.sender, copy.seq, copy.t, copy.t_apply)
+        self._publish_plan(Cause.DELIVER, copy.sender, copy.seq)
+        self.record_outcome(outcome, copy.sender, copy.seq, copy.t, copy.t_apply)
 
-    @property
-    def crash_report(self) -> AgentReport | None:
-        """The report made at the crash (None: no crash)."""
-        return self._crash_report
+    def on_stop(self, t_end: float) -> None:
+        """Rule 6."""
+        self.ctx.report(self.core.finish(max(t_end, self.core.t_ref)))
 
-    # -- publications --------------------------------------------------------------------
-    def _publish_plan(self, cause: str, agent: str | None, seq: int) -> None:
-        plan = self.runtime.plan()
-        wall = self.clock.wall()
-        if plan is None:
-            payload = encode_plan(cause, agent, seq, None, None, None, 0, wall)
-        elif plan[1] == DELIVER:
-            sender = self._sender_of[plan[2]]
-            payload = encode_plan(cause, agent, seq, plan[0], "deliver", sender, plan[3], wall)
-        else:
-            payload = encode_plan(cause, agent, seq, plan[0], "fire", None, 0, wall)
+    def _publish_plan(self, cause: Cause, agent: str | None, seq: int) -> None:
+        payload = encode_answer(cause, agent, seq, self.runtime.plan(), self._sender_of, self.clock.wall())
         self.bus.publish(self._plan_key, payload)

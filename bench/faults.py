@@ -23,9 +23,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bus.faults import FaultPlan, build_plan  # noqa: E402
 from coordinator.simulate import initial_states, simulate  # noqa: E402
 from coordinator.summary import build_summary  # noqa: E402
+from faults.parse import build_plan  # noqa: E402
+from faults.plan import FaultPlan  # noqa: E402
 from topology import Topology, load_topology  # noqa: E402
 
 DROPS = (0.0, 0.1, 0.3, 0.5, 0.8)

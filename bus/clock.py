@@ -1,15 +1,24 @@
 """Time, injected (trio's habit): shells read and wait on a :class:`Clock`, never on ``time``.
 
 ``SystemClock`` is the real one. ``ManualClock`` jumps: a wait that nothing ends returns at
-once with the clock moved on by its timeout, so a test drives a node's timeouts without
-sleeping.
+once with the clock moved on by its timeout, so a test drives a node's timeouts (and the
+real-time agent's sleeps) without sleeping. :class:`ClockKind` names the run's clocks.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from enum import StrEnum
 from typing import Protocol
+
+
+class ClockKind(StrEnum):
+    """The run's clock (DESIGN section 4): the names the summary and the wire carry."""
+
+    EXACT = "exact"  # in one process, the sequencer over every agent core
+    VIRTUAL = "virtual"  # distributed, the coordinator grants every event
+    REALTIME = "realtime"  # distributed, every agent on its wall clock
 
 
 class Clock(Protocol):

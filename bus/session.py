@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import json
 import socket
-import sys
-from typing import Any, Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+if TYPE_CHECKING:
+    from bus.transport import ZenohBus
 
 Mode = Literal["router", "peer", "client"]
 
@@ -23,15 +26,13 @@ def session_config(
     credentials: dict[str, Any] | None = None,
 ) -> Any:
     """A ``zenoh.Config`` for ``mode`` with the given endpoints and scouting off; with
-    ``credentials`` (:mod:`bus.security`: a member's user and password, or the router's user
+    ``credentials`` (:mod:`security.credentials`: a member's user and password, or the router's user
     dictionary and access control)."""
     import zenoh
 
     cfg = zenoh.Config()
     if credentials is not None:
-        from bus.security import apply
-
-        apply(cfg, credentials)
+        apply_credentials(cfg, credentials)
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "true" if mode == "router" else "false")
@@ -83,7 +84,7 @@ def zenoh_error_text(exc: BaseException) -> str:
     return str(exc).split(" at ", 1)[0]
 
 
-def connect_bus(connect: str, timeout_s: float, credentials: dict[str, Any] | None = None) -> Any:
+def connect_bus(connect: str, timeout_s: float, credentials: dict[str, Any] | None = None) -> ZenohBus:
     """A :class:`bus.transport.ZenohBus` on a client session to the router at ``connect``."""
     from bus.transport import ZenohBus
 
@@ -94,37 +95,9 @@ def connect_bus(connect: str, timeout_s: float, credentials: dict[str, Any] | No
     except Exception as exc:  # zenoh.ZError is the only kind raised here
         why = zenoh_error_text(exc)
         if credentials is not None:  # a router that refuses a login looks the same as none
-            from bus.security import who
-
             why += f"; or it refused the credentials of '{who(credentials)}'"
         raise RouterUnreachable(f"cannot reach a router at {connect} ({why})") from None
     return ZenohBus(session)
-
-
-def join_as(
-    who: str, connect: str, timeout_s: float, ids: dict[str, str], credentials: Any = None
-) -> Any | None:
-    """The start of a process shell: check the ids that go into keys, exit on SIGTERM, join.
-
-    Returns the bus, or None after a one-line error on stderr (the shell then exits 2).
-    ``credentials``: the path of the member's credentials file (:mod:`bus.security`).
-    """
-    from bus.keys import check_chunk
-    from bus.security import CredentialsError, read_member
-
-    try:
-        for what, value in ids.items():
-            check_chunk(what, value)
-        doc = None if credentials is None else read_member(credentials)
-    except (ValueError, CredentialsError) as exc:
-        print(f"etswarm: error: {exc}", file=sys.stderr)
-        return None
-    exit_on_sigterm()
-    try:
-        return connect_bus(connect, timeout_s, doc)
-    except RouterUnreachable as exc:
-        print(f"etswarm: error: {who}: {exc}", file=sys.stderr)
-        return None
 
 
 def exit_on_sigterm() -> None:
@@ -135,3 +108,26 @@ def exit_on_sigterm() -> None:
         raise SystemExit(128 + signum)
 
     signal.signal(signal.SIGTERM, handler)
+
+
+def kind_of(doc: dict[str, Any]) -> str:
+    """``usrpwd`` or ``tls``: how a credentials document authenticates."""
+    return "tls" if "link" in doc.get("transport", {}) else "usrpwd"
+
+
+def who(doc: dict[str, Any]) -> str:
+    """The member a fragment names (its user, or its certificate's file name)."""
+    transport = doc["transport"]
+    if "link" in transport:
+        return Path(transport["link"]["tls"]["connect_certificate"]).stem
+    return str(transport["auth"]["usrpwd"]["user"])
+
+
+def apply_credentials(cfg: Any, doc: dict[str, Any]) -> None:
+    """Insert a credentials document (member or router) into a ``zenoh.Config``."""
+    section = "link/tls" if kind_of(doc) == "tls" else "auth/usrpwd"
+    a, b = section.split("/")
+    for key, value in doc["transport"][a][b].items():
+        cfg.insert_json5(f"transport/{section}/{key}", json.dumps(value))
+    if "access_control" in doc:
+        cfg.insert_json5("access_control", json.dumps(doc["access_control"]))

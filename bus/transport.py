@@ -1,7 +1,7 @@
 """The single I/O seam (httpx's transport habit): every shell talks to a :class:`Bus`.
 
 ``ZenohBus`` is the real one; ``MemoryBus`` delivers in-process with the same semantics (tests
-replace the network with it); ``bus.faults.FaultyBus`` wraps either to drop or delay messages.
+replace the network with it); ``faults.inbox.Inbox`` wraps either to drop or delay messages.
 Handlers run on the bus's threads: they must only hand the message over (e.g. to a queue).
 """
 

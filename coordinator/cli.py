@@ -283,8 +283,9 @@ def load_x0(args: argparse.Namespace, topology: Topology) -> FloatArray:
 
 
 def load_faults(args: argparse.Namespace, topology: Topology, clock: str) -> tuple[Any, float | None]:
-    """The fault plan (:class:`bus.faults.FaultPlan`) and the keepalive of ``args``."""
-    from bus.faults import FaultPlanError, build_plan, load_fault_document
+    """The fault plan (:class:`faults.plan.FaultPlan`) and the keepalive of ``args``."""
+    from faults.parse import build_plan, load_fault_document
+    from faults.plan import FaultPlanError
 
     silence = args.max_silence
     if silence is not None and not (math.isfinite(silence) and silence > 0):
@@ -659,8 +660,8 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 def cmd_credentials(args: argparse.Namespace) -> int:
     from bus.keys import check_chunk
-    from bus.security import CredentialsError, members, write_credentials
     from coordinator.launch import neighbour_ids
+    from security.credentials import CredentialsError, members, write_credentials
     from topology.load import load_topology
 
     topology = load_topology(args.topology)
@@ -800,8 +801,8 @@ def cmd_router(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from bus.security import CredentialsError, read_router
     from bus.session import open_session, zenoh_error_text
+    from security.credentials import CredentialsError, read_router
 
     try:
         doc = None if args.credentials is None else read_router(args.credentials)

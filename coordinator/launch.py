@@ -1,5 +1,6 @@
 """`etswarm run`: an embedded router, the recorder and one OS process per agent, on the
-virtual clock. The process shell around :class:`coordinator.virtual.VirtualCoordinator`.
+virtual or the real-time clock. The process shell around the run's coordinator
+(:mod:`coordinator.virtual`, :mod:`coordinator.realtime`).
 
 Every process it starts is in one process group of its own (the first child leads it) and is
 ended by that group's id on any exit path: success, failure, Ctrl-C or SIGTERM.
@@ -20,13 +21,25 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from bus.clock import ClockKind
 from bus.keys import check_chunk
-from bus.security import ROUTER_FILE, kind_of, read_member, read_router
-from coordinator.lifecycle import LEASE_S, CoordinatorOutcome, RunFailed, plan_document
+from bus.session import kind_of
+from coordinator.lifecycle import (
+    LEASE_S,
+    CoordinatorOutcome,
+    RunCoordinator,
+    RunFailed,
+    RunSpec,
+    Waits,
+    plan_document,
+)
 from coordinator.realtime import RealtimeClock, RealtimeCoordinator
+from coordinator.sequencer import MAX_EVENTS
 from coordinator.simulate import link_rows
 from coordinator.summary import build_summary, percentiles
 from coordinator.virtual import VirtualCoordinator
+from faults.plan import FaultPlan
+from security.credentials import ROUTER_FILE, read_member, read_router
 from topology.model import FloatArray, Topology
 
 
@@ -142,7 +155,7 @@ def neighbour_ids(topology: Topology) -> dict[str, list[str]]:
 
 def secure_folder(opts: RunOptions, run_id: str, topology: Topology) -> Path:
     """The run's credentials: the given folder (checked) or a new one in OUT/credentials."""
-    from bus.security import CredentialsError, check_folder, write_credentials
+    from security.credentials import CredentialsError, check_folder, write_credentials
 
     try:
         if opts.credentials is not None and opts.external and opts.connect is not None:
@@ -166,9 +179,9 @@ class RunOptions:
     join_timeout: float | None = None
     step_timeout: float = 20.0
     progress: Callable[[float, int], None] | None = None
-    faults: Any = None  # a bus.faults.FaultPlan
+    faults: FaultPlan | None = None
     max_silence: float | None = None
-    clock: str = "virtual"
+    clock: ClockKind = ClockKind.VIRTUAL
     speed: float = 1.0
     max_events: int | None = None
     secure: bool = False
@@ -215,7 +228,8 @@ def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[dict[str, 
 
 def make_run_document(
     run_id: str, document: dict[str, Any], topology: Topology, x0: FloatArray, t_end: float,
-    faults: Any = None, max_silence: float | None = None, clock: str = "virtual", speed: float = 1.0,
+    faults: FaultPlan | None = None, max_silence: float | None = None,
+    clock: ClockKind = ClockKind.VIRTUAL, speed: float = 1.0,
     security: str = "off",
 ) -> dict[str, Any]:  # fmt: skip
     """What the ``run`` queryable serves: enough for a recording to stand on its own."""
@@ -257,7 +271,7 @@ def timing_of(outcome: CoordinatorOutcome) -> dict[str, float | None]:
 def run_swarm(
     topology: Topology, x0: FloatArray, t_end: float, document: dict[str, Any], opts: RunOptions
 ) -> dict[str, Any]:
-    """Launch and run one swarm on the virtual clock; the run summary (DESIGN section 3)."""
+    """Launch and run one swarm on its clock; the run summary (docs/design.md)."""
     from bus.session import RouterUnreachable, connect_bus, free_tcp_endpoint, open_session, zenoh_error_text
     from bus.transport import ZenohBus
 
@@ -289,15 +303,18 @@ def run_swarm(
         run_id, document, topology, x0, t_end, opts.faults, opts.max_silence, opts.clock, opts.speed, security
     )
     join_timeout = opts.join_timeout or (30.0 + 0.5 * topology.n)
-    common: dict[str, Any] = dict(
-        faults=opts.faults, max_silence=opts.max_silence, run_document=run_document, expect_recorder=True,
-        join_timeout=join_timeout, step_timeout=opts.step_timeout, progress=opts.progress,
-    )  # fmt: skip
-    if opts.clock == "realtime":
-        coordinator = RealtimeCoordinator(bus, run_id, topology, x0, t_end, speed=opts.speed, **common)
+    spec = RunSpec(run_id, topology, x0, t_end, opts.faults, opts.max_silence, run_document)
+    waits = Waits(join=join_timeout, step=opts.step_timeout)
+    coordinator: RunCoordinator
+    if opts.clock == ClockKind.REALTIME:
+        coordinator = RealtimeCoordinator(
+            bus, spec, speed=opts.speed, waits=waits, expect_recorder=True, progress=opts.progress
+        )
     else:
-        budget = {"max_events": opts.max_events} if opts.max_events else {}
-        coordinator = VirtualCoordinator(bus, run_id, topology, x0, t_end, **common, **budget)
+        coordinator = VirtualCoordinator(
+            bus, spec, max_events=opts.max_events or MAX_EVENTS, waits=waits, expect_recorder=True,
+            progress=opts.progress,
+        )  # fmt: skip
     if opts.connect is not None:  # an embedded router is new: no other run can be on it
         try:
             coordinator.check_run_id_free()

@@ -16,6 +16,14 @@ Rules:
    agent: nothing waits forever.
 5. Messages are handled where the bus delivers them, one at a time under the lock, each
    kind by its own handler; the calling thread is the watchdog.
+
+The phases and what moves the run from one to the next (:data:`TRANSITIONS`; any other
+move is a bug, refused by :meth:`RunCoordinator._advance_phase`):
+
+    JOIN       -- every agent (and the recorder) joined: publish start -->  STEPS
+    STEPS      -- the clock driver has no event left: publish stop  -->  SUMMARIES
+    SUMMARIES  -- every agent's summary is in                       -->  REPORT
+    REPORT     -- the recorder's verification is in (or none due): done -->  DONE
 """
 
 from __future__ import annotations
@@ -23,29 +31,74 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from enum import StrEnum
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from agents.config import agent_config
 from agents.core import AgentReport
+from agents.summary import report_of
 from bus.clock import Clock, SystemClock
 from bus.keys import RunKeys
 from bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
 from bus.transport import Bus
 from topology.model import FloatArray, Topology
 
+if TYPE_CHECKING:
+    from faults.plan import FaultPlan
+
 LEASE_S = 10.0  # zenoh's transport/link/tx/lease default: a silent peer is dropped after it
 
 
-def plan_document(faults: Any) -> dict[str, Any] | None:
-    """A fault plan (``bus.faults.FaultPlan`` or None) as plain data, if it does anything."""
+class Phase(StrEnum):
+    """Where a run is in its lifecycle (the table at the top of this module)."""
+
+    JOIN = "join"
+    STEPS = "steps"
+    SUMMARIES = "summaries"
+    REPORT = "report"
+    DONE = "done"
+
+
+TRANSITIONS: dict[Phase, Phase] = {
+    Phase.JOIN: Phase.STEPS,
+    Phase.STEPS: Phase.SUMMARIES,
+    Phase.SUMMARIES: Phase.REPORT,
+    Phase.REPORT: Phase.DONE,
+}
+
+
+def plan_document(faults: FaultPlan | None) -> dict[str, Any] | None:
+    """A fault plan as plain data, if it does anything."""
     return faults.to_dict() if faults is not None and faults.active else None
 
 
-def crashes_of(faults: Any) -> tuple[tuple[str, float], ...]:
-    """The crashes of a fault plan (``bus.faults.FaultPlan`` or None): the clock driver's events."""
+def crashes_of(faults: FaultPlan | None) -> tuple[tuple[str, float], ...]:
+    """The crashes of a fault plan: the clock driver's events."""
     return tuple(faults.crashes) if faults is not None else ()
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What a run is: its id, topology, initial states (n, d), horizon, faults and keepalive,
+    and the document the ``run`` queryable serves the recorder."""
+
+    run_id: str
+    topology: Topology
+    x0: FloatArray
+    t_end: float
+    faults: FaultPlan | None = None
+    max_silence: float | None = None
+    run_document: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Waits:
+    """How long each phase may go without progress before the run fails (seconds)."""
+
+    join: float = 60.0
+    step: float = 20.0
 
 
 class RunFailed(RuntimeError):
@@ -61,7 +114,6 @@ class CoordinatorOutcome:
     grants: int
     plans: int
     control: int
-    bad_plans: int
     wall_seconds: float
     recorder_report: dict[str, Any] | None = None
     step_walls: list[float] = field(default_factory=list)
@@ -78,7 +130,6 @@ class ClockDriver(Protocol):
     """What the lifecycle needs of a clock driver (:mod:`coordinator.virtual`)."""
 
     plans: int
-    bad_plans: int
     step_walls: list[float]
 
     @property
@@ -107,61 +158,34 @@ class ClockDriver(Protocol):
         """What the driver has waited for in vain for ``limit`` seconds."""
 
 
-def report_of(agent: str, s: SummaryMsg) -> AgentReport:
-    """An agent's report as its summary message carries it."""
-    d = len(s.final_state)
-    return AgentReport(
-        agent=agent,
-        broadcasts=s.broadcasts,
-        trigger_times=list(s.trigger_times),
-        final_state=list(s.final_state),
-        psi=s.psi,
-        saturated_until=s.saturated_until,
-        rejected=s.rejected,
-        received=s.received,
-        keepalives=s.keepalives,
-        psi_restarts=s.psi_restarts,
-        finished_at=s.finished_at,
-        since_saturation=[(r[0], tuple(r[1 : 1 + d]), tuple(r[1 + d :])) for r in s.since_saturation],
-        crashed=s.crashed,
-    )
-
-
 class RunCoordinator:
     """One run's lifecycle (rules at the top of this module), with a clock driver for the steps."""
 
     def __init__(
         self,
         bus: Bus,
-        run_id: str,
-        topology: Topology,
-        x0: FloatArray,
-        t_end: float,
+        spec: RunSpec,
         driver: ClockDriver,
         *,
-        run_document: dict[str, Any] | None = None,
+        waits: Waits = Waits(),
         expect_recorder: bool = False,
-        join_timeout: float = 60.0,
-        step_timeout: float = 20.0,
         progress: Progress | None = None,
         clock: Clock | None = None,
-        faults: Any = None,
-        max_silence: float | None = None,
     ) -> None:
         self.bus = bus
-        self.keys = RunKeys(run_id)
-        self.topology = topology
-        self.x0 = np.asarray(x0, dtype=np.float64)
-        self.t_end = t_end
+        self.spec = spec
+        self.keys = RunKeys(spec.run_id)
+        self.topology = topology = spec.topology
+        self.x0 = np.asarray(spec.x0, dtype=np.float64)
+        self.t_end = spec.t_end
         self.driver = driver
-        self.run_document = run_document or {}
+        self.run_document = spec.run_document
         self.expect_recorder = expect_recorder
-        self.join_timeout = join_timeout
-        self.step_timeout = step_timeout
+        self.waits = waits
         self.progress = progress
         self.clock = clock or SystemClock()
-        self.faults = plan_document(faults)  # what config/<id> serves of the plan
-        self.max_silence = max_silence
+        self.faults = plan_document(spec.faults)  # what config/<id> serves of the plan
+        self.max_silence = spec.max_silence
         self.pids: dict[str, int] = {}
         # what is known of an agent whose token vanished (e.g. "its process is stopped")
         self.describe_absence: Callable[[str], str | None] = lambda agent: None
@@ -173,7 +197,7 @@ class RunCoordinator:
         self.lock = threading.Lock()
         self._finished = threading.Event()
         self._error: RunFailed | None = None
-        self.phase = "join"  # join -> steps -> summaries -> report -> done
+        self.phase = Phase.JOIN
         self._progress_at = self.clock.monotonic()
         self._alive: set[str] = set()
         self._recorder_alive = False
@@ -181,7 +205,6 @@ class RunCoordinator:
         self.crashed: dict[str, float] = {}
         self.recorder_report: dict[str, Any] | None = None
         self.control = 0
-        self.bad_reports = 0
         self.joined_at = self.stepped_at = 0.0
 
     # -- set-up --------------------------------------------------------------------------
@@ -241,9 +264,9 @@ class RunCoordinator:
                     self.fail(exc)
                     break
             with self.lock:
-                if self.phase == "steps":
+                if self.phase == Phase.STEPS:
                     self.driver.tick()
-                limit = self.join_timeout if self.phase == "join" else self.step_timeout
+                limit = self.waits.join if self.phase == Phase.JOIN else self.waits.step
                 if self.clock.monotonic() - self._progress_at > limit:
                     self.fail(RunFailed(self._stalled(limit)))
         with self.lock:
@@ -256,7 +279,6 @@ class RunCoordinator:
                 grants=d.grants,
                 plans=d.plans,
                 control=self.control,
-                bad_plans=d.bad_plans,
                 wall_seconds=self.clock.monotonic() - started,
                 recorder_report=self.recorder_report,
                 step_walls=list(d.step_walls),
@@ -278,14 +300,14 @@ class RunCoordinator:
 
     def _stalled(self, limit: float) -> str:
         topo = self.topology
-        if self.phase == "join":
+        if self.phase == Phase.JOIN:
             missing = [a for a in topo.agents if a not in self._alive]
             shown = ", ".join(missing[:10]) + (", ..." if len(missing) > 10 else "")
             extra = "" if self._recorder_alive or not self.expect_recorder else "; the recorder is missing"
             return f"agents did not join within {limit:g} s (missing: {shown or 'none'}{extra})"
-        if self.phase == "steps":
+        if self.phase == Phase.STEPS:
             return self.driver.stalled(limit)
-        if self.phase == "summaries":
+        if self.phase == Phase.SUMMARIES:
             silent = ", ".join(a for a in topo.agents if a not in self._summaries)
             return f"no summary within {limit:g} s from agent(s) {silent}"
         return f"the recorder sent no verification within {limit:g} s"
@@ -305,19 +327,21 @@ class RunCoordinator:
 
         return deliver
 
-    def _advance_phase(self, phase: str) -> None:
+    def _advance_phase(self, phase: Phase) -> None:
+        if TRANSITIONS.get(self.phase) != phase:
+            raise RuntimeError(f"the run cannot go from {self.phase} to {phase}")
         self.phase = phase
         self.progressed()
 
     def _maybe_start(self) -> None:
-        if self.phase != "join" or len(self._alive) < self.topology.n:
+        if self.phase != Phase.JOIN or len(self._alive) < self.topology.n:
             return
         if self.expect_recorder and not self._recorder_alive:
             return
         self.joined_at = self.clock.monotonic()
         if self.cpu_probe is not None:
             self._cpu_at_join = self.cpu_probe()
-        self._advance_phase("steps")
+        self._advance_phase(Phase.STEPS)
         self._publish_control("start", **self.driver.start_fields())
         self.driver.begin()
 
@@ -326,7 +350,7 @@ class RunCoordinator:
         self.stepped_at = self.clock.monotonic()
         if self.cpu_probe is not None:
             self.steps_cpu_seconds = self.cpu_probe() - self._cpu_at_join
-        self._advance_phase("summaries")
+        self._advance_phase(Phase.SUMMARIES)
         self._publish_control("stop")
         self._maybe_finish()
 
@@ -336,10 +360,10 @@ class RunCoordinator:
         self.control += 1
 
     def _maybe_finish(self) -> None:
-        if self.phase == "summaries" and len(self._summaries) == self.topology.n:
-            self._advance_phase("report")
-        if self.phase == "report" and (self.recorder_report is not None or not self.expect_recorder):
-            self._advance_phase("done")
+        if self.phase == Phase.SUMMARIES and len(self._summaries) == self.topology.n:
+            self._advance_phase(Phase.REPORT)
+        if self.phase == Phase.REPORT and (self.recorder_report is not None or not self.expect_recorder):
+            self._advance_phase(Phase.DONE)
             self._publish_control("done")
             self._finished.set()
 
@@ -373,11 +397,9 @@ class RunCoordinator:
         try:
             report = decode(ReportMsg, payload)
         except BadMessage:
-            self.bad_reports += 1  # a broken report: not the recorder's verdict
-            return
-        if report.error is None and self.phase not in ("summaries", "report"):
-            self.bad_reports += 1  # a verdict before the stop is forged: the recorder waits for it
-            return
+            return  # a broken report: not the recorder's verdict
+        if report.error is None and self.phase not in (Phase.SUMMARIES, Phase.REPORT):
+            return  # a verdict before the stop is forged: the recorder waits for it
         if report.error is not None:
             raise RunFailed(f"the recorder failed: {report.error}")
         self.recorder_report = report.model_dump()

@@ -16,8 +16,9 @@ from __future__ import annotations
 from typing import Any
 
 from bus.messages import GrantMsg, encode
-from coordinator.lifecycle import RunCoordinator, crashes_of
-from topology.model import FloatArray, Topology
+from bus.transport import Bus
+from coordinator.lifecycle import RunCoordinator, RunSpec, crashes_of
+from topology.model import Topology
 
 
 def start_lead(n: int) -> float:
@@ -39,7 +40,6 @@ class RealtimeClock:
         self.speed = speed
         self._crashing = {topology.index(a) for a, _ in crashes}
         self.plans = 0
-        self.bad_plans = 0
         self.kills = 0
         self.step_walls: list[float] = []
         self.t0: float | None = None
@@ -82,20 +82,8 @@ class RealtimeClock:
         return f"the real-time run made no progress for {limit:g} s"
 
 
-def RealtimeCoordinator(
-    bus: Any,
-    run_id: str,
-    topology: Topology,
-    x0: FloatArray,
-    t_end: float,
-    *,
-    speed: float = 1.0,
-    faults: Any = None,
-    max_silence: float | None = None,
-    **options: Any,
-) -> RunCoordinator:
-    """The coordinator of a real-time run: the lifecycle with a :class:`RealtimeClock`."""
-    driver = RealtimeClock(topology, t_end, speed, crashes_of(faults))
-    return RunCoordinator(
-        bus, run_id, topology, x0, t_end, driver, faults=faults, max_silence=max_silence, **options
-    )
+def RealtimeCoordinator(bus: Bus, spec: RunSpec, *, speed: float = 1.0, **options: Any) -> RunCoordinator:
+    """The coordinator of a real-time run: the lifecycle with a :class:`RealtimeClock`.
+    ``options``: :class:`RunCoordinator`'s."""
+    driver = RealtimeClock(spec.topology, spec.t_end, speed, crashes_of(spec.faults))
+    return RunCoordinator(bus, spec, driver, **options)

@@ -24,17 +24,12 @@ Rules:
 from __future__ import annotations
 
 import heapq
-import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-# Event kinds, in their tie order at one sim time (rule 2).
-CRASH, DELIVER, FIRE = 0, 1, 2
-# Answer causes (rule 3).
-START, STATE = 10, 11
+from bus.plan import START_TAG, Cause, EventKind, Plan, Tag
 
-Plan = tuple[float, int, int, int]  # (t, DELIVER or FIRE, sender index or -1, seq or 0)
-Tag = tuple[int, int, int]  # (cause, agent index or -1, seq)
+CRASH, DELIVER, FIRE = EventKind.CRASH, EventKind.DELIVER, EventKind.FIRE
 
 _NO_PLAN = -1
 MAX_EVENTS = 1_000_000  # the default budget: about 80 s of simulate, far more than any example needs
@@ -52,7 +47,7 @@ class Event(NamedTuple):
     """
 
     t: float
-    kind: int
+    kind: EventKind
     agent: int
     sender: int
     seq: int
@@ -75,13 +70,13 @@ class Sequencer:
         self.t_end = t_end
         self._version = [0] * n
         # heap of (t, kind, agent, sender, seq, version); crashes carry version _NO_PLAN
-        self._heap: list[tuple[float, int, int, int, int, int]] = [
+        self._heap: list[tuple[float, EventKind, int, int, int, int]] = [
             (t, CRASH, i, -1, 0, _NO_PLAN) for t, i in crashes if t <= t_end
         ]
         heapq.heapify(self._heap)
         self._seq = [1] * n  # broadcast numbers given so far (seq 1 is the initial broadcast)
         self.alive = [True] * n
-        self.awaiting: dict[int, Tag] = {i: (START, -1, 0) for i in range(n)}
+        self.awaiting: dict[int, Tag] = dict.fromkeys(range(n), START_TAG)
         self.events = 0
         self.grants = 0  # firings given (the initial broadcasts are not grants)
 
@@ -91,7 +86,7 @@ class Sequencer:
             return False
         del self.awaiting[agent]
         self._version[agent] += 1
-        if tag[0] == CRASH:
+        if tag[0] == Cause.CRASH:
             self.alive[agent] = False
             self._answering = []
         elif plan is not None and plan[0] <= self.t_end:
@@ -115,15 +110,15 @@ class Sequencer:
             self.events += 1
             if kind == CRASH:
                 self._version[agent] += 1  # its plan dies with it
-                self.awaiting = {agent: (CRASH, agent, 0)}
+                self.awaiting = {agent: Tag(Cause.CRASH, agent, 0)}
                 return Event(t, CRASH, agent, -1, 0)
             if kind == DELIVER:
-                self.awaiting = {agent: (DELIVER, sender, seq)}
+                self.awaiting = {agent: Tag(Cause.DELIVER, sender, seq)}
                 return Event(t, DELIVER, agent, sender, seq)
             self.grants += 1
             self._seq[agent] += 1
             q = self._seq[agent]
-            self.awaiting = dict.fromkeys(self.replanners(agent), (STATE, agent, q))
+            self.awaiting = dict.fromkeys(self.replanners(agent), Tag(Cause.STATE, agent, q))
             return Event(t, FIRE, agent, -1, q)
         return None
 
@@ -134,7 +129,3 @@ class Sequencer:
         alive = self.alive
         return (agent, *(j for j in self._neighbours[agent] if alive[j]))
 
-
-def fire_plan(t: float) -> Plan | None:
-    """The plan of an agent whose next event is its own firing at ``t`` (None for inf)."""
-    return None if t == math.inf else (t, FIRE, -1, 0)

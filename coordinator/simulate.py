@@ -10,9 +10,10 @@ import numpy as np
 
 from agents.config import agent_config
 from agents.core import AgentCore, AgentReport, Broadcast, TracePoint
-from agents.runtime import AgentRuntime
-from bus.inbox import Fates
-from coordinator.sequencer import CRASH, DELIVER, MAX_EVENTS, Sequencer
+from agents.runtime import AgentRuntime, CopyOutcome
+from bus.plan import Cause, EventKind, Tag
+from coordinator.sequencer import MAX_EVENTS, Sequencer
+from faults.inbox import Fates
 from topology.model import FloatArray, Topology
 
 
@@ -94,7 +95,7 @@ def simulate(
     trace : bool
         Keep each agent's ``(t, x, u_hat)`` at every input change (for the figures).
     faults : FaultPlan, optional
-        The fate of every copy at its receiver (:class:`bus.faults.FaultPlan`).
+        The fate of every copy at its receiver (:class:`faults.plan.FaultPlan`).
     crashes : tuple of (agent, t)
         Agents killed at sim time t.
     max_silence : float, optional
@@ -128,13 +129,13 @@ def simulate(
     while (ev := sequencer.next_event()) is not None:
         i = ev.agent
         rt = runtimes[i]
-        if ev.kind == CRASH:
+        if ev.kind == EventKind.CRASH:
             reports[i] = rt.crash(ev.t)
-            sequencer.answer(i, (CRASH, i, 0), None)
-        elif ev.kind == DELIVER:
+            sequencer.answer(i, Tag(Cause.CRASH, i, 0), None)
+        elif ev.kind == EventKind.DELIVER:
             copy, outcome = rt.deliver()
             row = (copy.t_apply, rt.agent, copy.sender, copy.seq)
-            (result.stale if outcome == "stale" else result.delayed_applied).append(row)
+            (result.stale if outcome == CopyOutcome.STALE else result.delayed_applied).append(row)
             sequencer.answer(i, sequencer.awaiting[i], rt.plan())
         else:
             b = rt.fire(ev.t)

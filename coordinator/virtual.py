@@ -18,24 +18,13 @@ import time
 from typing import Any
 
 from bus.messages import BadMessage, PlanMsg, decode, encode_grant
-from coordinator.lifecycle import RunCoordinator, RunFailed, crashes_of
-from coordinator.sequencer import (
-    CRASH,
-    DELIVER,
-    FIRE,
-    MAX_EVENTS,
-    START,
-    STATE,
-    Event,
-    EventBudgetExceeded,
-    Plan,
-    Sequencer,
-    Tag,
-)  # fmt: skip
-from topology.model import FloatArray, Topology
+from bus.plan import Cause, EventKind, Tag, decode_answer
+from bus.transport import Bus
+from coordinator.lifecycle import Phase, RunCoordinator, RunFailed, RunSpec, crashes_of
+from coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
+from topology.model import Topology
 
-_CAUSES = {"start": START, "state": STATE, "deliver": DELIVER}
-_KINDS = {FIRE: "fire", DELIVER: "deliver", CRASH: "crash"}
+_KINDS = {EventKind.FIRE: "fire", EventKind.DELIVER: "deliver", EventKind.CRASH: "crash"}
 
 
 class VirtualClock:
@@ -53,7 +42,6 @@ class VirtualClock:
         nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(topology.n)]
         self.sequencer = Sequencer(nbrs, t_end, [(t, self.index[a]) for a, t in crashes], max_events)
         self.plans = 0
-        self.bad_plans = 0
         self.kills = 0
         self.step_walls: list[float] = []
         self._event: Event | None = None
@@ -89,7 +77,7 @@ class VirtualClock:
 
     def on_crash_report(self, agent: int) -> bool:
         """Rule 3."""
-        if not self.sequencer.answer(agent, (CRASH, agent, 0), None):
+        if not self.sequencer.answer(agent, Tag(Cause.CRASH, agent, 0), None):
             return False
         self._grant_msg(agent, "kill", self._event.t if self._event else 0.0, 0, None)
         self.kills += 1
@@ -99,35 +87,18 @@ class VirtualClock:
     def _on_plan(self, key: str, payload: bytes) -> None:
         run = self.run
         parts = run.keys.parse(key)
-        if parts is None or parts.agent not in self.index or run.phase != "steps":
+        if parts is None or parts.agent not in self.index or run.phase != Phase.STEPS:
             return
         self.plans += 1
         try:
-            msg = decode(PlanMsg, payload)
+            answer = decode_answer(decode(PlanMsg, payload), self.index)
         except BadMessage:
-            self.bad_plans += 1
-            return
-        tag, plan = self._read_plan(msg)
-        if tag is None or not self.sequencer.answer(self.index[parts.agent], tag, plan):
+            return  # counted as a plan; the recorder counts it as rejected
+        if answer is None or not self.sequencer.answer(self.index[parts.agent], *answer):
             return  # stale or foreign: not an answer due
         run.progressed()
         if not self.sequencer.awaiting:
             self._next_step()
-
-    def _read_plan(self, msg: PlanMsg) -> tuple[Tag | None, Plan | None]:
-        index = self.index
-        who = -1 if msg.cause_agent is None else index.get(msg.cause_agent)
-        if who is None:
-            return None, None
-        tag = (_CAUSES[msg.cause], who, msg.cause_seq)
-        if msg.t_next is None:
-            return tag, None
-        if msg.next_kind == "deliver":
-            sender = index.get(msg.next_sender or "")
-            if sender is None:
-                return None, None
-            return tag, (msg.t_next, DELIVER, sender, msg.next_seq)
-        return tag, (msg.t_next, FIRE, -1, 0)
 
     def _next_step(self) -> None:
         """Grant the next event, or end the steps when there is none (rule 2, 4)."""
@@ -157,22 +128,9 @@ class VirtualClock:
 
 
 def VirtualCoordinator(
-    bus: Any,
-    run_id: str,
-    topology: Topology,
-    x0: FloatArray,
-    t_end: float,
-    *,
-    faults: Any = None,
-    max_silence: float | None = None,
-    max_events: int = MAX_EVENTS,
-    **options: Any,
+    bus: Bus, spec: RunSpec, *, max_events: int = MAX_EVENTS, **options: Any
 ) -> RunCoordinator:
-    """The coordinator of a virtual-clock run: the lifecycle with a :class:`VirtualClock`.
-
-    ``faults`` is a :class:`bus.faults.FaultPlan` (or None); its crashes are the sequencer's.
-    """
-    driver = VirtualClock(topology, t_end, crashes_of(faults), max_events)
-    return RunCoordinator(
-        bus, run_id, topology, x0, t_end, driver, faults=faults, max_silence=max_silence, **options
-    )
+    """The coordinator of a virtual-clock run: the lifecycle with a :class:`VirtualClock`;
+    the fault plan's crashes are the sequencer's. ``options``: :class:`RunCoordinator`'s."""
+    driver = VirtualClock(spec.topology, spec.t_end, crashes_of(spec.faults), max_events)
+    return RunCoordinator(bus, spec, driver, **options)

@@ -9,7 +9,7 @@ from recorder.node import RecorderFailed, RecorderNode, RecorderSetupError
 
 
 def record_main(run_id: str, connect: str, out: Path, timeout: float, credentials: Path | None = None) -> int:
-    from bus.session import join_as
+    from security.member import join_as
 
     if out.exists() and out.is_dir():
         print(f"etswarm: error: --out {out}: is a directory", file=sys.stderr)

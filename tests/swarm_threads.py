@@ -9,7 +9,7 @@ from typing import Any
 from agents.node import AgentNode, AgentOutcome, CoordinatorLost
 from bus.transport import MemoryBus
 from coordinator.launch import make_run_document
-from coordinator.lifecycle import CoordinatorOutcome
+from coordinator.lifecycle import CoordinatorOutcome, RunSpec, Waits
 from coordinator.virtual import VirtualCoordinator
 from recorder.node import RecorderNode
 from topology import Topology
@@ -28,10 +28,10 @@ def run_in_threads(
         run_id, effective_document(document, {"horizon": t_end}), topology, x0, t_end, faults, max_silence
     )
     coord_node = broker.node()
+    spec = RunSpec(run_id, topology, x0, t_end, faults, max_silence, doc)
     coord = VirtualCoordinator(
-        coord_node, run_id, topology, x0, t_end, run_document=doc, expect_recorder=recording is not None,
-        join_timeout=10, step_timeout=10, faults=faults, max_silence=max_silence,
-    )  # fmt: skip
+        coord_node, spec, expect_recorder=recording is not None, waits=Waits(join=10, step=10)
+    )
     coord.serve()
     outcomes: dict[str, AgentOutcome] = {}
     errors: list[BaseException] = []

@@ -12,17 +12,8 @@ from typing import Any
 
 import pytest
 
-from bus.faults import (
-    Delay,
-    FaultPlan,
-    FaultPlanError,
-    LinkRule,
-    build_plan,
-    load_fault_document,
-    parse_fault_plan,
-    shorthand_rule,
-    uniform_draw,
-)
+from faults.parse import build_plan, load_fault_document, parse_fault_plan, shorthand_rule
+from faults.plan import Delay, FaultPlan, FaultPlanError, LinkRule, uniform_draw
 
 AGENTS = ["1", "2", "3", "4", "5"]
 HORIZON = 6.0
@@ -207,7 +198,7 @@ def test_to_dict_from_dict_round_trip() -> None:
     plan = parse(FULL_DOC, clock="realtime")
     doc = plan.to_dict()
     assert json.loads(json.dumps(doc)) == doc
-    again = FaultPlan.from_dict(doc, agents=AGENTS, horizon=HORIZON, clock="realtime")
+    again = parse_fault_plan(doc, agents=AGENTS, horizon=HORIZON, clock="realtime")
     assert again == plan
     assert again.to_dict() == doc
 

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from bus.faults import FaultPlan, parse_fault_plan
 from coordinator.simulate import SimulationResult, initial_states, simulate
 from coordinator.summary import build_summary, consensus_error
+from faults.parse import parse_fault_plan
+from faults.plan import FaultPlan
 from recorder.mcap_io import read_recording
 from recorder.replay import replay
 from tests.strategies import idle_fault_plans

@@ -10,9 +10,9 @@ from typing import Any
 
 import pytest
 
-from bus.faults import parse_fault_plan
 from coordinator.simulate import initial_states, simulate
 from coordinator.summary import build_summary
+from faults.parse import parse_fault_plan
 from tests.procs import CLI, fresh_endpoint, processes_of_run
 from topology import load_topology
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import msgpack
@@ -9,14 +10,19 @@ import msgpack
 from agents.config import agent_config
 from agents.core import AgentCore
 from agents.runtime import AgentRuntime
+from agents.driver import DriverContext
 from agents.virtual import VirtualAgent
 from bus.clock import ManualClock
-from bus.faults import parse_fault_plan
 from bus.keys import RunKeys
-from bus.messages import StateMsg
-from coordinator.sequencer import CRASH, DELIVER, FIRE, START, STATE, Sequencer
+from bus.messages import ControlMsg, StateMsg
+from bus.plan import Cause, EventKind
+from coordinator.sequencer import Sequencer
 from coordinator.simulate import initial_states
+from faults.parse import parse_fault_plan
 from topology import load_topology
+
+CRASH, DELIVER, FIRE = EventKind.CRASH, EventKind.DELIVER, EventKind.FIRE
+START, STATE = Cause.START, Cause.STATE
 
 LINE = [(1,), (0, 2), (1,)]  # agents 0 - 1 - 2
 
@@ -78,9 +84,13 @@ def test_a_dropped_copy_is_still_answered_with_a_plan() -> None:
     core = AgentCore(agent_config(t, 1))
     runtime = AgentRuntime(core, {a: i for i, a in enumerate(t.agents)}, plan)
     bus = _Recording()
-    driver = VirtualAgent(bus, RunKeys("r"), runtime, ManualClock(), lambda why: None, lambda r: None)  # type: ignore[arg-type]
+    ctx = DriverContext(
+        bus, RunKeys("r"), runtime, ManualClock(), threading.Lock(), lambda why: None, lambda r: None,
+        lambda: None,
+    )  # type: ignore[arg-type]  # fmt: skip
+    driver = VirtualAgent(ctx)
     x0 = initial_states(t, 0)
-    driver.start(list(x0[1]))
+    driver.start(list(x0[1]), ControlMsg(kind="start", t_end=1.0, wall=0.0))
     for j in core.config.neighbours:
         driver.on_state(j, StateMsg(seq=1, t=0.0, x_hat=list(x0[t.index(j)]), wall=0.0))
     bus.sent.clear()

@@ -13,7 +13,7 @@ from bus.clock import ManualClock
 from bus.keys import RunKeys
 from bus.messages import ControlMsg, encode
 from bus.transport import MemoryBus
-from coordinator.lifecycle import RunFailed
+from coordinator.lifecycle import RunFailed, RunSpec, Waits
 from coordinator.simulate import initial_states
 from coordinator.virtual import VirtualCoordinator
 from topology import load_topology
@@ -24,9 +24,8 @@ PAPER = load_topology("paper-g1")
 def test_a_coordinator_nobody_joins_fails_after_its_join_timeout_without_waiting_for_it() -> None:
     """join_timeout 600 s on a ManualClock: RunFailed names the missing agents at once."""
     clock = ManualClock()
-    coord = VirtualCoordinator(
-        MemoryBus().node(), "r", PAPER, initial_states(PAPER, 0), 1.0, join_timeout=600.0, clock=clock
-    )
+    spec = RunSpec("r", PAPER, initial_states(PAPER, 0), 1.0)
+    coord = VirtualCoordinator(MemoryBus().node(), spec, waits=Waits(join=600.0), clock=clock)
     coord.serve()
     started = time.monotonic()
     with pytest.raises(RunFailed, match=r"did not join within 600 s \(missing: 1, 2, 3, 4, 5\)"):
@@ -38,7 +37,7 @@ def test_an_agent_whose_coordinator_never_says_done_leaves_after_its_release_tim
     """After stop the agent waits for done at most release_timeout (here 1000 s, jumped over)."""
     broker = MemoryBus()
     coord_node = broker.node()
-    coord = VirtualCoordinator(coord_node, "r", PAPER, initial_states(PAPER, 0), 1.0)
+    coord = VirtualCoordinator(coord_node, RunSpec("r", PAPER, initial_states(PAPER, 0), 1.0))
     coord.serve()  # serves config/<id>; nothing drives the run
     clock = ManualClock()
     node = AgentNode(broker.node(), "r", "1", config_timeout=5.0, release_timeout=1000.0, clock=clock)
@@ -68,7 +67,7 @@ def test_a_recorder_whose_coordinator_vanishes_closes_its_file_and_says_so(tmp_p
 
     x0 = initial_states(PAPER, 0)
     document = make_run_document("r", load_document("paper-g1")[0], PAPER, x0, 1.0)
-    coord = VirtualCoordinator(coord_node, "r", PAPER, x0, 1.0, run_document=document)
+    coord = VirtualCoordinator(coord_node, RunSpec("r", PAPER, x0, 1.0, run_document=document))
     coord.serve()
     failure: list[BaseException] = []
 

@@ -21,7 +21,7 @@ from typing import Protocol
 
 
 class Fates(Protocol):
-    """What the inbox needs of a fault plan (:class:`bus.faults.FaultPlan`)."""
+    """What the inbox needs of a fault plan (:class:`faults.plan.FaultPlan`)."""
 
     def fate(self, sender: str, receiver: str, seq: int, t: float) -> float | None:
         """None: dropped; 0.0: delivered at once; > 0: the delay in sim seconds."""

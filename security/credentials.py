@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from bus.keys import RunKeys
+from bus.session import kind_of
 
 ROUTER_FILE = "router.json5"
 USERS_FILE = "users.txt"
@@ -187,7 +188,7 @@ def write_credentials(
 ) -> Path:
     """Make a run's credentials folder (module docstring); ``neighbours``: agent -> its neighbours.
 
-    With ``tls`` every member is a certificate of a run CA (:mod:`bus.tls`) instead of a user
+    With ``tls`` every member is a certificate of a run CA (:mod:`security.tls`) instead of a user
     and password, and the access control names members by their certificates' common names;
     ``router_hosts`` are the names and addresses the members reach the router by. ``mount``
     is where the members will find these files, if not here (a container's ``/run/secrets``).
@@ -199,7 +200,7 @@ def write_credentials(
         folder = mount if mount is not None else out.resolve()
         acl = access_control(run_id, neighbours, "cert_common_names" if tls else "usernames")
         if tls:
-            from bus.tls import write_certificates
+            from security.tls import write_certificates
 
             write_certificates(out, everyone, router_hosts)
             ca = str(folder / "ca.pem")
@@ -240,19 +241,6 @@ def write_credentials(
     except OSError as exc:
         raise CredentialsError(f"{out}: cannot write the credentials ({exc.strerror or exc})") from None
     return out
-
-
-def kind_of(doc: dict[str, Any]) -> str:
-    """``usrpwd`` or ``tls``: how a credentials document authenticates."""
-    return "tls" if "link" in doc.get("transport", {}) else "usrpwd"
-
-
-def who(doc: dict[str, Any]) -> str:
-    """The member a fragment names (its user, or its certificate's file name)."""
-    transport = doc["transport"]
-    if "link" in transport:
-        return Path(transport["link"]["tls"]["connect_certificate"]).stem
-    return str(transport["auth"]["usrpwd"]["user"])
 
 
 def read_member(path: Path) -> dict[str, Any]:
@@ -325,13 +313,3 @@ def check_folder(folder: Path, run_id: str, agents: Sequence[str]) -> None:
         raise CredentialsError(f"--credentials {folder}: made for another run id than '{run_id}'")
     for m in members(agents):
         read_member(folder / f"{m}.json5")
-
-
-def apply(cfg: Any, doc: dict[str, Any]) -> None:
-    """Insert a credentials document (member or router) into a ``zenoh.Config``."""
-    section = "link/tls" if kind_of(doc) == "tls" else "auth/usrpwd"
-    a, b = section.split("/")
-    for key, value in doc["transport"][a][b].items():
-        cfg.insert_json5(f"transport/{section}/{key}", json.dumps(value))
-    if "access_control" in doc:
-        cfg.insert_json5("access_control", json.dumps(doc["access_control"]))

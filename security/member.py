@@ -1,0 +1,35 @@
+"""How a member's process shell joins a run: its ids checked, its credentials read, SIGTERM
+turned into an exit that closes the session."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from bus.keys import check_chunk
+from bus.session import RouterUnreachable, connect_bus, exit_on_sigterm
+from bus.transport import ZenohBus
+from security.credentials import CredentialsError, read_member
+
+
+def join_as(
+    who: str, connect: str, timeout_s: float, ids: dict[str, str], credentials: Path | None = None
+) -> ZenohBus | None:
+    """The start of a process shell: check the ids that go into keys, exit on SIGTERM, join.
+
+    Returns the bus, or None after a one-line error on stderr (the shell then exits 2).
+    ``credentials``: the path of the member's credentials file (:mod:`security.credentials`).
+    """
+    try:
+        for what, value in ids.items():
+            check_chunk(what, value)
+        doc = None if credentials is None else read_member(credentials)
+    except (ValueError, CredentialsError) as exc:
+        print(f"etswarm: error: {exc}", file=sys.stderr)
+        return None
+    exit_on_sigterm()
+    try:
+        return connect_bus(connect, timeout_s, doc)
+    except RouterUnreachable as exc:
+        print(f"etswarm: error: {who}: {exc}", file=sys.stderr)
+        return None
