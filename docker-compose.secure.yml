@@ -25,16 +25,16 @@ services:
 
   recorder:
     <<: *member
-    command: ["etswarm", "record", "--run", "compose", "--connect", "tls/router:7447",
+    command: ["etswarm", "record", "--run-id", "compose", "--connect", "tls/router:7447",
               "--credentials", "/run/secrets/recorder.json5",
               "--out", "/out/compose/recording.mcap", "--timeout", "60"]
     secrets: [recorder.json5, recorder.pem, recorder.key, ca.pem]
 
-  agent-1: {<<: *member, secrets: [agent-1.json5, agent-1.pem, agent-1.key, ca.pem], command: ["etswarm", "agent", "--run", "compose", "--id", "1", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-1.json5", "--timeout", "60"]}
-  agent-2: {<<: *member, secrets: [agent-2.json5, agent-2.pem, agent-2.key, ca.pem], command: ["etswarm", "agent", "--run", "compose", "--id", "2", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-2.json5", "--timeout", "60"]}
-  agent-3: {<<: *member, secrets: [agent-3.json5, agent-3.pem, agent-3.key, ca.pem], command: ["etswarm", "agent", "--run", "compose", "--id", "3", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-3.json5", "--timeout", "60"]}
-  agent-4: {<<: *member, secrets: [agent-4.json5, agent-4.pem, agent-4.key, ca.pem], command: ["etswarm", "agent", "--run", "compose", "--id", "4", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-4.json5", "--timeout", "60"]}
-  agent-5: {<<: *member, secrets: [agent-5.json5, agent-5.pem, agent-5.key, ca.pem], command: ["etswarm", "agent", "--run", "compose", "--id", "5", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-5.json5", "--timeout", "60"]}
+  agent-1: {<<: *member, secrets: [agent-1.json5, agent-1.pem, agent-1.key, ca.pem], command: ["etswarm", "agent", "--run-id", "compose", "--id", "1", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-1.json5", "--timeout", "60"]}
+  agent-2: {<<: *member, secrets: [agent-2.json5, agent-2.pem, agent-2.key, ca.pem], command: ["etswarm", "agent", "--run-id", "compose", "--id", "2", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-2.json5", "--timeout", "60"]}
+  agent-3: {<<: *member, secrets: [agent-3.json5, agent-3.pem, agent-3.key, ca.pem], command: ["etswarm", "agent", "--run-id", "compose", "--id", "3", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-3.json5", "--timeout", "60"]}
+  agent-4: {<<: *member, secrets: [agent-4.json5, agent-4.pem, agent-4.key, ca.pem], command: ["etswarm", "agent", "--run-id", "compose", "--id", "4", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-4.json5", "--timeout", "60"]}
+  agent-5: {<<: *member, secrets: [agent-5.json5, agent-5.pem, agent-5.key, ca.pem], command: ["etswarm", "agent", "--run-id", "compose", "--id", "5", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-5.json5", "--timeout", "60"]}
 
 secrets:
   ca.pem: {file: ./secrets/ca.pem}

@@ -30,12 +30,12 @@ services:
 
   recorder:
     <<: *etswarm
-    command: ["etswarm", "record", "--run", "compose", "--connect", "tcp/router:7447",
+    command: ["etswarm", "record", "--run-id", "compose", "--connect", "tcp/router:7447",
               "--out", "/out/compose/recording.mcap", "--timeout", "60"]
     volumes: ["./out:/out"]
 
-  agent-1: {<<: *etswarm, command: ["etswarm", "agent", "--run", "compose", "--id", "1", "--connect", "tcp/router:7447", "--timeout", "60"]}
-  agent-2: {<<: *etswarm, command: ["etswarm", "agent", "--run", "compose", "--id", "2", "--connect", "tcp/router:7447", "--timeout", "60"]}
-  agent-3: {<<: *etswarm, command: ["etswarm", "agent", "--run", "compose", "--id", "3", "--connect", "tcp/router:7447", "--timeout", "60"]}
-  agent-4: {<<: *etswarm, command: ["etswarm", "agent", "--run", "compose", "--id", "4", "--connect", "tcp/router:7447", "--timeout", "60"]}
-  agent-5: {<<: *etswarm, command: ["etswarm", "agent", "--run", "compose", "--id", "5", "--connect", "tcp/router:7447", "--timeout", "60"]}
+  agent-1: {<<: *etswarm, command: ["etswarm", "agent", "--run-id", "compose", "--id", "1", "--connect", "tcp/router:7447", "--timeout", "60"]}
+  agent-2: {<<: *etswarm, command: ["etswarm", "agent", "--run-id", "compose", "--id", "2", "--connect", "tcp/router:7447", "--timeout", "60"]}
+  agent-3: {<<: *etswarm, command: ["etswarm", "agent", "--run-id", "compose", "--id", "3", "--connect", "tcp/router:7447", "--timeout", "60"]}
+  agent-4: {<<: *etswarm, command: ["etswarm", "agent", "--run-id", "compose", "--id", "4", "--connect", "tcp/router:7447", "--timeout", "60"]}
+  agent-5: {<<: *etswarm, command: ["etswarm", "agent", "--run-id", "compose", "--id", "5", "--connect", "tcp/router:7447", "--timeout", "60"]}

@@ -6,11 +6,13 @@ coordinator within the timeout), 1 when the run broke off (coordinator lost).
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
 from agents.driver import AgentSetupError
 from agents.node import AgentNode, CoordinatorLost
+from bus.options import add_member_options, member_of
 
 
 def agent_main(
@@ -43,18 +45,19 @@ def agent_main(
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m agents.process --run R --id I --connect E``: the lean entry `run` uses."""
-    import argparse
+def add_agent_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``etswarm agent`` (and of this module's lean entry point)."""
+    p.add_argument("--id", required=True, metavar="ID", help="this agent's id in the topology")
+    add_member_options(p)
 
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m agents.process --run-id R --id I --connect E``: the lean entry `run` uses."""
     parser = argparse.ArgumentParser(prog="etswarm agent")
-    parser.add_argument("--run", required=True)
-    parser.add_argument("--id", required=True)
-    parser.add_argument("--connect", required=True)
-    parser.add_argument("--timeout", type=float, default=10.0)
-    parser.add_argument("--credentials", type=Path)
+    add_agent_options(parser)
     args = parser.parse_args(argv)
-    return agent_main(args.run, args.id, args.connect, args.timeout, args.credentials)
+    m = member_of(args)
+    return agent_main(m.run_id, args.id, m.connect, m.timeout, m.credentials)
 
 
 if __name__ == "__main__":

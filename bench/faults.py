@@ -23,11 +23,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from coordinator.simulate import initial_states, simulate  # noqa: E402
+from coordinator.simulate import simulate  # noqa: E402
 from coordinator.summary import build_summary  # noqa: E402
 from faults.parse import build_plan  # noqa: E402
 from faults.plan import FaultPlan  # noqa: E402
 from topology import Topology, load_topology  # noqa: E402
+from topology.initial import initial_states  # noqa: E402
 
 DROPS = (0.0, 0.1, 0.3, 0.5, 0.8)
 DELAYS = (0.0, 0.01, 0.05, 0.1)
@@ -145,7 +146,7 @@ def confirm_virtual(name: str, drop: float, delay: float, seed: int) -> None:
     """One grid point as OS processes over zenoh: the same trigger times as simulate, bit for bit."""
     t = load_topology(name, {"horizon": T_END})
     exact = run_point(t, plan_for(t, drop, delay, seed), seed, None)
-    argv = [sys.executable, "-m", "coordinator.cli", "run", name, "--t-end", str(T_END),
+    argv = [sys.executable, "-m", "cli.main", "run", name, "--t-end", str(T_END),
             "--x0-seed", str(seed), "--drop", str(drop), "--delay", str(delay), "--fault-seed", str(seed),
             "--json", "--out", f"/tmp/etswarm-study-{name}-{drop}-{delay}"]  # fmt: skip
     t0 = time.perf_counter()

@@ -27,14 +27,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bus.session import free_tcp_endpoint  # noqa: E402
-from coordinator.simulate import initial_states, simulate  # noqa: E402
+from coordinator.simulate import simulate  # noqa: E402
 from coordinator.summary import build_summary  # noqa: E402
 from topology import load_topology  # noqa: E402
+from topology.initial import initial_states  # noqa: E402
 
 
 def run(name: str, out: Path, *extra: str) -> dict[str, Any]:
     proc = subprocess.run(
-        [sys.executable, "-m", "coordinator.cli", "run", name, "--clock", "realtime", "--x0-seed", "0",
+        [sys.executable, "-m", "cli.main", "run", name, "--clock", "realtime", "--x0-seed", "0",
          "--json", "--out", str(out), "--listen", free_tcp_endpoint(), *extra],
         capture_output=True, text=True, timeout=1800, cwd=ROOT,
     )  # fmt: skip
@@ -71,7 +72,7 @@ def idle_agent_cpu(tmp: Path) -> float:
     x0 = tmp / "zero.json"
     x0.write_text(json.dumps({a: [0.0, 0.0, 0.0] for a in "12345"}))
     run_id = f"idle{os.getpid()}"
-    argv = [sys.executable, "-m", "coordinator.cli", "run", "paper-g1", "--clock", "realtime", "--x0",
+    argv = [sys.executable, "-m", "cli.main", "run", "paper-g1", "--clock", "realtime", "--x0",
             str(x0), "--t-end", "12", "--run-id", run_id, "--out", str(tmp / "idle"),
             "--listen", free_tcp_endpoint()]  # fmt: skip
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

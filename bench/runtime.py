@@ -30,13 +30,14 @@ sys.path.insert(0, str(ROOT / "bench"))
 from pingpong import ping  # noqa: E402
 
 from bus.session import free_tcp_endpoint  # noqa: E402
-from coordinator.simulate import initial_states, simulate  # noqa: E402
+from coordinator.simulate import simulate  # noqa: E402
 from topology import load_topology  # noqa: E402
+from topology.initial import initial_states  # noqa: E402
 
 
 def run(name: str, out: Path, *extra: str) -> dict[str, Any]:
     proc = subprocess.run(
-        [sys.executable, "-m", "coordinator.cli", "run", name, "--x0-seed", "0", "--json",
+        [sys.executable, "-m", "cli.main", "run", name, "--x0-seed", "0", "--json",
          "--out", str(out), "--listen", free_tcp_endpoint(), *extra],
         capture_output=True, text=True, timeout=1800, cwd=ROOT,
     )  # fmt: skip

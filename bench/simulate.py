@@ -12,9 +12,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from coordinator.simulate import initial_states, simulate
+from coordinator.simulate import simulate
 from tests.test_simulate import _brute_force
 from topology import load_topology
+from topology.initial import initial_states
 
 
 def events_per_second(n: int, horizon: float, repeats: int) -> tuple[float, int, float]:

@@ -139,10 +139,6 @@ class ProcessGroup:
         return len(running)
 
 
-def _cli(*args: str) -> list[str]:
-    return [sys.executable, "-m", "coordinator.cli", *args]
-
-
 def _member(folder: Path | None, member: str) -> list[str]:
     """The credentials argument of a member's process: a file's path, never a password."""
     return [] if folder is None else ["--credentials", str(folder / f"{member}.json5")]
@@ -328,11 +324,13 @@ def run_swarm(
     try:
         coordinator.serve()
         if not opts.external:
-            record = _cli("record", "--run", run_id, "--connect", connect_to, "--out", str(recording))
-            group.start("recorder", [*record, "--timeout", f"{join_timeout:g}", *_member(folder, "recorder")])
+            record = [sys.executable, "-m", "recorder.process", "--run-id", run_id, "--connect", connect_to]
+            record += ["--out", str(recording), "--timeout", f"{join_timeout:g}"]
+            record += _member(folder, "recorder")
+            group.start("recorder", record)
             for a in topology.agents:
                 # agents.process is the lean entry point: no YAML, schema or plotting imported.
-                argv = [sys.executable, "-m", "agents.process", "--run", run_id, "--id", a]
+                argv = [sys.executable, "-m", "agents.process", "--run-id", run_id, "--id", a]
                 argv += ["--connect", connect_to, "--timeout", f"{join_timeout:g}"]
                 argv += _member(folder, f"agent-{a}")
                 proc = group.start(f"agent-{a}", argv)

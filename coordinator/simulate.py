@@ -37,11 +37,6 @@ class SimulationResult:
     stale: list[tuple[float, str, str, int]] = field(default_factory=list)
 
 
-def initial_states(topology: Topology, seed: int) -> FloatArray:
-    """``default_rng(seed).uniform(-1, 1, size=(n, d))``, rows in the file's agent order."""
-    return np.random.default_rng(seed).uniform(-1.0, 1.0, size=(topology.n, topology.dimension))
-
-
 def links_table(
     topology: Topology, runtimes: list[AgentRuntime], reports: list[AgentReport]
 ) -> list[dict[str, Any]]:

@@ -1,10 +1,15 @@
-"""`etswarm record`: the recorder as its own OS process (a thin shell over RecorderNode)."""
+"""`etswarm record`: the recorder as its own OS process (a thin shell over RecorderNode).
+
+``python -m recorder.process`` is the entry point `run` starts.
+"""
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
+from bus.options import add_member_options, member_of
 from recorder.node import RecorderFailed, RecorderNode, RecorderSetupError
 
 
@@ -34,3 +39,22 @@ def record_main(run_id: str, connect: str, out: Path, timeout: float, credential
         file=sys.stderr,
     )
     return 0
+
+
+def add_record_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``etswarm record`` (and of this module's entry point)."""
+    p.add_argument("--out", required=True, type=Path, metavar="FILE.mcap", help="the recording to write")
+    add_member_options(p)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m recorder.process --run-id R --connect E --out FILE``: the entry `run` uses."""
+    parser = argparse.ArgumentParser(prog="etswarm record")
+    add_record_options(parser)
+    args = parser.parse_args(argv)
+    m = member_of(args)
+    return record_main(m.run_id, m.connect, args.out, m.timeout, m.credentials)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

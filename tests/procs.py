@@ -13,7 +13,7 @@ from pathlib import Path
 
 from bus.session import free_tcp_endpoint
 
-CLI = [sys.executable, "-m", "coordinator.cli"]
+CLI = [sys.executable, "-m", "cli.main"]
 
 
 def fresh_endpoint() -> str:

@@ -19,7 +19,7 @@ from typing import Any
 
 import pytest
 
-from coordinator.cli import main
+from cli.main import main
 from tests.helpers import dump, paper_doc
 
 MEMORY_LIMIT = 768 * 2**20  # address space of a heavy case (a healthy `check` needs 300 MB)
@@ -28,7 +28,7 @@ TIME_LIMIT_S = 30.0
 WRAPPER = (
     "import resource, sys; "
     f"resource.setrlimit(resource.RLIMIT_AS, ({MEMORY_LIMIT}, {MEMORY_LIMIT})); "
-    "from coordinator.cli import main; sys.exit(main(sys.argv[1:]))"
+    "from cli.main import main; sys.exit(main(sys.argv[1:]))"
 )
 
 Make = Callable[[Path], list[str]]
@@ -151,7 +151,7 @@ def _generate(*args: str) -> Make:
 
 def _run_document(t_end: float = 1.0) -> dict[str, Any]:
     from coordinator.launch import make_run_document
-    from coordinator.simulate import initial_states
+    from topology.initial import initial_states
     from topology.load import load_document, load_topology
 
     t = load_topology("paper-g1")
@@ -494,8 +494,9 @@ def test_the_table_covers_sixty_cases() -> None:
 
 def _full_recording(path: Path) -> None:
     """A recording of paper-g1 to t = 1 in small chunks, flushed every 25 broadcasts."""
-    from coordinator.simulate import initial_states, simulate
+    from coordinator.simulate import simulate
     from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
+    from topology.initial import initial_states
     from topology.load import load_topology
 
     t = load_topology("paper-g1")

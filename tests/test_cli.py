@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from coordinator.cli import main
+from cli.main import main
 from tests.helpers import dump, paper_doc
 
 SUMMARY_KEYS = {
@@ -169,7 +169,7 @@ def test_console_script_prints_no_traceback(tmp_path: Path) -> None:
     path = tmp_path / "bad.yaml"
     path.write_text("agents: [1, 2\n")
     proc = subprocess.run(
-        [sys.executable, "-m", "coordinator.cli", "check", str(path)],
+        [sys.executable, "-m", "cli.main", "check", str(path)],
         capture_output=True,
         text=True,
         timeout=60,

@@ -10,9 +10,10 @@ from typing import Any
 import pytest
 import yaml
 
-from coordinator.simulate import initial_states, simulate
+from coordinator.simulate import simulate
 from tests.procs import CLI, end_group, fresh_endpoint
 from topology import load_topology
+from topology.initial import initial_states
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]

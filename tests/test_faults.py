@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from coordinator.simulate import SimulationResult, initial_states, simulate
+from coordinator.simulate import SimulationResult, simulate
 from coordinator.summary import build_summary, consensus_error
 from faults.parse import parse_fault_plan
 from faults.plan import FaultPlan
@@ -20,6 +20,7 @@ from recorder.replay import replay
 from tests.strategies import idle_fault_plans
 from tests.swarm_threads import run_in_threads
 from topology import Topology, load_topology
+from topology.initial import initial_states
 
 PAPER = load_topology("paper-g1")
 
@@ -187,8 +188,8 @@ def test_a_plan_of_idle_rules_changes_nothing(doc: dict[str, Any]) -> None:
     [
         (["--drop", "1.5"], "--drop: 1.5 is outside [0, 1]"),
         (["--delay", "-1"], "--delay: -1.0 is negative"),
-        (["--max-silence", "0"], "--max-silence 0.0"),
-        (["--max-silence", "nan"], "--max-silence nan"),
+        (["--max-silence", "0"], "argument --max-silence: must be a positive number of sim seconds, got '0'"),
+        (["--max-silence", "nan"], "got 'nan'"),
         (["--faults", "{dir}/unknown.yaml"], "unknown agent '9'"),
         (["--faults", "{dir}/pause.yaml"], "pausing needs the realtime clock"),
         (["--faults", "{dir}/window.yaml"], "outside the run"),
@@ -203,7 +204,7 @@ def test_bad_fault_plans_are_one_line_and_exit_2(
     command: str, argv: list[str], needle: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Each bad plan or flag: one line on stderr naming it, exit 2, nothing started or written."""
-    from coordinator.cli import main
+    from cli.main import main
 
     files = {
         "unknown.yaml": "links: [{from: '9', to: '*', drop: 0.5}]\n",
@@ -227,7 +228,7 @@ def test_bad_fault_plans_are_one_line_and_exit_2(
 
 def test_the_fault_line_says_what_happened(capsys: pytest.CaptureFixture[str]) -> None:
     """simulate with a plan prints dropped, delayed, stale and crashed counts on one line."""
-    from coordinator.cli import main
+    from cli.main import main
 
     assert main(["simulate", "paper-g1", "--drop", "0.2", "--delay", "0.01", "--t-end", "2"]) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("faults:"))

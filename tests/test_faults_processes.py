@@ -10,11 +10,12 @@ from typing import Any
 
 import pytest
 
-from coordinator.simulate import initial_states, simulate
+from coordinator.simulate import simulate
 from coordinator.summary import build_summary
 from faults.parse import parse_fault_plan
 from tests.procs import CLI, fresh_endpoint, processes_of_run
 from topology import load_topology
+from topology.initial import initial_states
 
 pytestmark = pytest.mark.slow
 

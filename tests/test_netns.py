@@ -19,9 +19,10 @@ from pathlib import Path
 
 import pytest
 
-from coordinator.simulate import initial_states, simulate
+from coordinator.simulate import simulate
 from tests.procs import CLI, end_group
 from topology import load_topology
+from topology.initial import initial_states
 
 pytestmark = pytest.mark.slow
 

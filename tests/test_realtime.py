@@ -9,10 +9,11 @@ from typing import Any
 
 import pytest
 
-from coordinator.simulate import initial_states, simulate
+from coordinator.simulate import simulate
 from coordinator.summary import build_summary
 from tests.procs import CLI, end_group, fresh_endpoint, processes_of_run
 from topology import load_topology
+from topology.initial import initial_states
 
 pytestmark = pytest.mark.slow
 

@@ -20,10 +20,11 @@ import pytest
 from bus.keys import RunKeys
 from bus.messages import ControlMsg, GrantMsg, StateMsg, encode
 from bus.session import RouterUnreachable, connect_bus
-from coordinator.simulate import initial_states, simulate
+from coordinator.simulate import simulate
 from security.credentials import read_member
 from tests.procs import CLI, fresh_endpoint, start_run, wait_until
 from topology import load_topology
+from topology.initial import initial_states
 
 pytestmark = pytest.mark.slow
 

@@ -9,17 +9,17 @@ import msgpack
 
 from agents.config import agent_config
 from agents.core import AgentCore
-from agents.runtime import AgentRuntime
 from agents.driver import DriverContext
+from agents.runtime import AgentRuntime
 from agents.virtual import VirtualAgent
 from bus.clock import ManualClock
 from bus.keys import RunKeys
 from bus.messages import ControlMsg, StateMsg
 from bus.plan import Cause, EventKind
 from coordinator.sequencer import Sequencer
-from coordinator.simulate import initial_states
 from faults.parse import parse_fault_plan
 from topology import load_topology
+from topology.initial import initial_states
 
 CRASH, DELIVER, FIRE = EventKind.CRASH, EventKind.DELIVER, EventKind.FIRE
 START, STATE = Cause.START, Cause.STATE

@@ -14,9 +14,9 @@ from bus.keys import RunKeys
 from bus.messages import ControlMsg, encode
 from bus.transport import MemoryBus
 from coordinator.lifecycle import RunFailed, RunSpec, Waits
-from coordinator.simulate import initial_states
 from coordinator.virtual import VirtualCoordinator
 from topology import load_topology
+from topology.initial import initial_states
 
 PAPER = load_topology("paper-g1")
 

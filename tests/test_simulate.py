@@ -7,9 +7,10 @@ import pytest
 
 from agents.config import agent_config
 from agents.law import sat
-from coordinator.simulate import SimulationResult, initial_states, simulate
+from coordinator.simulate import SimulationResult, simulate
 from coordinator.summary import build_summary, consensus_error, gauge_average
 from topology import Topology, load_topology
+from topology.initial import initial_states
 
 
 def _run(name: str, seed: int = 0, **overrides: object) -> tuple[Topology, SimulationResult]:

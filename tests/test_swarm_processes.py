@@ -17,10 +17,11 @@ import pytest
 from bus.keys import RunKeys
 from bus.session import open_session
 from bus.transport import ZenohBus
-from coordinator.simulate import initial_states, simulate
+from coordinator.simulate import simulate
 from coordinator.summary import build_summary
 from tests.procs import CLI, fresh_endpoint, pid_of_agent, processes_of_run, start_run, wait_until
 from topology import load_topology
+from topology.initial import initial_states
 
 pytestmark = pytest.mark.slow
 

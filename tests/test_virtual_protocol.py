@@ -9,11 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from coordinator.simulate import initial_states, simulate
+from coordinator.simulate import simulate
 from recorder.mcap_io import RecordingWriter, read_recording
 from recorder.replay import replay
 from tests.swarm_threads import run_in_threads
 from topology import load_topology
+from topology.initial import initial_states
 
 
 @pytest.mark.parametrize("name", ["paper-g1", "paper-g1-leader", "random-12-3"])
@@ -41,7 +42,7 @@ def test_report_and_inspect_work_from_the_recording_alone(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """`etswarm report` redraws the figures from the MCAP file; `inspect` counts what is in it."""
-    from coordinator.cli import main
+    from cli.main import main
 
     t = load_topology("paper-g1-leader")
     rec_path = tmp_path / "rec.mcap"
@@ -105,7 +106,7 @@ def test_report_of_a_recording_without_every_initial_broadcast_is_a_one_line_err
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """A recording cut before some agent's first broadcast: exit 2 naming file and agent, no figures."""
-    from coordinator.cli import main
+    from cli.main import main
     from coordinator.launch import make_run_document
     from recorder.mcap_io import RUN_METADATA
     from topology.load import load_document

@@ -1,0 +1,63 @@
+"""`etswarm`: the parser, the dispatch, and the exit-code contract.
+
+- 0: done; 1: a run that broke off or did not verify (one line naming the cause);
+- 2: bad input of any kind (one line ``etswarm: error: ...`` on stderr, naming the item);
+- 130: Ctrl-C; 143: SIGTERM (``etswarm run``).
+``--json`` output goes alone on stdout. Each command group's module adds its parsers with
+``set_defaults(handler=...)``; the handler returns the exit status.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+from cli import members, network, recordings, run, simulate
+from cli.options import Parser, UsageError
+from topology.errors import TopologyError
+
+EXIT_USAGE = 2
+DOCS = "the contracts (topology format, summary keys, key expressions, fault plans): docs/design.md"
+
+
+def build_parser() -> Parser:
+    parser = Parser(
+        prog="etswarm",
+        description="Event-triggered bipartite consensus swarms on matrix-weighted networks, over zenoh.",
+        epilog=DOCS,
+    )
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ours = version("etswarm")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        ours = "unknown"
+    parser.add_argument("--version", action="version", version=f"etswarm {ours}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    for group in (network, simulate, run, members, recordings):
+        group.add_parsers(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `etswarm` console script."""
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_usage(sys.stderr)
+            print("etswarm: error: name a command (etswarm --help lists them)", file=sys.stderr)
+            return EXIT_USAGE
+        status: int = args.handler(args)
+        return status
+    except (UsageError, TopologyError) as exc:
+        # One line whatever a file name or value held (a newline in a path, say).
+        print(f"etswarm: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("etswarm: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,106 @@
+"""The members' commands: `etswarm agent`, `record`, `router` and `credentials`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from agents.process import add_agent_options
+from bus.options import member_of
+from cli.options import UsageError
+from recorder.process import add_record_options
+
+
+def add_parsers(sub: Any) -> None:
+    p = sub.add_parser("agent", help="one agent process (started by `run`, or by hand to join a run)")
+    add_agent_options(p)
+    p.set_defaults(handler=cmd_agent)
+
+    p = sub.add_parser("record", help="record a run to MCAP and verify its counts (started by `run`)")
+    add_record_options(p)
+    p.set_defaults(handler=cmd_record)
+
+    p = sub.add_parser("router", help="a zenoh router for agents on other machines")
+    p.add_argument(
+        "--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT", help="default tcp/0.0.0.0:7447"
+    )
+    p.add_argument(
+        "--credentials", type=Path, metavar="FILE", help="a secure run's router.json5 (auth, access control)"
+    )
+    p.set_defaults(handler=cmd_router)
+
+    p = sub.add_parser("credentials", help="make a secure run's credentials: the router's and each member's")
+    p.add_argument("topology", metavar="TOPOLOGY", help="a YAML file or a built-in name")
+    p.add_argument("--run-id", required=True, metavar="RUN", help="the run these credentials are for")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="the folder to write (mode 0700)")
+    p.add_argument("--tls", action="store_true", help="certificates of a run CA instead of passwords")
+    p.add_argument(
+        "--router-host", action="append", metavar="HOST",
+        help="with --tls: a name or address of the router, for its certificate (repeatable)",
+    )  # fmt: skip
+    p.add_argument(
+        "--mount", type=Path, metavar="DIR", help="where the members find these files (e.g. /run/secrets)"
+    )
+    p.set_defaults(handler=cmd_credentials)
+
+
+def cmd_agent(args: argparse.Namespace) -> int:
+    from agents.process import agent_main
+
+    m = member_of(args)
+    return agent_main(m.run_id, args.id, m.connect, m.timeout, m.credentials)
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from recorder.process import record_main
+
+    m = member_of(args)
+    return record_main(m.run_id, m.connect, args.out, m.timeout, m.credentials)
+
+
+def cmd_credentials(args: argparse.Namespace) -> int:
+    from bus.keys import check_chunk
+    from coordinator.launch import neighbour_ids
+    from security.credentials import CredentialsError, members, write_credentials
+    from topology.load import load_topology
+
+    topology = load_topology(args.topology)
+    try:
+        check_chunk("run id", args.run_id)
+        hosts = args.router_host or ["127.0.0.1", "localhost"]
+        write_credentials(args.out, args.run_id, neighbour_ids(topology), args.tls, hosts, args.mount)
+    except (ValueError, CredentialsError) as exc:
+        raise UsageError(str(exc)) from None
+    count = len(members(topology.agents))
+    print(f"wrote {args.out}/router.json5 and the files of {count} members (mode 0600)")
+    return 0
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from bus.session import open_session, zenoh_error_text
+    from security.credentials import CredentialsError, read_router
+
+    try:
+        doc = None if args.credentials is None else read_router(args.credentials)
+    except CredentialsError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        session = open_session("router", listen=[args.listen], credentials=doc)
+    except Exception as exc:
+        raise UsageError(f"--listen {args.listen}: cannot listen ({zenoh_error_text(exc)})") from None
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    print(f"zenoh router listening on {args.listen} (Ctrl-C to stop)", file=sys.stderr)
+    try:
+        while not stop.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        session.close()
+    return 0

@@ -1,0 +1,150 @@
+"""`etswarm run`: the networked swarm, one OS process per agent, on the virtual or real-time clock."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+from bus.clock import ClockKind
+from bus.options import in_range, wait_seconds
+from cli.files import check_out_dir, write_atomic
+from cli.options import (
+    UsageError,
+    add_faults,
+    add_initial_state,
+    add_json,
+    add_out,
+    add_topology,
+    faults_of,
+    initial_state_of,
+    topology_and_document,
+)
+from cli.printing import Progress, print_faults, print_realtime, print_run, print_verification
+from cli.recordings import draw_from_recording
+
+speed = in_range(
+    float, lambda v: 0 < v <= 1000 and math.isfinite(v), "a number in (0, 1000]"
+)
+
+
+def add_parsers(sub: Any) -> None:
+    p = sub.add_parser("run", help="run the swarm as OS processes over zenoh (virtual or real-time clock)")
+    add_topology(p)
+    p.add_argument(
+        "--clock", choices=(ClockKind.VIRTUAL, ClockKind.REALTIME), default=ClockKind.VIRTUAL,
+        help="virtual (the coordinator grants each event; default) or realtime (every agent on wall time)",
+    )  # fmt: skip
+    p.add_argument(
+        "--speed", type=speed, default=1.0, metavar="K", help="realtime: sim time = K x wall time (default 1)"
+    )
+    add_initial_state(p)
+    add_out(p, "summary, recording, figures and logs (default out/RUN)")
+    add_json(p, "the run summary")
+    p.add_argument("--run-id", metavar="RUN", help="run id (default: random)")
+    p.add_argument(
+        "--connect", metavar="ENDPOINT", help="use an existing zenoh router instead of embedding one"
+    )
+    p.add_argument(
+        "--listen", metavar="ENDPOINT", help="embedded router endpoint (default tcp/127.0.0.1:free)"
+    )
+    p.add_argument("--external", action="store_true", help="start no processes: agents and recorder join")
+    p.add_argument(
+        "--secure", action="store_true",
+        help="authenticated members, per-key access control on the router (credentials: OUT/credentials)",
+    )  # fmt: skip
+    p.add_argument(
+        "--credentials", type=Path, metavar="DIR", help="with --secure: a folder from `etswarm credentials`"
+    )
+    p.add_argument("--tls", action="store_true", help="--secure over mutual TLS: a run CA, certificates")
+    p.add_argument(
+        "--step-timeout", type=wait_seconds, default=20.0, metavar="S",
+        help="longest wait for one step, or any phase after joining, to make progress (default 20 s)",
+    )  # fmt: skip
+    add_faults(p)
+    p.set_defaults(handler=cmd_run)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, ended like Ctrl-C but with its own status (128 + 15)."""
+
+
+def _on_term(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    import uuid
+
+    from coordinator.launch import RunOptions, run_swarm
+    from coordinator.lifecycle import RunFailed
+
+    clock = ClockKind(args.clock)
+    topology, document = topology_and_document(args)
+    x0 = initial_state_of(args, topology)
+    faults = faults_of(args, topology, clock)
+    if args.speed != 1.0 and clock != ClockKind.REALTIME:
+        raise UsageError("--speed: only the realtime clock has a speed")
+    if faults.plan is not None and faults.plan.pauses and args.external:
+        raise UsageError("--external: a pause needs the launcher to own the agent's process (SIGSTOP)")
+    if args.credentials is not None and not (args.secure or args.tls):
+        raise UsageError("--credentials: only a --secure run uses credentials")
+    run_id = args.run_id or uuid.uuid4().hex[:8]
+    out = args.out if args.out is not None else Path("out") / run_id
+    check_out_dir(out)
+    progress = Progress(topology.horizon) if sys.stderr.isatty() and not args.json else None
+    signal.signal(signal.SIGTERM, _on_term)
+    opts = RunOptions(
+        out=out, run_id=run_id, connect=args.connect, listen=args.listen, external=args.external,
+        step_timeout=args.step_timeout, progress=progress, faults=faults.plan,
+        max_silence=faults.max_silence, clock=clock, speed=args.speed, max_events=faults.max_events,
+        secure=args.secure or args.tls, credentials=args.credentials, tls=args.tls,
+    )  # fmt: skip
+    try:
+        summary = run_swarm(topology, x0, topology.horizon, document, opts)
+    except RunFailed as exc:
+        _end(progress)
+        print(f"etswarm: error: run {run_id}: {exc}; stopped every process of the run", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt as exc:
+        _end(progress)
+        if isinstance(exc, Terminated):
+            print(f"etswarm: terminated (SIGTERM): stopped every process of run {run_id}", file=sys.stderr)
+            return 128 + signal.SIGTERM
+        print(f"etswarm: interrupted: stopped every process of run {run_id}", file=sys.stderr)
+        return 130
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    _end(progress)
+    write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    recording = Path(summary["recording"])
+    try:
+        mismatches = draw_from_recording(recording, out) if recording.is_file() else None
+    except UsageError as exc:  # the run itself is over and summarised: say so, and go on
+        print(f"etswarm: warning: no figures: {exc}", file=sys.stderr)
+        mismatches = None
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print_run(summary, None)
+        if faults.shown:
+            print_faults(summary)
+        if clock == ClockKind.REALTIME:
+            print_realtime(summary, args.speed)
+        print_verification(summary)
+        print(f"wrote {out}/summary.json, recording {recording} and figures in {out}/")
+        if mismatches:
+            print(f"warning: replaying the recording disagreed with {mismatches} broadcast(s)")
+    if not summary["verification"]["ok"]:
+        print("etswarm: error: the recording does not match the agents' counts", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _end(progress: Progress | None) -> None:
+    if progress is not None:
+        progress.done()

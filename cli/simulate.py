@@ -1,0 +1,70 @@
+"""`etswarm simulate`: the whole swarm in one process on the exact clock."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from bus.clock import ClockKind
+from cli.files import check_out_dir, write_run_outputs
+from cli.options import (
+    UsageError,
+    add_faults,
+    add_initial_state,
+    add_json,
+    add_out,
+    add_topology,
+    faults_of,
+    initial_state_of,
+    topology_of,
+)
+from cli.printing import print_faults, print_run
+
+
+def add_parsers(sub: Any) -> None:
+    p = sub.add_parser("simulate", help="run the whole swarm in one process on the exact clock")
+    add_topology(p)
+    add_initial_state(p)
+    add_out(p, "write summary.json, events.jsonl and the figures here")
+    add_json(p, "the run summary")
+    add_faults(p)
+    p.set_defaults(handler=cmd_simulate)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from coordinator.sequencer import MAX_EVENTS, EventBudgetExceeded
+    from coordinator.simulate import simulate
+    from coordinator.summary import build_summary
+
+    topology = topology_of(args)
+    x0 = initial_state_of(args, topology)
+    faults = faults_of(args, topology, ClockKind.EXACT)
+    check_out_dir(args.out)
+    plan = faults.plan
+    try:
+        result = simulate(
+            topology, x0, trace=args.out is not None, faults=plan,
+            crashes=plan.crashes if plan is not None else (), max_silence=faults.max_silence,
+            max_events=faults.max_events or MAX_EVENTS,
+        )  # fmt: skip
+    except EventBudgetExceeded as exc:
+        raise UsageError(f"{topology.name}: {exc}") from None
+    summary = build_summary(topology, ClockKind.EXACT, result.t_end, result.reports, links=result.links)
+    if args.out is not None:
+        from recorder.plots import draw_figures
+
+        events = [
+            {"t": b.t, "agent": b.agent, "seq": b.seq, "x_hat": list(b.x_hat)} for b in result.broadcasts
+        ]
+        write_run_outputs(args.out, summary, events)
+        draw_figures(
+            topology, result.traces, summary["trigger_times"], result.t_end, summary["t_sf"], args.out
+        )
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print_run(summary, args.out)
+        if faults.shown:
+            print_faults(summary)
+    return 0
