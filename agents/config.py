@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from bus.data import JSONObject
 from topology.protocol import Protocol
 
 if TYPE_CHECKING:
@@ -66,7 +67,7 @@ class AgentConfig:
     protocol: Protocol
     t_end: float
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JSONObject:
         """Plain data (lists and floats), exact under msgpack or JSON round trips."""
         p = self.protocol
         return {
@@ -92,7 +93,7 @@ class AgentConfig:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> AgentConfig:
+    def from_dict(cls, data: JSONObject) -> AgentConfig:
         """Inverse of :meth:`to_dict`; ValueError/KeyError/TypeError on a malformed one."""
         d = int(data["dimension"])
         neighbours = tuple(str(j) for j in data["neighbours"])

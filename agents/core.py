@@ -18,9 +18,8 @@ Rules (the core enforces them; the shells only move bytes and clocks):
    broadcast. After a broadcast F(0) = -theta g - psi < 0, so no agent fires twice at one t.
 5. ``next_event_time`` is the exact trigger instant of the current interval
    (:func:`agents.law.trigger_time`), ``t`` itself when a neighbour's broadcast made F > 0,
-   or ``math.inf`` when it does not fall before the horizon. With ``max_silence`` T it is
-   at the latest T after the agent's last broadcast (a keepalive, DESIGN section 7); a
-   firing before the trigger instant is counted in ``keepalives``.
+   or ``math.inf`` when it does not fall before the horizon. With ``max_silence`` T it is at
+   the latest T after the last broadcast (a keepalive, counted in ``keepalives``).
 6. Time never goes backwards: every t passed in must be at least the last one.
 7. ``finish(t)`` flows to t and returns the agent's report; the core accepts nothing after
    (a crash is a finish at the crash time).

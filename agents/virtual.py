@@ -25,8 +25,8 @@ import math
 from agents.driver import Driver, DriverContext
 from agents.runtime import CopyOutcome
 from bus.clock import ClockKind
-from bus.messages import ControlMsg, GrantMsg, StateMsg
-from bus.plan import Cause, EventKind, encode_answer
+from bus.messages import ControlMsg, GrantMsg, StateMsg, encode_answer
+from bus.plan import Cause, EventKind
 
 
 class VirtualAgent(Driver):

@@ -9,10 +9,13 @@ not before the receiver's) are the receiver's; they raise or count the same way.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Annotated, Any, Literal, TypeVar
 
 import msgpack
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from bus.plan import Cause, EventKind, Plan, Tag
 
 # Bounds at the edge. A seq fits the MCAP record's 32-bit sequence field; an x_hat has at most
 # the largest dimension a topology may have (topology.limits.MAX_DIMENSION).
@@ -33,13 +36,13 @@ class BadMessage(ValueError):
     """A message on the bus that cannot be accepted; the text says why, in one line."""
 
 
-class _Wire(BaseModel):
+class WireMessage(BaseModel):
     # allow_inf_nan=False: every float must be finite, checked inside pydantic-core (a Python
     # validator per field cost a call back into Python on every message of every step).
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False)
 
 
-class StateMsg(_Wire):
+class StateMsg(WireMessage):
     """A broadcast: seq (1, 2, ...), sim time of the trigger, x_hat, the sender's wall time."""
 
     seq: int = Field(ge=1, le=MAX_SEQ)
@@ -48,7 +51,7 @@ class StateMsg(_Wire):
     wall: float
 
 
-class PlanMsg(_Wire):
+class PlanMsg(WireMessage):
     """Virtual clock: the agent's next event after it handled ``cause`` (``t_next`` None: none).
 
     ``cause``: ``start`` (the initial plan, after all initial broadcasts), ``state`` (the
@@ -67,7 +70,7 @@ class PlanMsg(_Wire):
     wall: float
 
 
-class GrantMsg(_Wire):
+class GrantMsg(WireMessage):
     """Virtual clock: what agent ``agent`` does at sim time ``t``.
 
     ``fire``: broadcast as number ``seq``; ``deliver``: apply the held copy (``sender``,
@@ -83,7 +86,7 @@ class GrantMsg(_Wire):
     wall: float
 
 
-class FaultMsg(_Wire):
+class FaultMsg(WireMessage):
     """What the fault layer did to one copy at its receiver (the key names the receiver), or
     the receiver's own crash: ``drop``, ``delay`` (held until ``t_apply``), ``stale``, ``crash``."""
 
@@ -95,7 +98,7 @@ class FaultMsg(_Wire):
     wall: float
 
 
-class ControlMsg(_Wire):
+class ControlMsg(WireMessage):
     """Start or stop a run (``t_end``: the horizon every agent flows to at stop); ``done``
     releases agents and recorder once the coordinator holds every summary and the report."""
 
@@ -107,7 +110,7 @@ class ControlMsg(_Wire):
     speed: float = Field(default=1.0, gt=0.0)
 
 
-class SummaryMsg(_Wire):
+class SummaryMsg(WireMessage):
     """An agent's end-of-run report."""
 
     pid: Count
@@ -137,7 +140,7 @@ class SummaryMsg(_Wire):
     applied: list[tuple[Id, Seq, float]] = Field(default_factory=list)
 
 
-class _Strict(_Wire):
+class _Strict(WireMessage):
     # A verdict is never coerced: "yes" is not True.
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
@@ -166,10 +169,10 @@ class ReportMsg(_Strict):
     error: str | None = Field(default=None, max_length=1000)  # the recorder could not finish
 
 
-M = TypeVar("M", bound=_Wire)
+M = TypeVar("M", bound=WireMessage)
 
 
-def encode(msg: _Wire) -> bytes:
+def encode(msg: WireMessage) -> bytes:
     """msgpack of the model's fields (floats travel as IEEE doubles: exact)."""
     out: bytes = msgpack.packb(msg.model_dump(), use_bin_type=True)
     return out
@@ -232,3 +235,46 @@ def decode(model: type[M], payload: bytes) -> M:
         err = exc.errors()[0]
         where = ".".join(str(p) for p in err["loc"]) or model.__name__
         raise BadMessage(f"{model.__name__}.{where}: {err['msg']}") from None
+
+
+# -- the plan's codec: bus.plan's vocabulary on the wire (ids, not ranks) -----------------------
+_CAUSE_NAMES = {Cause.START: "start", Cause.STATE: "state", Cause.DELIVER: "deliver"}
+_CAUSES = {name: cause for cause, name in _CAUSE_NAMES.items()}
+
+
+def encode_answer(
+    cause: Cause, cause_agent: str | None, cause_seq: int, plan: Plan | None,
+    sender_of: Mapping[int, str], wall: float,
+) -> bytes:  # fmt: skip
+    """An agent's answer on its ``plan`` key: ``plan`` tagged with what it answers, by id.
+
+    ``sender_of`` gives the id of a delivery's sender from its rank.
+    """
+    name = _CAUSE_NAMES[cause]
+    if plan is None:
+        return encode_plan(name, cause_agent, cause_seq, None, None, None, 0, wall)
+    if plan.kind == EventKind.DELIVER:
+        sender = sender_of[plan.sender]
+        return encode_plan(name, cause_agent, cause_seq, plan.t, "deliver", sender, plan.seq, wall)
+    return encode_plan(name, cause_agent, cause_seq, plan.t, "fire", None, 0, wall)
+
+
+def decode_answer(msg: PlanMsg, index: Mapping[str, int]) -> tuple[Tag, Plan | None] | None:
+    """The tag and plan of a decoded answer, by rank (``index``: id -> rank); None if it names
+    an agent the run does not have."""
+    if msg.cause_agent is None:
+        who = -1
+    else:
+        known = index.get(msg.cause_agent)
+        if known is None:
+            return None
+        who = known
+    tag = Tag(_CAUSES[msg.cause], who, msg.cause_seq)
+    if msg.t_next is None:
+        return tag, None
+    if msg.next_kind == "deliver":
+        sender = index.get(msg.next_sender or "")
+        if sender is None:
+            return None
+        return tag, Plan(msg.t_next, EventKind.DELIVER, sender, msg.next_seq)
+    return tag, Plan(msg.t_next, EventKind.FIRE, -1, 0)

@@ -1,7 +1,8 @@
 """The vocabulary of the next-event steps, shared by the agents and the sequencer, and its codec.
 
-Pure: the sequencer (:mod:`coordinator.sequencer`), every agent driver and the exact clock
-speak it; only :func:`encode_answer` and :func:`decode_answer` know its wire form.
+Pure (no wire, no clock): the sequencer (:mod:`coordinator.sequencer`), every agent driver and
+the exact clock speak it; its wire form is :func:`bus.messages.encode_answer` and
+:func:`bus.messages.decode_answer`, nowhere else.
 
 - An agent's **plan** is its next event: ``Plan(t, kind, sender, seq)``, a firing
   (``EventKind.FIRE``, sender -1, seq 0) or the delivery of a held copy
@@ -15,11 +16,8 @@ speak it; only :func:`encode_answer` and :func:`decode_answer` know its wire for
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from enum import IntEnum
 from typing import NamedTuple
-
-from bus.messages import PlanMsg, encode_plan
 
 
 class EventKind(IntEnum):
@@ -58,48 +56,7 @@ class Tag(NamedTuple):
 
 START_TAG = Tag(Cause.START, -1, 0)
 
-_CAUSE_NAMES = {Cause.START: "start", Cause.STATE: "state", Cause.DELIVER: "deliver"}
-_CAUSES = {name: cause for cause, name in _CAUSE_NAMES.items()}
-
 
 def fire_plan(t: float) -> Plan | None:
     """The plan of an agent whose next event is its own firing at ``t`` (None for inf)."""
     return None if t == math.inf else Plan(t, EventKind.FIRE, -1, 0)
-
-
-def encode_answer(
-    cause: Cause, cause_agent: str | None, cause_seq: int, plan: Plan | None,
-    sender_of: Mapping[int, str], wall: float,
-) -> bytes:  # fmt: skip
-    """An agent's answer on its ``plan`` key: ``plan`` tagged with what it answers, by id.
-
-    ``sender_of`` gives the id of a delivery's sender from its rank.
-    """
-    name = _CAUSE_NAMES[cause]
-    if plan is None:
-        return encode_plan(name, cause_agent, cause_seq, None, None, None, 0, wall)
-    if plan.kind == EventKind.DELIVER:
-        sender = sender_of[plan.sender]
-        return encode_plan(name, cause_agent, cause_seq, plan.t, "deliver", sender, plan.seq, wall)
-    return encode_plan(name, cause_agent, cause_seq, plan.t, "fire", None, 0, wall)
-
-
-def decode_answer(msg: PlanMsg, index: Mapping[str, int]) -> tuple[Tag, Plan | None] | None:
-    """The tag and plan of a decoded answer, by rank (``index``: id -> rank); None if it names
-    an agent the run does not have."""
-    if msg.cause_agent is None:
-        who = -1
-    else:
-        known = index.get(msg.cause_agent)
-        if known is None:
-            return None
-        who = known
-    tag = Tag(_CAUSES[msg.cause], who, msg.cause_seq)
-    if msg.t_next is None:
-        return tag, None
-    if msg.next_kind == "deliver":
-        sender = index.get(msg.next_sender or "")
-        if sender is None:
-            return None
-        return tag, Plan(msg.t_next, EventKind.DELIVER, sender, msg.next_seq)
-    return tag, Plan(msg.t_next, EventKind.FIRE, -1, 0)

@@ -12,7 +12,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
+    import zenoh
+
     from bus.transport import ZenohBus
+
+Credentials = dict[str, Any]  # a credentials document as zenoh reads it (security.credentials)
 
 Mode = Literal["router", "peer", "client"]
 
@@ -23,8 +27,8 @@ def session_config(
     listen: list[str] | None = None,
     connect: list[str] | None = None,
     connect_timeout_ms: int = 10_000,
-    credentials: dict[str, Any] | None = None,
-) -> Any:
+    credentials: Credentials | None = None,
+) -> zenoh.Config:
     """A ``zenoh.Config`` for ``mode`` with the given endpoints and scouting off; with
     ``credentials`` (:mod:`security.credentials`: a member's user and password, or the router's user
     dictionary and access control)."""
@@ -54,8 +58,8 @@ def open_session(
     listen: list[str] | None = None,
     connect: list[str] | None = None,
     connect_timeout_ms: int = 10_000,
-    credentials: dict[str, Any] | None = None,
-) -> Any:
+    credentials: Credentials | None = None,
+) -> zenoh.Session:
     """Open a zenoh session (close it, or use it as a context manager)."""
     import zenoh
 
@@ -84,7 +88,7 @@ def zenoh_error_text(exc: BaseException) -> str:
     return str(exc).split(" at ", 1)[0]
 
 
-def connect_bus(connect: str, timeout_s: float, credentials: dict[str, Any] | None = None) -> ZenohBus:
+def connect_bus(connect: str, timeout_s: float, credentials: Credentials | None = None) -> ZenohBus:
     """A :class:`bus.transport.ZenohBus` on a client session to the router at ``connect``."""
     from bus.transport import ZenohBus
 
@@ -110,12 +114,12 @@ def exit_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def kind_of(doc: dict[str, Any]) -> str:
+def kind_of(doc: Credentials) -> str:
     """``usrpwd`` or ``tls``: how a credentials document authenticates."""
     return "tls" if "link" in doc.get("transport", {}) else "usrpwd"
 
 
-def who(doc: dict[str, Any]) -> str:
+def who(doc: Credentials) -> str:
     """The member a fragment names (its user, or its certificate's file name)."""
     transport = doc["transport"]
     if "link" in transport:
@@ -123,7 +127,7 @@ def who(doc: dict[str, Any]) -> str:
     return str(transport["auth"]["usrpwd"]["user"])
 
 
-def apply_credentials(cfg: Any, doc: dict[str, Any]) -> None:
+def apply_credentials(cfg: zenoh.Config, doc: Credentials) -> None:
     """Insert a credentials document (member or router) into a ``zenoh.Config``."""
     section = "link/tls" if kind_of(doc) == "tls" else "auth/usrpwd"
     a, b = section.split("/")

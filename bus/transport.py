@@ -11,9 +11,12 @@ import queue
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from bus.keys import key_matches
+
+if TYPE_CHECKING:
+    import zenoh
 
 Handler = Callable[[str, bytes], None]
 Received = tuple[str, bytes, int]  # key, payload, receive time (ns since the epoch)
@@ -171,13 +174,13 @@ class MemoryNode:
 class ZenohBus:
     """A :class:`Bus` over a zenoh session (opened by :func:`bus.session.open_session`)."""
 
-    def __init__(self, session: Any) -> None:
+    def __init__(self, session: zenoh.Session) -> None:
         import zenoh
 
         self._zenoh = zenoh
         self.session = session
-        self._publishers: dict[str, Any] = {}
-        self._keep: list[Any] = []  # declared entities live as long as the bus
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._keep: list[object] = []  # declared entities live as long as the bus
         self._lock = threading.Lock()
 
     def publish(self, key: str, payload: bytes) -> None:
@@ -195,7 +198,7 @@ class ZenohBus:
         pub.put(payload)
 
     def subscribe(self, pattern: str, handler: Handler) -> None:
-        def on_sample(sample: Any) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
             handler(str(sample.key_expr), sample.payload.to_bytes())
 
         # indirect=False: run the handler on zenoh's receiving thread. The default hands every
@@ -219,7 +222,7 @@ class ZenohBus:
         return drain
 
     def serve(self, pattern: str, handler: QueryHandler) -> None:
-        def on_query(query: Any) -> None:
+        def on_query(query: zenoh.Query) -> None:
             ok, payload = handler(str(query.key_expr))
             if ok:
                 query.reply(query.key_expr, payload)
@@ -232,7 +235,10 @@ class ZenohBus:
         for reply in self.session.get(key, timeout=timeout):
             if reply.ok is not None:
                 return True, reply.ok.payload.to_bytes()
-            payload = reply.err.payload.to_bytes()
+            err = reply.err
+            if err is None:
+                continue  # neither ok nor an error: nothing to read
+            payload = err.payload.to_bytes()
             if payload == b"Timeout":  # zenoh's own error reply when nobody answered in time
                 return None
             return False, payload
@@ -244,7 +250,7 @@ class ZenohBus:
     def watch_tokens(self, pattern: str, handler: TokenHandler) -> None:
         z = self._zenoh
 
-        def on_sample(sample: Any) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
             handler(str(sample.key_expr), sample.kind == z.SampleKind.PUT)
 
         self._keep.append(self.session.liveliness().declare_subscriber(pattern, on_sample, history=True))
@@ -259,4 +265,4 @@ class ZenohBus:
     def close(self) -> None:
         self._keep.clear()
         self._publishers.clear()
-        self.session.close()
+        self.session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves close() untyped

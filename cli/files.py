@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
+if TYPE_CHECKING:
+    from coordinator.summary import Summary
+
+from bus.data import JSONObject
 from cli.options import UsageError
 
 
@@ -27,7 +31,7 @@ def check_out_dir(out: Path | None) -> None:
         raise UsageError(f"--out {out}: exists and is not a directory")
 
 
-def write_run_outputs(out: Path, summary: dict[str, Any], events: list[dict[str, Any]]) -> None:
+def write_run_outputs(out: Path, summary: Summary, events: list[JSONObject]) -> None:
     """summary.json and events.jsonl, each written whole."""
     out.mkdir(parents=True, exist_ok=True)
     write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")

@@ -102,5 +102,5 @@ def cmd_router(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        session.close()
+        session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves close() untyped
     return 0

@@ -11,16 +11,17 @@ import argparse
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from bus.clock import ClockKind
+from bus.data import JSONObject
 from bus.options import in_range, seed
 from topology.errors import TopologyError
 from topology.limits import MAX_DIMENSION
 
 if TYPE_CHECKING:
     from faults.plan import FaultPlan
-    from topology.model import FloatArray, Topology
+    from topology.model import Document, FloatArray, Topology
 
 
 class UsageError(Exception):
@@ -74,8 +75,8 @@ def add_topology(p: argparse.ArgumentParser) -> None:
     g.add_argument("--gain", choices=("paper", "local"), help="gain rule: paper (default) or local")
 
 
-def overrides(args: argparse.Namespace) -> dict[str, Any]:
-    out: dict[str, Any] = {k: getattr(args, k) for k in (*_PROTOCOL, "gain")}
+def overrides(args: argparse.Namespace) -> JSONObject:
+    out: JSONObject = {k: getattr(args, k) for k in (*_PROTOCOL, "gain")}
     if getattr(args, "t_end", None) is not None:
         out["horizon"] = args.t_end
     return out
@@ -87,7 +88,7 @@ def topology_of(args: argparse.Namespace) -> Topology:
     return load_topology(args.topology, overrides(args))
 
 
-def topology_and_document(args: argparse.Namespace) -> tuple[Topology, dict[str, Any]]:
+def topology_and_document(args: argparse.Namespace) -> tuple[Topology, Document]:
     """The topology and its effective document (what the recorder is given)."""
     from topology.load import effective_document, load_document, topology_from_document
 

@@ -6,10 +6,15 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
+
+from bus.data import JSONObject
+
+if TYPE_CHECKING:
+    from coordinator.summary import Summary
 
 
-def print_check(rep: dict[str, Any]) -> None:
+def print_check(rep: JSONObject) -> None:
     print(f"topology {rep['topology']}: {rep['n']} agents, d = {rep['dimension']}, {rep['kind']}")
     print("edges:")
     for e in rep["edges"] + rep["input_edges"]:
@@ -31,7 +36,7 @@ def print_check(rep: dict[str, Any]) -> None:
         print(f"  agent {a:>4}: {g:.6g}")
 
 
-def print_run(summary: dict[str, Any], out: Path | None) -> None:
+def print_run(summary: Summary, out: Path | None) -> None:
     counts = ", ".join(f"{a}: {c}" for a, c in summary["broadcasts"].items())
     print(f"{summary['topology']} on the {summary['clock']} clock to t = {summary['t_end']:g}")
     print(f"broadcasts per agent: {counts} (total {summary['total_broadcasts']})")
@@ -43,7 +48,7 @@ def print_run(summary: dict[str, Any], out: Path | None) -> None:
         print(f"wrote {out}/summary.json, {out}/events.jsonl and figures in {out}/")
 
 
-def print_faults(summary: dict[str, Any]) -> None:
+def print_faults(summary: Summary) -> None:
     """One line of what the fault layer did (when a plan or a keepalive was active)."""
     links = summary["links"]
     total = {k: sum(row[k] for row in links) for k in ("dropped", "delayed", "stale")}
@@ -55,7 +60,7 @@ def print_faults(summary: dict[str, Any]) -> None:
     )
 
 
-def print_realtime(summary: dict[str, Any], speed: float) -> None:
+def print_realtime(summary: Summary, speed: float) -> None:
     late, delay = summary["lateness_ms"], summary["delivery_delay_ms"]
     if late["p50"] is not None and delay["p50"] is not None:
         print(
@@ -65,7 +70,7 @@ def print_realtime(summary: dict[str, Any], speed: float) -> None:
         )
 
 
-def print_verification(summary: dict[str, Any]) -> None:
+def print_verification(summary: Summary) -> None:
     ok = summary["verification"]["ok"]
     print(
         f"recorder: {summary['recorded_broadcasts']} broadcasts recorded, "
@@ -76,7 +81,7 @@ def print_verification(summary: dict[str, Any]) -> None:
     print(f"control messages (grants, plans, start/stop/done): {summary['control_messages']}")
 
 
-def print_inspect(info: dict[str, Any]) -> None:
+def print_inspect(info: JSONObject) -> None:
     """``etswarm inspect`` without ``--json``."""
     print(f"recording:  {info['recording']}")
     print(f"run:        {info['run_id']} ({info['topology']}, {info['clock']} clock, t_end {info['t_end']})")

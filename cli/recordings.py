@@ -7,11 +7,13 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from bus.data import JSONObject
 from cli.files import check_out_dir
 from cli.options import UsageError, add_json
 from cli.printing import print_inspect
 
 if TYPE_CHECKING:
+    from coordinator.summary import LinkRow
     from recorder.mcap_io import Recording
 
 
@@ -43,7 +45,7 @@ def read_recording_or_fail(path: Path) -> Recording:
     return rec
 
 
-def _recorded_links(rec: Any) -> list[dict[str, Any]] | None:
+def _recorded_links(rec: Recording) -> list[LinkRow] | None:
     """The links table as the agents' recorded summaries give it (None: not every summary)."""
     from coordinator.simulate import link_rows
     from topology.load import topology_from_document
@@ -57,7 +59,7 @@ def _recorded_links(rec: Any) -> list[dict[str, Any]] | None:
     return link_rows(topology, sent, {a: s.get("links") or {} for a, s in sums.items()})
 
 
-def _recorded_timing(rec: Any) -> dict[str, Any]:
+def _recorded_timing(rec: Recording) -> JSONObject:
     """lateness_ms and delivery_delay_ms {p50, p99, max} from a real-time run's recorded summaries."""
     from coordinator.summary import percentiles
 

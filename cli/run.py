@@ -81,7 +81,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     import uuid
 
     from coordinator.launch import RunOptions, run_swarm
-    from coordinator.lifecycle import RunFailed
+    from coordinator.spec import RunFailed
 
     clock = ClockKind(args.clock)
     topology, document = topology_and_document(args)

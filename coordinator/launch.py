@@ -19,28 +19,22 @@ import uuid
 from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 from bus.clock import ClockKind
+from bus.data import JSONObject
 from bus.keys import check_chunk
 from bus.session import kind_of
-from coordinator.lifecycle import (
-    LEASE_S,
-    CoordinatorOutcome,
-    RunCoordinator,
-    RunFailed,
-    RunSpec,
-    Waits,
-    plan_document,
-)
+from coordinator.lifecycle import LEASE_S, RunCoordinator
 from coordinator.realtime import RealtimeClock, RealtimeCoordinator
 from coordinator.sequencer import MAX_EVENTS
 from coordinator.simulate import link_rows
-from coordinator.summary import build_summary, percentiles
+from coordinator.spec import CoordinatorOutcome, RunFailed, RunSpec, Waits, plan_document
+from coordinator.summary import LinkRow, Summary, build_summary, percentiles
 from coordinator.virtual import VirtualCoordinator
 from faults.plan import FaultPlan
 from security.credentials import ROUTER_FILE, read_member, read_router
-from topology.model import FloatArray, Topology
+from topology.model import Document, FloatArray, Topology
 
 
 @dataclass
@@ -215,7 +209,7 @@ class Pauses:
         self._cancel.set()
 
 
-def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[dict[str, Any]]:
+def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[LinkRow]:
     """The links table (DESIGN section 7) from the senders' counts and the receivers' summaries."""
     sums = outcome.summaries
     sent = {a: s.broadcasts for a, s in sums.items()}
@@ -223,11 +217,11 @@ def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[dict[str, 
 
 
 def make_run_document(
-    run_id: str, document: dict[str, Any], topology: Topology, x0: FloatArray, t_end: float,
+    run_id: str, document: Document, topology: Topology, x0: FloatArray, t_end: float,
     faults: FaultPlan | None = None, max_silence: float | None = None,
     clock: ClockKind = ClockKind.VIRTUAL, speed: float = 1.0,
     security: str = "off",
-) -> dict[str, Any]:  # fmt: skip
+) -> JSONObject:  # fmt: skip
     """What the ``run`` queryable serves: enough for a recording to stand on its own."""
     return {
         "run_id": run_id,
@@ -265,8 +259,8 @@ def timing_of(outcome: CoordinatorOutcome) -> dict[str, float | None]:
 
 
 def run_swarm(
-    topology: Topology, x0: FloatArray, t_end: float, document: dict[str, Any], opts: RunOptions
-) -> dict[str, Any]:
+    topology: Topology, x0: FloatArray, t_end: float, document: Document, opts: RunOptions
+) -> Summary:
     """Launch and run one swarm on its clock; the run summary (docs/design.md)."""
     from bus.session import RouterUnreachable, connect_bus, free_tcp_endpoint, open_session, zenoh_error_text
     from bus.transport import ZenohBus
@@ -375,11 +369,11 @@ def run_swarm(
     )
 
 
-def realtime_figures(outcome: CoordinatorOutcome, speed: float) -> dict[str, Any]:
+def realtime_figures(outcome: CoordinatorOutcome, speed: float) -> JSONObject:
     """lateness_ms (wall fired - wall planned, per broadcast after t = 0) and delivery_delay_ms
     (sim time applied - stamp, per applied copy): over the run and per agent."""
     restarts = {a: s.psi_restarts for a, s in outcome.summaries.items()}
-    out: dict[str, Any] = {"speed": speed, "psi_restarts": restarts}
+    out: JSONObject = {"speed": speed, "psi_restarts": restarts}
     for key, field_name in (("lateness_ms", "lateness"), ("delivery_delay_ms", "delivery_delay")):
         per = {a: [1e3 * v for v in getattr(s, field_name)] for a, s in outcome.summaries.items()}
         out[key] = {

@@ -30,23 +30,19 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from agents.config import agent_config
-from agents.core import AgentReport
 from agents.summary import report_of
 from bus.clock import Clock, SystemClock
+from bus.data import JSONObject
 from bus.keys import RunKeys
 from bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
 from bus.transport import Bus
-from topology.model import FloatArray, Topology
-
-if TYPE_CHECKING:
-    from faults.plan import FaultPlan
+from coordinator.spec import CoordinatorOutcome, Progress, RunFailed, RunSpec, Waits, plan_document
 
 LEASE_S = 10.0  # zenoh's transport/link/tx/lease default: a silent peer is dropped after it
 
@@ -69,63 +65,6 @@ TRANSITIONS: dict[Phase, Phase] = {
 }
 
 
-def plan_document(faults: FaultPlan | None) -> dict[str, Any] | None:
-    """A fault plan as plain data, if it does anything."""
-    return faults.to_dict() if faults is not None and faults.active else None
-
-
-def crashes_of(faults: FaultPlan | None) -> tuple[tuple[str, float], ...]:
-    """The crashes of a fault plan: the clock driver's events."""
-    return tuple(faults.crashes) if faults is not None else ()
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """What a run is: its id, topology, initial states (n, d), horizon, faults and keepalive,
-    and the document the ``run`` queryable serves the recorder."""
-
-    run_id: str
-    topology: Topology
-    x0: FloatArray
-    t_end: float
-    faults: FaultPlan | None = None
-    max_silence: float | None = None
-    run_document: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Waits:
-    """How long each phase may go without progress before the run fails (seconds)."""
-
-    join: float = 60.0
-    step: float = 20.0
-
-
-class RunFailed(RuntimeError):
-    """The distributed run cannot go on; the message names the agent and the reason."""
-
-
-@dataclass
-class CoordinatorOutcome:
-    """What the coordinator learned: agent summaries and the control traffic it saw."""
-
-    reports: list[AgentReport]
-    summaries: dict[str, SummaryMsg]
-    grants: int
-    plans: int
-    control: int
-    wall_seconds: float
-    recorder_report: dict[str, Any] | None = None
-    step_walls: list[float] = field(default_factory=list)
-    join_seconds: float = 0.0
-    steps_seconds: float = 0.0
-    steps_cpu_seconds: float | None = None  # CPU of every process of the swarm while stepping
-    crashed: dict[str, float] = field(default_factory=dict)
-
-
-Progress = Callable[[float, int], None]
-
-
 class ClockDriver(Protocol):
     """What the lifecycle needs of a clock driver (:mod:`coordinator.virtual`)."""
 
@@ -142,7 +81,7 @@ class ClockDriver(Protocol):
     clock_name: str
     speed: float
 
-    def start_fields(self) -> dict[str, Any]:
+    def start_fields(self) -> JSONObject:
         """What the start message carries for this clock (the real-time clock's t0 and speed)."""
 
     def begin(self) -> None:
@@ -167,7 +106,7 @@ class RunCoordinator:
         spec: RunSpec,
         driver: ClockDriver,
         *,
-        waits: Waits = Waits(),
+        waits: Waits | None = None,
         expect_recorder: bool = False,
         progress: Progress | None = None,
         clock: Clock | None = None,
@@ -181,7 +120,7 @@ class RunCoordinator:
         self.driver = driver
         self.run_document = spec.run_document
         self.expect_recorder = expect_recorder
-        self.waits = waits
+        self.waits = waits or Waits()
         self.progress = progress
         self.clock = clock or SystemClock()
         self.faults = plan_document(spec.faults)  # what config/<id> serves of the plan
@@ -203,7 +142,7 @@ class RunCoordinator:
         self._recorder_alive = False
         self._summaries: dict[str, SummaryMsg] = {}
         self.crashed: dict[str, float] = {}
-        self.recorder_report: dict[str, Any] | None = None
+        self.recorder_report: JSONObject | None = None
         self.control = 0
         self.joined_at = self.stepped_at = 0.0
 

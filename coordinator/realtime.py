@@ -15,9 +15,11 @@ from __future__ import annotations
 
 from typing import Any
 
+from bus.data import JSONObject
 from bus.messages import GrantMsg, encode
 from bus.transport import Bus
-from coordinator.lifecycle import RunCoordinator, RunSpec, crashes_of
+from coordinator.lifecycle import RunCoordinator
+from coordinator.spec import RunSpec, crashes_of
 from topology.model import Topology
 
 
@@ -52,7 +54,7 @@ class RealtimeClock:
     def attach(self, run: RunCoordinator) -> None:
         self.run = run
 
-    def start_fields(self) -> dict[str, Any]:
+    def start_fields(self) -> JSONObject:
         """Rule 1."""
         self.t0 = self.run.clock.wall() + start_lead(self.topology.n)
         return {"t0": self.t0, "speed": self.speed}

@@ -4,7 +4,6 @@ receiver-side fault layer, driven by the sequencer shared with the virtual clock
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -13,6 +12,7 @@ from agents.core import AgentCore, AgentReport, Broadcast, TracePoint
 from agents.runtime import AgentRuntime, CopyOutcome
 from bus.plan import Cause, EventKind, Tag
 from coordinator.sequencer import MAX_EVENTS, Sequencer
+from coordinator.summary import LinkRow
 from faults.inbox import Fates
 from topology.model import FloatArray, Topology
 
@@ -32,14 +32,14 @@ class SimulationResult:
     broadcasts: list[Broadcast]
     reports: list[AgentReport]
     traces: list[list[TracePoint]] = field(default_factory=list)
-    links: list[dict[str, Any]] = field(default_factory=list)
+    links: list[LinkRow] = field(default_factory=list)
     delayed_applied: list[tuple[float, str, str, int]] = field(default_factory=list)
     stale: list[tuple[float, str, str, int]] = field(default_factory=list)
 
 
 def links_table(
     topology: Topology, runtimes: list[AgentRuntime], reports: list[AgentReport]
-) -> list[dict[str, Any]]:
+) -> list[LinkRow]:
     """One row per directed link, DESIGN section 7: {from, to, sent, delivered, dropped, delayed, stale}."""
     return link_rows(
         topology,
@@ -50,7 +50,7 @@ def links_table(
 
 def link_rows(
     topology: Topology, sent: dict[str, int], counts: dict[str, dict[str, dict[str, int]]]
-) -> list[dict[str, Any]]:
+) -> list[LinkRow]:
     """The links table from each sender's broadcast count and each receiver's link counts."""
     out = []
     for e in topology.edges:
@@ -58,13 +58,12 @@ def link_rows(
             a, b = topology.agents[frm], topology.agents[to]
             c = counts.get(b, {}).get(a, {})
             out.append(
-                {
-                    "from": a,
-                    "to": b,
-                    "sent": sent.get(a, 0),
-                    **{k: int(c.get(k, 0)) for k in ("delivered", "dropped", "delayed", "stale")},
-                }
-            )
+                LinkRow({
+                    "from": a, "to": b, "sent": sent.get(a, 0), "delivered": int(c.get("delivered", 0)),
+                    "dropped": int(c.get("dropped", 0)), "delayed": int(c.get("delayed", 0)),
+                    "stale": int(c.get("stale", 0)),
+                })
+            )  # fmt: skip
     return out
 
 

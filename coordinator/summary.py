@@ -1,14 +1,23 @@
-"""The run summary of DESIGN section 3, the same keys for every clock."""
+"""The run summary (docs/design.md, "Run summary"), the same keys for every clock."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
 from agents.core import AgentReport, state_at
 from topology.model import FloatArray, Topology
+
+# The run summary as JSON-ready data: its keys are the contract of docs/design.md.
+Summary = dict[str, Any]
+
+# One row of the links table: what became of the copies on one directed link.
+LinkRow = TypedDict(
+    "LinkRow",
+    {"from": str, "to": str, "sent": int, "delivered": int, "dropped": int, "delayed": int, "stale": int},
+)
 
 
 def consensus_error(topology: Topology, states: FloatArray, agents: Sequence[int] | None = None) -> float:
@@ -45,13 +54,13 @@ def build_summary(
     clock: str,
     t_end: float,
     reports: Sequence[AgentReport],
-    links: list[dict[str, Any]] | None = None,
+    links: list[LinkRow] | None = None,
     **extra: Any,
-) -> dict[str, Any]:
+) -> Summary:
     """The summary dict (JSON-ready; floats stay exact under ``json``).
 
     The consensus error is over the agents alive at the horizon; ``links`` is the table of
-    DESIGN section 7 (one row per directed link).
+    docs/design.md (one row per directed link).
     """
     agents = list(topology.agents)
     by_agent = {r.agent: r for r in reports}
@@ -59,7 +68,7 @@ def build_summary(
     alive = [k for k, r in enumerate(ordered) if r.crashed is None]
     states = np.array([ordered[k].final_state for k in alive], dtype=np.float64).reshape(len(alive), -1)
     t_sf = max((r.saturated_until for r in ordered), default=0.0)
-    summary: dict[str, Any] = {
+    summary: Summary = {
         "topology": topology.name,
         "clock": clock,
         "t_end": t_end,

@@ -17,11 +17,13 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from bus.messages import BadMessage, PlanMsg, decode, encode_grant
-from bus.plan import Cause, EventKind, Tag, decode_answer
+from bus.data import JSONObject
+from bus.messages import BadMessage, PlanMsg, decode, decode_answer, encode_grant
+from bus.plan import Cause, EventKind, Tag
 from bus.transport import Bus
-from coordinator.lifecycle import Phase, RunCoordinator, RunFailed, RunSpec, crashes_of
+from coordinator.lifecycle import Phase, RunCoordinator
 from coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
+from coordinator.spec import RunFailed, RunSpec, crashes_of
 from topology.model import Topology
 
 _KINDS = {EventKind.FIRE: "fire", EventKind.DELIVER: "deliver", EventKind.CRASH: "crash"}
@@ -57,7 +59,7 @@ class VirtualClock:
         self._clock_keys = [run.keys.clock(a) for a in self.topology.agents]
         run.bus.subscribe(f"{run.keys.root}/agent/*/plan", run.guarded(self._on_plan))
 
-    def start_fields(self) -> dict[str, Any]:
+    def start_fields(self) -> JSONObject:
         return {}
 
     def begin(self) -> None:

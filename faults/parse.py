@@ -12,6 +12,7 @@ from typing import Any
 
 import yaml
 
+from bus.data import JSONObject
 from faults.plan import Delay, FaultPlan, FaultPlanError, LinkRule
 
 CLOCKS = ("exact", "virtual", "realtime")
@@ -30,7 +31,7 @@ try:  # the C loader is several times faster; PyYAML built without libyaml lacks
 except AttributeError:  # pragma: no cover - depends on how PyYAML was built
     _Loader = yaml.SafeLoader
 
-def load_fault_document(path: Path) -> dict[str, Any]:
+def load_fault_document(path: Path) -> JSONObject:
     """Read a YAML plan file: its raw document, not yet checked (see :func:`parse_fault_plan`).
 
     Raises FaultPlanError naming the file if it cannot be read, is larger than 1 MiB, is not
@@ -78,7 +79,7 @@ class _Checker:
 
     # numbers ---------------------------------------------------------------------------------
 
-    def number(self, value: Any, where: str) -> float:
+    def number(self, value: object, where: str) -> float:
         """A finite int or float (not bool, not a string) as a float."""
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(where, f"{_show(value)} is not a number")
@@ -90,14 +91,14 @@ class _Checker:
             raise self.fail(where, f"{_show(value)} is not a finite number")
         return out
 
-    def sim_time(self, value: Any, where: str) -> float:
+    def sim_time(self, value: object, where: str) -> float:
         """A number in [0, horizon]."""
         out = self.number(value, where)
         if not 0.0 <= out <= self.horizon:
             raise self.fail(where, f"{_show(value)} is outside the run [0, {_show(self.horizon)}]")
         return out
 
-    def pair(self, value: Any, where: str, what: str) -> tuple[float, float]:
+    def pair(self, value: object, where: str, what: str) -> tuple[float, float]:
         """Two finite numbers given as a list."""
         if not isinstance(value, list | tuple) or len(value) != 2:
             raise self.fail(where, f"{_show(value)} is not {what}")
@@ -105,7 +106,7 @@ class _Checker:
 
     # structure -------------------------------------------------------------------------------
 
-    def mapping(self, value: Any, where: str, known: tuple[str, ...]) -> dict[Any, Any]:
+    def mapping(self, value: object, where: str, known: tuple[str, ...]) -> dict[Any, Any]:
         if not isinstance(value, dict):
             raise self.fail(where, f"expected a mapping, got {_kind(value)}")
         for key in value:
@@ -123,7 +124,7 @@ class _Checker:
             raise self.fail(key, f"{len(value)} {noun}, more than the limit of {limit}")
         return value
 
-    def agent_id(self, value: Any, where: str) -> str:
+    def agent_id(self, value: object, where: str) -> str:
         # YAML reads `from: 1` as an int; ids are strings everywhere else, so accept and convert.
         if isinstance(value, int) and not isinstance(value, bool):
             value = str(value)
@@ -133,7 +134,7 @@ class _Checker:
             raise self.fail(where, f"unknown agent {_show(value)} (known: {_few(self.order)})")
         return value
 
-    def ids(self, value: Any, where: str) -> frozenset[str] | None:
+    def ids(self, value: object, where: str) -> frozenset[str] | None:
         """``"*"`` (None), one id, or a non-empty list of ids."""
         if value == "*":
             return None
@@ -160,7 +161,7 @@ class _Checker:
             raise self.fail("seed", f"{_show(value)} is not an integer in [0, 2**63)")
         return int(value)
 
-    def delay(self, value: Any, where: str) -> Delay:
+    def delay(self, value: object, where: str) -> Delay:
         raw = self.mapping(value, where, _DELAY_KEYS)
         if len(raw) != 1:
             got = ", ".join(str(k) for k in raw) or "none"
@@ -184,7 +185,7 @@ class _Checker:
             raise self.fail(where, f"mean {_show(arg)} is not positive")
         return Delay("exponential", mean)
 
-    def rule(self, value: Any, where: str) -> LinkRule:
+    def rule(self, value: object, where: str) -> LinkRule:
         raw = self.mapping(value, where, _RULE_KEYS)
         for key in ("from", "to"):
             if key not in raw:
@@ -208,7 +209,7 @@ class _Checker:
             window = (start, until)
         return LinkRule(senders, receivers, drop, delay, window)
 
-    def agent_entry(self, value: Any, where: str) -> tuple[str, float] | tuple[str, float, float]:
+    def agent_entry(self, value: object, where: str) -> tuple[str, float] | tuple[str, float, float]:
         raw = self.mapping(value, where, _AGENT_KEYS)
         if "agent" not in raw:
             raise self.fail(where, "missing 'agent'")
@@ -278,14 +279,14 @@ def parse_fault_plan(
     return FaultPlan(seed=seed, links=links, crashes=tuple(crashes), pauses=tuple(pauses))
 
 
-def shorthand_rule(drop: float | None, delay: float | None) -> dict[str, Any] | None:
+def shorthand_rule(drop: float | None, delay: float | None) -> JSONObject | None:
     """The raw rule that ``--drop P`` and ``--delay S`` stand for (None when neither is given).
 
     ``{from: "*", to: "*", drop: P, delay: {constant: S}}``, with only the keys given.
     """
     if drop is None and delay is None:
         return None
-    rule: dict[str, Any] = {"from": "*", "to": "*"}
+    rule: JSONObject = {"from": "*", "to": "*"}
     if drop is not None:
         rule["drop"] = drop
     if delay is not None:
@@ -294,7 +295,7 @@ def shorthand_rule(drop: float | None, delay: float | None) -> dict[str, Any] | 
 
 
 def build_plan(
-    doc: dict[str, Any] | None,
+    doc: JSONObject | None,
     *,
     drop: float | None,
     delay: float | None,
@@ -321,7 +322,7 @@ def build_plan(
         raise check.fail("--delay", f"{_show(delay)} is negative")
     if seed is not None and not _is_seed(seed):
         raise check.fail("--fault-seed", f"{_show(seed)} is not an integer in [0, 2**63)")
-    merged: dict[str, Any] = dict(doc) if doc is not None else {}
+    merged: JSONObject = dict(doc) if doc is not None else {}
     rule = shorthand_rule(drop, delay)
     if rule is not None:
         links = merged.get("links")
@@ -339,17 +340,17 @@ def build_plan(
 # --- message helpers --------------------------------------------------------------------------
 
 
-def _is_seed(value: Any) -> bool:
+def _is_seed(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < _SEED_LIMIT
 
 
-def _show(value: Any, limit: int = 40) -> str:
+def _show(value: object, limit: int = 40) -> str:
     """A value for a message: its repr, cut short so that one bad item cannot flood the line."""
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _kind(value: Any) -> str:
+def _kind(value: object) -> str:
     return "nothing" if value is None else type(value).__name__
 
 

@@ -21,7 +21,9 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
+
+from bus.data import JSONObject
 
 # The largest double below 1: uniform_draw can round up to exactly 1.0 (chance 2**-54), where
 # log1p(-u) has no value; the exponential draw uses this instead.
@@ -65,7 +67,7 @@ class Delay:
             return self.a + (self.b - self.a) * u
         return -self.a * math.log1p(-min(u, _BELOW_ONE))
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JSONObject:
         """The YAML form: ``{constant: S}``, ``{uniform: [A, B]}`` or ``{exponential: MEAN}``."""
         if self.kind == "uniform":
             return {"uniform": [self.a, self.b]}
@@ -94,9 +96,9 @@ class LinkRule:
             return False
         return self.window is None or self.window[0] <= t < self.window[1]
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JSONObject:
         """The YAML form, normalised: ids as sorted lists, only the keys that say something."""
-        out: dict[str, Any] = {"from": _ids_out(self.senders), "to": _ids_out(self.receivers)}
+        out: JSONObject = {"from": _ids_out(self.senders), "to": _ids_out(self.receivers)}
         if self.drop:
             out["drop"] = self.drop
         if self.delay is not None:
@@ -148,12 +150,12 @@ class FaultPlan:
             return delay.a
         return delay.draw(uniform_draw(self.seed, "delay", sender, receiver, seq))
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JSONObject:
         """The plan's YAML document, normalised; plain data (JSON and msgpack safe).
 
         Crash entries come before pause entries; :func:`faults.parse.parse_fault_plan` gives this plan back.
         """
-        agents: list[dict[str, Any]] = [{"agent": a, "crash": t} for a, t in self.crashes]
+        agents: list[JSONObject] = [{"agent": a, "crash": t} for a, t in self.crashes]
         agents += [{"agent": a, "pause": [at, d]} for a, at, d in self.pauses]
         return {"seed": self.seed, "links": [r.to_dict() for r in self.links], "agents": agents}
 

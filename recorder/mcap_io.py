@@ -26,9 +26,10 @@ from mcap.records import Channel, Chunk, Footer, Header, McapRecord, Message, Me
 from mcap.writer import CompressionType, Writer
 from pydantic import ValidationError
 
+from bus.data import JSONObject
 from bus.messages import ControlMsg, FaultMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg
 
-SCHEMAS: dict[str, Any] = {
+SCHEMAS: JSONObject = {
     "state": StateMsg,
     "plan": PlanMsg,
     "clock": GrantMsg,
@@ -58,7 +59,7 @@ class RecordingWriter:
     def _schema(self, kind: str) -> int:
         if kind not in self._schemas:
             model = SCHEMAS.get(kind)
-            schema: dict[str, Any] = model.model_json_schema() if model is not None else REJECTED_SCHEMA
+            schema: JSONObject = model.model_json_schema() if model is not None else REJECTED_SCHEMA
             if kind == "fault":
                 schema["properties"]["receiver"] = {"type": "string"}
             name = f"etswarm.{model.__name__ if model is not None else 'Rejected'}"
@@ -68,7 +69,7 @@ class RecordingWriter:
         return self._schemas[kind]
 
     def add(
-        self, topic: str, kind: str, data: dict[str, Any], log_ns: int, publish_ns: int, seq: int
+        self, topic: str, kind: str, data: JSONObject, log_ns: int, publish_ns: int, seq: int
     ) -> None:
         """One message on ``topic`` (kind: state, plan, clock, control, summary, rejected)."""
         if topic not in self._channels:
@@ -98,17 +99,17 @@ class RecordingWriter:
 class Recording:
     """A recording read back: its run description, messages and verification."""
 
-    run: dict[str, Any]
-    verification: dict[str, Any] | None
+    run: JSONObject
+    verification: JSONObject | None
     topic_counts: Counter[str]
-    states: list[tuple[str, dict[str, Any]]]  # (agent, message) in file order
+    states: list[tuple[str, JSONObject]]  # (agent, message) in file order
     control_messages: int
     rejected: int
     first_ns: int | None
     last_ns: int | None
-    summaries: dict[str, dict[str, Any]] = field(default_factory=dict)
+    summaries: dict[str, JSONObject] = field(default_factory=dict)
     truncated: bool = False  # the file ends without a footer (the recorder crashed)
-    faults: list[dict[str, Any]] = field(default_factory=list)  # the faults channel, in file order
+    faults: list[JSONObject] = field(default_factory=list)  # the faults channel, in file order
 
     @property
     def broadcasts(self) -> Counter[str]:
@@ -134,12 +135,12 @@ def read_recording(path: Path) -> Recording:
     its first records). A file that does not start with the MCAP magic, or whose run description,
     verification or messages are not what the recorder writes, raises :class:`RecordingError`.
     """
-    run: dict[str, Any] | None = None
-    verification: dict[str, Any] | None = None
+    run: JSONObject | None = None
+    verification: JSONObject | None = None
     counts: Counter[str] = Counter()
-    states: list[tuple[str, dict[str, Any]]] = []
-    summaries: dict[str, dict[str, Any]] = {}
-    faults: list[dict[str, Any]] = []
+    states: list[tuple[str, JSONObject]] = []
+    summaries: dict[str, JSONObject] = {}
+    faults: list[JSONObject] = []
     control = rejected = 0
     first = last = None
     footer = False
@@ -187,7 +188,7 @@ def _json(text: str | bytes, what: str) -> Any:
         raise RecordingError(f"not an etswarm recording ({what} is not JSON)") from None
 
 
-def _metadata(record: Metadata) -> dict[str, Any]:
+def _metadata(record: Metadata) -> JSONObject:
     return {k: _json(v, f"{record.name} metadata '{k}'") for k, v in record.metadata.items()}
 
 
@@ -204,7 +205,7 @@ _RUN_FIELDS: dict[str, tuple[type, ...]] = {
 _KIND = {dict: "map", list: "list", str: "string", int: "number", float: "number", bool: "boolean"}
 
 
-def _run_description(run: dict[str, Any]) -> dict[str, Any]:
+def _run_description(run: JSONObject) -> JSONObject:
     for key, types in _RUN_FIELDS.items():
         value = run.get(key)
         if key not in run:
@@ -221,7 +222,7 @@ def _run_description(run: dict[str, Any]) -> dict[str, Any]:
     return run
 
 
-def _verification(data: dict[str, Any]) -> dict[str, Any]:
+def _verification(data: JSONObject) -> JSONObject:
     ok = isinstance(data.get("ok"), bool)
     counts = all(isinstance(data.get(k), int) for k in ("recorded_broadcasts", "sent_broadcasts"))
     if not (ok and counts):
@@ -236,7 +237,7 @@ def _agent_of(channel: Channel) -> str:
     return parts[3]
 
 
-def _message(channel: Channel, record: Message, model: Any) -> dict[str, Any]:
+def _message(channel: Channel, record: Message, model: Any) -> JSONObject:
     data = _json(record.data, f"a message on {channel.topic}")
     if not isinstance(data, dict):
         raise RecordingError(f"not an etswarm recording (a message on {channel.topic} is not a map)")

@@ -30,9 +30,9 @@ import json
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from agents.acceptance import refuse_state
+from bus.data import JSONObject
 from bus.keys import RunKeys
 from bus.messages import (
     BadMessage,
@@ -43,6 +43,7 @@ from bus.messages import (
     ReportMsg,
     StateMsg,
     SummaryMsg,
+    WireMessage,
     decode,
     decode_obj,
     encode,
@@ -52,7 +53,7 @@ from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWrite
 from recorder.verify import verify_counts
 
 # The message model of each kind of key: agent/<id>/<kind>, and the run's own clock/control.
-_MODELS: dict[str, Any] = {
+_MODELS: dict[str, type[WireMessage]] = {
     "plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg, "fault": FaultMsg, "clock": GrantMsg,
     "control": ControlMsg,
 }  # fmt: skip
@@ -66,7 +67,7 @@ class RecorderFailed(RuntimeError):
     """The recording broke off (the coordinator vanished, the disk is full); the text says why."""
 
 
-def fetch_run(bus: Bus, keys: RunKeys, timeout: float) -> dict[str, Any]:
+def fetch_run(bus: Bus, keys: RunKeys, timeout: float) -> JSONObject:
     """The run description from the coordinator's ``run`` queryable, retrying until ``timeout``."""
     reply = ask(bus, keys.run, timeout)
     if reply is None:
@@ -107,7 +108,7 @@ class RecorderNode:
         self.rejected = 0
         self.faults = 0
 
-    def run(self) -> dict[str, Any]:
+    def run(self) -> JSONObject:
         keys = self.keys
         run = fetch_run(self.bus, keys, self.run_timeout)
         agents = [str(a) for a in run["agents"]]
@@ -139,7 +140,7 @@ class RecorderNode:
         elif self._coordinator_seen:
             self._coordinator_lost = True
 
-    def _record_run(self, writer: RecordingWriter, agents: list[str]) -> dict[str, Any]:
+    def _record_run(self, writer: RecordingWriter, agents: list[str]) -> JSONObject:
         keys = self.keys
         drain = self.bus.subscribe_drain(keys.everything)
         self.bus.watch_tokens(keys.alive("coordinator", "*"), self._on_coordinator)
@@ -206,13 +207,13 @@ class RecorderNode:
         """Write one message; the kind of a control message (start, stop, done), else None."""
         where = self.keys.parse(key)
         kind = where.kind if where is not None else ""
-        model: Any = _MODELS.get(kind)
+        model = _MODELS.get(kind)
         if where is None or model is None:
             return None  # config/run queries, liveliness, the recorder's own report
         agent = where.agent or ""
         try:
             msg = decode(model, payload)
-            if kind == "state":
+            if isinstance(msg, StateMsg):
                 self._check_state(agent, msg)
         except BadMessage as exc:
             self.rejected += 1
@@ -223,17 +224,17 @@ class RecorderNode:
         data = msg.model_dump()
         wall_ns = int(data.get("wall", 0.0) * 1e9)
         seq = 0
-        if kind == "state":
+        if isinstance(msg, StateMsg):
             seq = msg.seq
             if agent in seqs:
                 seqs[agent].append(seq)
-        elif kind == "summary":
+        elif isinstance(msg, SummaryMsg):
             sent[agent] = msg.broadcasts
         elif kind == "fault":
             key, data = self.keys.faults, {"receiver": agent, **data}
             self.faults += 1
         writer.add(key, kind, data, log_ns, wall_ns, seq)
-        if kind != "control":
+        if not isinstance(msg, ControlMsg):
             return None
         self._done = self._done or msg.kind == "done"
         return str(msg.kind)

@@ -20,6 +20,7 @@ from typing import Any
 
 from agents.config import agent_config
 from agents.core import AgentCore, AgentReport, TracePoint
+from bus.data import JSONObject
 from topology.model import Topology
 
 
@@ -32,9 +33,9 @@ class Replay:
 
 def replay(
     topology: Topology,
-    states: Sequence[tuple[str, dict[str, Any]]],
+    states: Sequence[tuple[str, JSONObject]],
     t_end: float,
-    faults: Sequence[dict[str, Any]] = (),
+    faults: Sequence[JSONObject] = (),
     max_silence: float | None = None,
 ) -> Replay:
     """Replay ``(agent, state message)`` pairs and the fault records; initial broadcasts are seq 1."""
@@ -108,7 +109,7 @@ def replay(
 
 def replay_applied(
     topology: Topology,
-    states: Sequence[tuple[str, dict[str, Any]]],
+    states: Sequence[tuple[str, JSONObject]],
     applied: dict[str, list[tuple[str, int, float]]],
     t_end: float,
     crashed: dict[str, float] | None = None,

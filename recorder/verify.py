@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from typing import Any
+
+from bus.data import JSONObject
 
 
 def verify_counts(
     agents: Iterable[str], recorded_seqs: Mapping[str, list[int]], sent: Mapping[str, int]
-) -> dict[str, Any]:
+) -> JSONObject:
     """Per agent: recorded == sent and the seqs are exactly 1..sent (no gap, no repeat)."""
-    per: dict[str, Any] = {}
+    per: JSONObject = {}
     for a in agents:
         seqs = recorded_seqs.get(a, [])
         n_sent = sent.get(a)

@@ -9,7 +9,7 @@ from typing import Any
 from agents.node import AgentNode, AgentOutcome, CoordinatorLost
 from bus.transport import MemoryBus
 from coordinator.launch import make_run_document
-from coordinator.lifecycle import CoordinatorOutcome, RunSpec, Waits
+from coordinator.spec import CoordinatorOutcome, RunSpec, Waits
 from coordinator.virtual import VirtualCoordinator
 from recorder.node import RecorderNode
 from topology import Topology

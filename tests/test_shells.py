@@ -13,7 +13,7 @@ from bus.clock import ManualClock
 from bus.keys import RunKeys
 from bus.messages import ControlMsg, encode
 from bus.transport import MemoryBus
-from coordinator.lifecycle import RunFailed, RunSpec, Waits
+from coordinator.spec import RunFailed, RunSpec, Waits
 from coordinator.virtual import VirtualCoordinator
 from topology import load_topology
 from topology.initial import initial_states

@@ -8,9 +8,9 @@ balanced by construction and Assumption 1 holds (definite edges span it).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+
+from topology.model import Document
 
 
 def random_network_document(
@@ -22,7 +22,7 @@ def random_network_document(
     eig_range: tuple[float, float] = (1.0, 5.0),
     horizon: float = 2.0,
     gain: str = "local",
-) -> dict[str, Any]:
+) -> Document:
     """A topology document (the YAML format as a dict) for a random balanced network."""
     if n < 2:
         raise ValueError("a random network needs at least 2 agents")

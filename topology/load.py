@@ -9,7 +9,6 @@ from __future__ import annotations
 import re
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 from pydantic import ValidationError
 
@@ -18,7 +17,7 @@ from topology.checks import build_topology
 from topology.errors import TopologyError
 from topology.generate import random_network_document
 from topology.limits import check_agents, check_dimension, check_file_size, file_limit
-from topology.model import Topology
+from topology.model import Document, Topology
 from topology.schema import TopologySpec
 
 _RANDOM = re.compile(r"^random-(\d+)(?:-(\d+))?$")
@@ -31,7 +30,7 @@ def builtin_names() -> list[str]:
     return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
-def load_document(ref: str) -> tuple[dict[str, Any], str]:
+def load_document(ref: str) -> tuple[Document, str]:
     """The raw document for a path or name, and a label for messages."""
     match = _RANDOM.match(ref)
     if match:
@@ -66,7 +65,7 @@ def read_text_bounded(path: Path, label: str) -> str:
         raise TopologyError(f"{label}: cannot read ({exc})") from None
 
 
-def _parse(text: str, label: str) -> dict[str, Any]:
+def _parse(text: str, label: str) -> Document:
     doc = parse_yaml(text, label)
     if not isinstance(doc, dict):
         raise TopologyError(f"{label}: expected a mapping at the top level")
@@ -79,7 +78,7 @@ def _first_error(exc: ValidationError) -> str:
     return f"{where}: {err['msg']}"
 
 
-def effective_document(doc: dict[str, Any], overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+def effective_document(doc: Document, overrides: Document | None = None) -> Document:
     """The document with protocol/horizon overrides applied (the input is not changed)."""
     doc = dict(doc)
     for key, value in (overrides or {}).items():
@@ -95,7 +94,7 @@ def effective_document(doc: dict[str, Any], overrides: dict[str, Any] | None = N
 
 
 def topology_from_document(
-    doc: dict[str, Any], label: str, overrides: dict[str, Any] | None = None
+    doc: Document, label: str, overrides: Document | None = None
 ) -> Topology:
     """Validate a raw document (with protocol/horizon overrides) and build the Topology."""
     doc = effective_document(doc, overrides)
@@ -111,7 +110,7 @@ def topology_from_document(
         raise TopologyError(f"{label}: {exc}") from None
 
 
-def _check_sizes(doc: dict[str, Any], label: str) -> None:
+def _check_sizes(doc: Document, label: str) -> None:
     """The dimension and agent limits, before validation builds anything of their size."""
     d, agents = doc.get("dimension"), doc.get("agents")
     if isinstance(d, int | float) and not isinstance(d, bool) and d == d:
@@ -120,7 +119,7 @@ def _check_sizes(doc: dict[str, Any], label: str) -> None:
         check_agents(label, len(agents))
 
 
-def load_topology(ref: str, overrides: dict[str, Any] | None = None) -> Topology:
+def load_topology(ref: str, overrides: Document | None = None) -> Topology:
     """Load, override and check the topology at path or built-in name ``ref``.
 
     ``overrides`` maps protocol keys (``saturation``, ``rho``, ``delta``, ``beta``, ``theta``,

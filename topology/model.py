@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -10,6 +11,8 @@ from numpy.typing import NDArray
 from topology.protocol import GainRule, Protocol
 
 FloatArray = NDArray[np.float64]
+# A topology document as read from YAML, before topology.schema has checked it.
+Document = dict[str, Any]
 __all__ = ["Edge", "FloatArray", "GainRule", "InputEdge", "Protocol", "Topology"]
 
 

@@ -4,18 +4,18 @@ data (docs/design.md: it shares ``agents``, ``gains`` and ``bipartition`` with t
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import numpy as np
 
+from bus.data import JSONObject
 from topology.model import Topology
 
 
-def check_report(topology: Topology) -> dict[str, Any]:
+def check_report(topology: Topology) -> JSONObject:
     """The `check` result: shares `agents`, `gains`, `bipartition` with the run summary."""
     agents = list(topology.agents)
     n, d = topology.n, topology.dimension
-    assumption2: dict[str, Any] | None = None
+    assumption2: JSONObject | None = None
     if topology.leader_follower:
         total = sum(e.abs_weight for e in topology.input_edges)
         assumption2 = {"holds": True, "sum_abs_B_eigenvalues": np.linalg.eigvalsh(total).tolist()}

@@ -1,0 +1,72 @@
+"""The parts a run's coordinator is built from and what it returns: what the run is
+(:class:`RunSpec`), how long each phase may stall (:class:`Waits`), the outcome."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from agents.core import AgentReport
+from bus.data import JSONObject
+from bus.messages import SummaryMsg
+from topology.model import FloatArray, Topology
+
+if TYPE_CHECKING:
+    from faults.plan import FaultPlan
+
+Progress = Callable[[float, int], None]  # (sim time, broadcasts so far), on the terminal
+
+
+def plan_document(faults: FaultPlan | None) -> JSONObject | None:
+    """A fault plan as plain data, if it does anything."""
+    return faults.to_dict() if faults is not None and faults.active else None
+
+
+def crashes_of(faults: FaultPlan | None) -> tuple[tuple[str, float], ...]:
+    """The crashes of a fault plan: the clock driver's events."""
+    return tuple(faults.crashes) if faults is not None else ()
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What a run is: its id, topology, initial states (n, d), horizon, faults and keepalive,
+    and the document the ``run`` queryable serves the recorder."""
+
+    run_id: str
+    topology: Topology
+    x0: FloatArray
+    t_end: float
+    faults: FaultPlan | None = None
+    max_silence: float | None = None
+    run_document: JSONObject = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Waits:
+    """How long each phase may go without progress before the run fails (seconds)."""
+
+    join: float = 60.0
+    step: float = 20.0
+
+
+class RunFailed(RuntimeError):
+    """The distributed run cannot go on; the message names the agent and the reason."""
+
+
+@dataclass
+class CoordinatorOutcome:
+    """What the coordinator learned: agent summaries and the control traffic it saw."""
+
+    reports: list[AgentReport]
+    summaries: dict[str, SummaryMsg]
+    grants: int
+    plans: int
+    control: int
+    wall_seconds: float
+    recorder_report: JSONObject | None = None
+    step_walls: list[float] = field(default_factory=list)
+    join_seconds: float = 0.0
+    steps_seconds: float = 0.0
+    steps_cpu_seconds: float | None = None  # CPU of every process of the swarm while stepping
+    crashed: dict[str, float] = field(default_factory=dict)
