@@ -64,7 +64,7 @@ class Broadcast:
 
 @dataclass
 class AgentReport:
-    """What an agent knows of its own run (DESIGN section 3, per-agent parts of the summary)."""
+    """What an agent knows of its own run (docs/design.md, per-agent parts of the summary)."""
 
     agent: str
     broadcasts: int

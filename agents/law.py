@@ -1,4 +1,4 @@
-"""The event-triggered law in closed form (paper, sections 4.2 and 5.2; DESIGN section 1).
+"""The event-triggered law in closed form (paper, sections 4.2 and 5.2; docs/design.md).
 
 Between two events that touch agent i the hat input is constant, so with ``s = sat_D(u_hat)``
 and ``tau`` the time since the last such event everything is explicit:
@@ -11,7 +11,7 @@ and ``tau`` the time since the last such event everything is explicit:
       psi(tau) = psi0 e^z + delta [(g - varpi c) tau phi_1 - varpi b tau^2 phi_2
                                    - 2 varpi a tau^3 phi_3]
 
-  This is the DESIGN's ``p2 tau^2 + p1 tau + p0 + (psi0 - p0) e^(-beta tau)`` rewritten so that
+  This is docs/design.md's ``p2 tau^2 + p1 tau + p0 + (psi0 - p0) e^(-beta tau)`` rewritten so that
   no two large terms cancel (p0 and p1 grow with varpi; the phi form stays accurate to a few
   ulps for any gain);
 * the trigger function of eq. (9), ``F(tau) = theta (varpi ||e||^2 - g) - psi(tau)``, is a

@@ -1,6 +1,6 @@
 """The agent's real-time driver: wake at the next trigger instant or message, on wall time.
 
-Rules (DESIGN section 4, real time; section 7, faults):
+Rules (docs/design.md, real time; section 7, faults):
 
 1. Sim time is ``speed (wall - t0)``, ``t0`` from the start message, read on a monotonic
    clock anchored at the start (a wall clock step cannot move it back); before t0 it is 0.

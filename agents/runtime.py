@@ -1,7 +1,7 @@
 """One agent as every clock drives it: its sans-io core behind its receiver-side fault layer.
 
 The exact clock (``simulate``) and the agent shells drive this same object, so that they
-apply the same copies at the same times (DESIGN section 7); the core and the law never know
+apply the same copies at the same times (docs/design.md); the core and the law never know
 about faults. Rules:
 
 1. A neighbour's copy goes through the inbox first (:mod:`faults.inbox`): dropped, held, or

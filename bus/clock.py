@@ -14,7 +14,7 @@ from typing import Protocol
 
 
 class ClockKind(StrEnum):
-    """The run's clock (DESIGN section 4): the names the summary and the wire carry."""
+    """The run's clock (docs/design.md): the names the summary and the wire carry."""
 
     EXACT = "exact"  # in one process, the sequencer over every agent core
     VIRTUAL = "virtual"  # distributed, the coordinator grants every event

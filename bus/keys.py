@@ -1,4 +1,4 @@
-"""Key expressions of a run (DESIGN section 3): ``etswarm/<run-id>/...``; the sender is the key.
+"""Key expressions of a run (docs/design.md): ``etswarm/<run-id>/...``; the sender is the key.
 
 ::
 

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 
 class EventKind(IntEnum):
-    """What happens at an event, valued in tie order at one sim time (DESIGN section 7)."""
+    """What happens at an event, valued in tie order at one sim time (docs/design.md)."""
 
     CRASH = 0
     DELIVER = 1

@@ -1,8 +1,9 @@
 """The single I/O seam (httpx's transport habit): every shell talks to a :class:`Bus`.
 
 ``ZenohBus`` is the real one; ``MemoryBus`` delivers in-process with the same semantics (tests
-replace the network with it); ``faults.inbox.Inbox`` wraps either to drop or delay messages.
-Handlers run on the bus's threads: they must only hand the message over (e.g. to a queue).
+replace the network with it). Faults are not a bus: the receiver's inbox
+(:mod:`faults.inbox`) decides each copy's fate after the bus delivered it. Handlers run on the
+bus's threads: they must be short (the shells take their own lock and never block there).
 """
 
 from __future__ import annotations

@@ -44,10 +44,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
-        if args.command is None:
-            parser.print_usage(sys.stderr)
-            print("etswarm: error: name a command (etswarm --help lists them)", file=sys.stderr)
-            return EXIT_USAGE
+        if args.command is None:  # bare `etswarm`: what it can do, not an error
+            parser.print_help()
+            return 0
         status: int = args.handler(args)
         return status
     except (UsageError, TopologyError) as exc:

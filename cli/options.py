@@ -11,7 +11,7 @@ import argparse
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from bus.clock import ClockKind
 from bus.data import JSONObject
@@ -29,6 +29,13 @@ class UsageError(Exception):
 
 
 class Parser(argparse.ArgumentParser):
+    """argparse with the one-line error contract, and no abbreviated options (``--run`` is the
+    alias of ``--run-id`` only where a member joins a run, never a prefix of another option)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:
         # argparse prints the usage block; keep the one-line contract instead.
         raise UsageError(message)

@@ -210,7 +210,7 @@ class Pauses:
 
 
 def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[LinkRow]:
-    """The links table (DESIGN section 7) from the senders' counts and the receivers' summaries."""
+    """The links table (docs/design.md) from the senders' counts and the receivers' summaries."""
     sums = outcome.summaries
     sent = {a: s.broadcasts for a, s in sums.items()}
     return link_rows(topology, sent, {a: s.links for a, s in sums.items()})

@@ -1,4 +1,4 @@
-"""The coordinator's lifecycle of a run, whatever the clock (DESIGN sections 3 and 4).
+"""The coordinator's lifecycle of a run, whatever the clock (docs/design.md).
 
 Rules:
 

@@ -1,4 +1,4 @@
-"""The real-time clock: nobody sequences anything (DESIGN section 4, real time).
+"""The real-time clock: nobody sequences anything (docs/design.md, real time).
 
 The clock driver of :class:`coordinator.lifecycle.RunCoordinator`. Rules:
 

@@ -1,4 +1,4 @@
-"""The next-event sequencer shared by the exact and the virtual clock (DESIGN sections 4 and 7).
+"""The next-event sequencer shared by the exact and the virtual clock (docs/design.md).
 
 Rules:
 

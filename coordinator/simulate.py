@@ -40,7 +40,7 @@ class SimulationResult:
 def links_table(
     topology: Topology, runtimes: list[AgentRuntime], reports: list[AgentReport]
 ) -> list[LinkRow]:
-    """One row per directed link, DESIGN section 7: {from, to, sent, delivered, dropped, delayed, stale}."""
+    """One row per directed link, docs/design.md: {from, to, sent, delivered, dropped, delayed, stale}."""
     return link_rows(
         topology,
         {r.agent: r.broadcasts for r in reports},
@@ -78,7 +78,7 @@ def simulate(
     max_silence: float | None = None,
     max_events: int = MAX_EVENTS,
 ) -> SimulationResult:
-    """Run the whole swarm on the exact clock (DESIGN sections 4 and 7).
+    """Run the whole swarm on the exact clock (docs/design.md).
 
     Parameters
     ----------

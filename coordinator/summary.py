@@ -38,7 +38,7 @@ def gauge_average(topology: Topology, states: FloatArray) -> FloatArray:
 
 def gauge_drift(topology: Topology, reports: Sequence[AgentReport], t_sf: float) -> float:
     """``||g(t_end) - g(T_sf)||`` with g the gauge average over the agents alive at the horizon
-    (DESIGN section 7): zero without faults on a leaderless network (the paper's Remark).
+    (docs/design.md): zero without faults on a leaderless network (the paper's Remark).
     ``reports`` in agent order."""
     alive = [i for i, r in enumerate(reports) if r.crashed is None]
     if not alive:

@@ -1,4 +1,4 @@
-"""The virtual clock over a bus: the coordinator as time authority (DESIGN sections 4 and 7).
+"""The virtual clock over a bus: the coordinator as time authority (docs/design.md).
 
 The clock driver of :class:`coordinator.lifecycle.RunCoordinator`. Rules:
 

@@ -1,1 +1,1 @@
-"""Fault injection (DESIGN section 7): plans, their reading, and the receiver-side inbox."""
+"""Fault injection (docs/design.md): plans, their reading, and the receiver-side inbox."""

@@ -1,4 +1,4 @@
-"""One receiver's side of the fault layer (DESIGN section 7): pure, no clock, no I/O.
+"""One receiver's side of the fault layer (docs/design.md): pure, no clock, no I/O.
 
 Rules:
 

@@ -1,4 +1,4 @@
-"""Fault plans (DESIGN section 7): what happens to each copy of a broadcast on its way to one neighbour.
+"""Fault plans (docs/design.md): what happens to each copy of a broadcast on its way to one neighbour.
 
 A plan is plain data, checked once against the run (agent ids, horizon, clock) and then asked,
 copy by copy, for the copy's fate. The rules, which every clock shares:

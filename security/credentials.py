@@ -1,4 +1,4 @@
-"""A run's credentials and the router's access control, in zenoh's own formats (issue 10).
+"""A run's credentials and the router's access control, in zenoh's own formats .
 
 Nothing here is security of our own: zenoh's router authenticates every member by user name
 and password (``transport/auth/usrpwd``) and drops, per member and key expression, every

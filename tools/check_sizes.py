@@ -1,5 +1,5 @@
 """Fails when a source file outside tests/ is over 400 lines: a module that large holds more than
-one thing (issue 13). Prints the offenders, one line each."""
+one thing. Prints the offenders, one line each."""
 
 from __future__ import annotations
 

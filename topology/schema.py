@@ -1,4 +1,4 @@
-"""The YAML topology format (DESIGN section 3) as pydantic models: the validating edge."""
+"""The YAML topology format (docs/design.md) as pydantic models: the validating edge."""
 
 from __future__ import annotations
 
