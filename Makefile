@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck bench clean
+.PHONY: demo test test-fast lint typecheck bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,8 +26,13 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
+# Every test, slow ones included (no -m filter).
 test: lint typecheck
 	$(BIN)/python -m pytest
+
+# The layers that start no process and open no zenoh session (pure, threads; tests/conftest.py).
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not processes and not slow"
 
 bench: $(STAMP)
 	$(BIN)/python bench/simulate.py

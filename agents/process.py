@@ -12,7 +12,7 @@ from pathlib import Path
 
 from agents.driver import AgentSetupError
 from agents.node import AgentNode, CoordinatorLost
-from bus.options import add_member_options, member_of
+from bus.options import add_member_options, error_line, member_of
 
 
 def agent_main(
@@ -28,10 +28,10 @@ def agent_main(
     try:
         outcome = AgentNode(bus, run_id, agent, config_timeout=config_timeout).run()
     except AgentSetupError as exc:
-        print(f"etswarm: error: agent {agent}: {exc}", file=sys.stderr)
+        print(error_line(f"agent {agent}:", exc), file=sys.stderr)
         return 2
     except CoordinatorLost as exc:
-        print(f"etswarm: error: agent {agent}: {exc}", file=sys.stderr)
+        print(error_line(f"agent {agent}:", exc), file=sys.stderr)
         return 1
     finally:
         bus.close()

@@ -11,8 +11,6 @@ seeds) and writes heat maps to docs/figures/faults-<network>.png. Run with `make
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -27,6 +25,7 @@ from coordinator.simulate import simulate  # noqa: E402
 from coordinator.summary import build_summary  # noqa: E402
 from faults.parse import build_plan  # noqa: E402
 from faults.plan import FaultPlan  # noqa: E402
+from tests.procs import CliFailed, run_json  # noqa: E402
 from topology import Topology, load_topology  # noqa: E402
 from topology.initial import initial_states  # noqa: E402
 
@@ -146,15 +145,15 @@ def confirm_virtual(name: str, drop: float, delay: float, seed: int) -> None:
     """One grid point as OS processes over zenoh: the same trigger times as simulate, bit for bit."""
     t = load_topology(name, {"horizon": T_END})
     exact = run_point(t, plan_for(t, drop, delay, seed), seed, None)
-    argv = [sys.executable, "-m", "cli.main", "run", name, "--t-end", str(T_END),
-            "--x0-seed", str(seed), "--drop", str(drop), "--delay", str(delay), "--fault-seed", str(seed),
-            "--json", "--out", f"/tmp/etswarm-study-{name}-{drop}-{delay}"]  # fmt: skip
+    argv = ["run", name, "--t-end", str(T_END), "--x0-seed", str(seed), "--drop", str(drop),
+            "--delay", str(delay), "--fault-seed", str(seed), "--json",
+            "--out", f"/tmp/etswarm-study-{name}-{drop}-{delay}"]  # fmt: skip
     t0 = time.perf_counter()
-    proc = subprocess.run(argv, capture_output=True, text=True, timeout=600, cwd=ROOT)
-    if proc.returncode != 0:
-        print(f"virtual {name} drop {drop} delay {delay}: FAILED: {proc.stderr.strip()}")
+    try:
+        virtual = run_json(argv, timeout=600, cwd=ROOT)
+    except CliFailed as exc:
+        print(f"virtual {name} drop {drop} delay {delay}: FAILED: {exc.stderr.strip()}")
         return
-    virtual = json.loads(proc.stdout)
     same = all(virtual[k] == exact[k] for k in ("trigger_times", "final_state", "links"))
     print(
         f"virtual {name} drop {drop} delay {delay} seed {seed}: {virtual['total_broadcasts']} broadcasts, "

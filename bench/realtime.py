@@ -29,20 +29,15 @@ sys.path.insert(0, str(ROOT))
 from bus.session import free_tcp_endpoint  # noqa: E402
 from coordinator.simulate import simulate  # noqa: E402
 from coordinator.summary import build_summary  # noqa: E402
+from tests.procs import run_json  # noqa: E402
 from topology import load_topology  # noqa: E402
 from topology.initial import initial_states  # noqa: E402
 
 
 def run(name: str, out: Path, *extra: str) -> dict[str, Any]:
-    proc = subprocess.run(
-        [sys.executable, "-m", "cli.main", "run", name, "--clock", "realtime", "--x0-seed", "0",
-         "--json", "--out", str(out), "--listen", free_tcp_endpoint(), *extra],
-        capture_output=True, text=True, timeout=1800, cwd=ROOT,
-    )  # fmt: skip
-    if proc.returncode != 0:
-        raise RuntimeError(f"run {name} failed: {proc.stderr.strip()}")
-    summary: dict[str, Any] = json.loads(proc.stdout)
-    return summary
+    argv = ["run", name, "--clock", "realtime", "--x0-seed", "0", "--out", str(out),
+            "--listen", free_tcp_endpoint(), *extra]  # fmt: skip
+    return run_json(argv, timeout=1800, cwd=ROOT)
 
 
 def exact(name: str, t_end: float) -> dict[str, Any]:

@@ -15,9 +15,7 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -30,27 +28,17 @@ sys.path.insert(0, str(ROOT / "bench"))
 from pingpong import ping  # noqa: E402
 
 from bus.session import free_tcp_endpoint  # noqa: E402
-from coordinator.simulate import simulate  # noqa: E402
-from topology import load_topology  # noqa: E402
-from topology.initial import initial_states  # noqa: E402
+from tests.helpers import exact_trigger_times  # noqa: E402
+from tests.procs import run_json  # noqa: E402
 
 
 def run(name: str, out: Path, *extra: str) -> dict[str, Any]:
-    proc = subprocess.run(
-        [sys.executable, "-m", "cli.main", "run", name, "--x0-seed", "0", "--json",
-         "--out", str(out), "--listen", free_tcp_endpoint(), *extra],
-        capture_output=True, text=True, timeout=1800, cwd=ROOT,
-    )  # fmt: skip
-    if proc.returncode != 0:
-        raise RuntimeError(f"run {name} failed: {proc.stderr.strip()}")
-    summary: dict[str, Any] = json.loads(proc.stdout)
-    return summary
+    argv = ["run", name, "--x0-seed", "0", "--out", str(out), "--listen", free_tcp_endpoint(), *extra]
+    return run_json(argv, timeout=1800, cwd=ROOT)
 
 
 def matches_simulate(name: str, summary: dict[str, Any], t_end: float | None = None) -> bool:
-    t = load_topology(name, {"horizon": t_end} if t_end else None)
-    exact = simulate(t, initial_states(t, 0))
-    return summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
+    return summary["trigger_times"] == exact_trigger_times(name, t_end or None)
 
 
 def main() -> None:

@@ -36,6 +36,11 @@ wait_seconds = in_range(
 )
 
 
+def error_line(*parts: object) -> str:
+    """``etswarm: error: ...`` as ONE line, whatever the parts held (a newline in a path, say)."""
+    return "etswarm: error: " + " ".join(" ".join(str(p).split()) for p in parts)
+
+
 @dataclass(frozen=True)
 class Member:
     """How one member process joins a run: its run id, router, wait and credentials file."""

@@ -103,10 +103,30 @@ class MemoryBus:
         for h in subs:
             self._queue.put(lambda h=h: h(key, payload))  # type: ignore[misc]
 
-    def _query(self, key: str) -> tuple[bool, bytes] | None:
+    def _query(self, key: str, timeout: float) -> tuple[bool, bytes] | None:
+        """The first matching queryable's answer, or None if none answers within ``timeout``
+        (it runs on a thread of its own, as a remote queryable would: a slow one never blocks
+        the asker past its timeout)."""
         with self._lock:
             handlers = [h for p, h in self._queryables if key_matches(p, key)]
-        return handlers[0](key) if handlers else None
+        if not handlers:
+            return None
+        answer: list[tuple[bool, bytes]] = []
+        done = threading.Event()
+
+        def serve() -> None:
+            answer.append(handlers[0](key))
+            done.set()
+
+        threading.Thread(target=serve, name="memory-query", daemon=True).start()
+        return answer[0] if done.wait(timeout) else None
+
+    def _forget(self, handlers: set[int]) -> None:
+        """Drop the subscriptions, queryables and token watchers whose handlers are ``handlers``."""
+        with self._lock:
+            self._subs = [(p, h) for p, h in self._subs if id(h) not in handlers]
+            self._queryables = [(p, h) for p, h in self._queryables if id(h) not in handlers]
+            self._token_watchers = [(p, h) for p, h in self._token_watchers if id(h) not in handlers]
 
     def _set_token(self, key: str, alive: bool) -> None:
         with self._lock:
@@ -122,15 +142,26 @@ class MemoryNode:
     def __init__(self, broker: MemoryBus) -> None:
         self._broker = broker
         self._own_tokens: list[str] = []
+        self._own_handlers: set[int] = set()  # ids of what this node declared, forgotten on close
+        self._keep: list[object] = []  # the handlers themselves, so that their ids stay unique
         self._closed = False
+
+    def _own(self, handler: object) -> None:
+        self._keep.append(handler)
+        self._own_handlers.add(id(handler))
 
     def publish(self, key: str, payload: bytes) -> None:
         if not self._closed:
             self._broker._publish(key, payload)
 
     def subscribe(self, pattern: str, handler: Handler) -> None:
+        # a wrapper per subscription: one handler subscribed twice is two subscriptions
+        def deliver(key: str, payload: bytes) -> None:
+            handler(key, payload)
+
+        self._own(deliver)
         with self._broker._lock:
-            self._broker._subs.append((pattern, handler))
+            self._broker._subs.append((pattern, deliver))
 
     def subscribe_drain(self, pattern: str) -> Drain:
         pending: queue.SimpleQueue[Received] = queue.SimpleQueue()
@@ -145,17 +176,22 @@ class MemoryNode:
         return drain
 
     def serve(self, pattern: str, handler: QueryHandler) -> None:
+        def answer(key: str) -> tuple[bool, bytes]:
+            return handler(key)
+
+        self._own(answer)
         with self._broker._lock:
-            self._broker._queryables.append((pattern, handler))
+            self._broker._queryables.append((pattern, answer))
 
     def query(self, key: str, timeout: float) -> tuple[bool, bytes] | None:
-        return self._broker._query(key)
+        return self._broker._query(key, timeout)
 
     def declare_token(self, key: str) -> None:
         self._own_tokens.append(key)
         self._broker._set_token(key, True)
 
     def watch_tokens(self, pattern: str, handler: TokenHandler) -> None:
+        self._own(handler)
         with self._broker._lock:
             self._broker._token_watchers.append((pattern, handler))
             present = [k for k in self._broker._tokens if key_matches(pattern, k)]
@@ -167,9 +203,15 @@ class MemoryNode:
             return sorted(k for k in self._broker._tokens if key_matches(pattern, k))
 
     def close(self) -> None:
+        """Release everything, as a closed zenoh session does: its subscriptions, queryables,
+        watchers and tokens (the tokens' watchers hear them go, once)."""
+        if self._closed:
+            return
         self._closed = True
+        self._broker._forget(self._own_handlers)
         for k in self._own_tokens:
             self._broker._set_token(k, False)
+        self._own_tokens.clear()
 
 
 class ZenohBus:

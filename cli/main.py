@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
+from bus.options import error_line
 from cli import members, network, recordings, run, simulate
 from cli.options import Parser, UsageError
 from topology.errors import TopologyError
@@ -51,7 +52,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return status
     except (UsageError, TopologyError) as exc:
         # One line whatever a file name or value held (a newline in a path, say).
-        print(f"etswarm: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        print(error_line(exc), file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("etswarm: interrupted", file=sys.stderr)

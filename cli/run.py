@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from bus.clock import ClockKind
-from bus.options import in_range, wait_seconds
+from bus.options import error_line, in_range, wait_seconds
 from cli.files import check_out_dir, write_atomic
 from cli.options import (
     UsageError,
@@ -108,7 +108,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         summary = run_swarm(topology, x0, topology.horizon, document, opts)
     except RunFailed as exc:
         _end(progress)
-        print(f"etswarm: error: run {run_id}: {exc}; stopped every process of the run", file=sys.stderr)
+        print(error_line(f"run {run_id}:", f"{exc}; stopped every process of the run"), file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:
         _end(progress)

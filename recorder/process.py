@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from bus.options import add_member_options, member_of
+from bus.options import add_member_options, error_line, member_of
 from recorder.node import RecorderFailed, RecorderNode, RecorderSetupError
 
 
@@ -17,7 +17,7 @@ def record_main(run_id: str, connect: str, out: Path, timeout: float, credential
     from security.member import join_as
 
     if out.exists() and out.is_dir():
-        print(f"etswarm: error: --out {out}: is a directory", file=sys.stderr)
+        print(error_line(f"--out {out}: is a directory"), file=sys.stderr)
         return 2
     bus = join_as("recorder", connect, timeout, {"run id": run_id}, credentials)
     if bus is None:
@@ -25,10 +25,10 @@ def record_main(run_id: str, connect: str, out: Path, timeout: float, credential
     try:
         verification = RecorderNode(bus, run_id, out, run_timeout=timeout).run()
     except RecorderSetupError as exc:
-        print(f"etswarm: error: recorder: {exc}", file=sys.stderr)
+        print(error_line("recorder:", exc), file=sys.stderr)
         return 2
     except RecorderFailed as exc:
-        print(f"etswarm: error: recorder: {exc}", file=sys.stderr)
+        print(error_line("recorder:", exc), file=sys.stderr)
         return 1
     finally:
         bus.close()

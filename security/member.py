@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from bus.keys import check_chunk
+from bus.options import error_line
 from bus.session import RouterUnreachable, connect_bus, exit_on_sigterm
 from bus.transport import ZenohBus
 from security.credentials import CredentialsError, read_member
@@ -25,11 +26,11 @@ def join_as(
             check_chunk(what, value)
         doc = None if credentials is None else read_member(credentials)
     except (ValueError, CredentialsError) as exc:
-        print(f"etswarm: error: {exc}", file=sys.stderr)
+        print(error_line(exc), file=sys.stderr)
         return None
     exit_on_sigterm()
     try:
         return connect_bus(connect, timeout_s, doc)
     except RouterUnreachable as exc:
-        print(f"etswarm: error: {who}: {exc}", file=sys.stderr)
+        print(error_line(f"{who}:", exc), file=sys.stderr)
         return None

@@ -1,19 +1,53 @@
-"""Helpers for tests with real processes: fresh loopback endpoints, finding a run's processes."""
+"""Helpers for tests with real processes: the CLI in a subprocess and its --json summary, fresh
+loopback endpoints, finding a run's processes, ending a process group.
+
+The bench scripts use :func:`run_json` too (they put the repository root on ``sys.path``).
+"""
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
 import sys
-import time
-from collections.abc import Callable
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from bus.session import free_tcp_endpoint
 
 CLI = [sys.executable, "-m", "cli.main"]
+
+
+class CliFailed(AssertionError):
+    """``etswarm`` exited non-zero where a summary was expected (the message ends with its stderr)."""
+
+    def __init__(self, argv: Sequence[str], proc: subprocess.CompletedProcess[str]) -> None:
+        self.returncode = proc.returncode
+        self.stderr = proc.stderr
+        super().__init__(f"etswarm {' '.join(argv)} exited {proc.returncode}: {proc.stderr.strip()}")
+
+
+def run_cli(
+    argv: Sequence[str], timeout: float = 60, cwd: Path | None = None
+) -> subprocess.CompletedProcess[str]:
+    """``etswarm argv`` in a subprocess to its end, stdout and stderr captured as text."""
+    return subprocess.run([*CLI, *argv], capture_output=True, text=True, timeout=timeout, cwd=cwd)
+
+
+def run_json(argv: Sequence[str], timeout: float = 300, cwd: Path | None = None) -> dict[str, Any]:
+    """``etswarm argv --json`` in a subprocess (``--json`` added if missing): its summary, parsed
+    from stdout (which holds nothing else); :class:`CliFailed` if it exits non-zero."""
+    args = list(argv) if "--json" in argv else [*argv, "--json"]
+    proc = run_cli(args, timeout, cwd)
+    if proc.returncode != 0:
+        raise CliFailed(args, proc)
+    summary = json.loads(proc.stdout)
+    if not isinstance(summary, dict):
+        raise CliFailed(args, proc)
+    return summary
 
 
 def fresh_endpoint() -> str:
@@ -51,14 +85,6 @@ def pid_of_agent(run_id: str, agent: str) -> int | None:
     return None
 
 
-def wait_until(cond: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.05)
-
-
 def start_run(args: list[str], out: Path) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [*CLI, "run", *args, "--out", str(out)],
@@ -69,7 +95,8 @@ def start_run(args: list[str], out: Path) -> subprocess.Popen[str]:
 
 
 def end_group(group: int, procs: list[subprocess.Popen[bytes]], sig: int = signal.SIGTERM) -> None:
-    """End a test's process group by its id (``sig``, then SIGKILL what is left) and reap all."""
+    """End a test's process group: ``sig`` to the whole group by its id, then SIGKILL to any of
+    ``procs`` still running 10 s later; reap them all and close their pipes."""
     with contextlib.suppress(ProcessLookupError):
         os.killpg(group, sig)
     for p in procs:
@@ -78,5 +105,6 @@ def end_group(group: int, procs: list[subprocess.Popen[bytes]], sig: int = signa
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait()
-        if p.stderr:
-            p.stderr.close()
+        for pipe in (p.stdout, p.stderr):
+            if pipe:
+                pipe.close()

@@ -20,7 +20,9 @@ from typing import Any
 import pytest
 
 from cli.main import main
-from tests.helpers import dump, paper_doc
+from tests.helpers import assert_one_line_error, dump, main_error, paper_doc
+
+pytestmark = pytest.mark.processes
 
 MEMORY_LIMIT = 768 * 2**20  # address space of a heavy case (a healthy `check` needs 300 MB)
 TIME_LIMIT_S = 30.0
@@ -449,14 +451,6 @@ def _files(tmp: Path) -> set[Path]:
     return set(tmp.rglob("*"))
 
 
-def _check_line(stdout: str, stderr: str, expect: str) -> None:
-    assert "Traceback" not in stdout + stderr
-    lines = stderr.splitlines()
-    assert len(lines) == 1, stderr
-    assert lines[0].startswith("etswarm: error: "), lines[0]
-    assert expect in lines[0], lines[0]
-
-
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_bad_input_is_one_line_and_exit_2(
     case: Case, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
@@ -475,15 +469,11 @@ def test_bad_input_is_one_line_and_exit_2(
             env=env,
             cwd=tmp_path,
         )
-        assert proc.returncode == 2, proc.stderr
-        stdout, stderr = proc.stdout, proc.stderr
+        assert_one_line_error(proc, case.expect)
     else:
         for key, value in case.env.items():
             monkeypatch.setenv(key, value)
-        assert main(argv) == 2
-        stdout, stderr = capsys.readouterr()
-    assert stdout == ""
-    _check_line(stdout, stderr, case.expect)
+        main_error(capsys, argv, case.expect)
     assert _files(tmp_path) == before  # nothing half-written, no temp file left behind
 
 
@@ -553,7 +543,7 @@ def test_a_recording_cut_at_any_byte_reads_a_prefix_or_is_refused(
         out, err = capsys.readouterr()
         assert code == (0 if cut in readable else 2)
         if code == 2:
-            _check_line(out, err, "no etswarm.run metadata")
+            assert_one_line_error((out, err), "no etswarm.run metadata")
         else:
             assert json.loads(out)["truncated"]
 
@@ -577,12 +567,14 @@ def test_values_at_the_magnitude_limit_give_a_finite_summary(tmp_path: Path) -> 
     assert summary["consensus_error"] > 0
 
 
-def test_a_raised_limit_is_honoured(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_raised_limit_is_honoured(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     """ETSWARM_MAX_HORIZON raises the horizon limit: a 1500 s file checks once it is set."""
     doc = paper_doc()
     doc["horizon"] = 1500.0
     path = tmp_path / "long.yaml"
     path.write_text(dump(doc))
-    assert main(["check", str(path)]) == 2
+    main_error(capsys, ["check", str(path)], "horizon")
     monkeypatch.setenv("ETSWARM_MAX_HORIZON", "2000")
     assert main(["check", str(path), "--json"]) == 0

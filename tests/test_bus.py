@@ -12,6 +12,8 @@ from hypothesis import strategies as st
 from bus.keys import RunKeys, check_chunk, key_matches
 from bus.messages import BadMessage, ControlMsg, GrantMsg, PlanMsg, ReportMsg, StateMsg, decode, encode
 
+pytestmark = pytest.mark.pure
+
 
 def test_keys_put_the_sender_in_the_key() -> None:
     """Every per-agent key names the agent; the one parser reads every key of the run back."""

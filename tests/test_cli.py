@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from cli.main import main
-from tests.helpers import dump, paper_doc
+from tests.helpers import assert_one_line_error, dump, main_error, main_json, paper_doc
+from tests.procs import run_cli
+
+pytestmark = pytest.mark.processes
 
 SUMMARY_KEYS = {
     "topology", "clock", "t_end", "agents", "broadcasts", "total_broadcasts", "trigger_times",
@@ -19,19 +20,9 @@ SUMMARY_KEYS = {
 }  # fmt: skip
 
 
-def _bad(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
-    assert main(argv) == 2
-    out, err = capsys.readouterr()
-    assert out == ""
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("etswarm: error: ")
-    return lines[0]
-
-
 def test_check_json_shares_names_with_the_summary(capsys: pytest.CaptureFixture[str]) -> None:
     """check --json prints agents, gains, bipartition, edges with signs and eigenvalues."""
-    assert main(["check", "paper-g1", "--json"]) == 0
-    rep = json.loads(capsys.readouterr().out)
+    rep = main_json(capsys, ["check", "paper-g1", "--json"])
     assert rep["agents"] == ["1", "2", "3", "4", "5"]
     assert rep["bipartition"] == {"1": 1, "2": 1, "3": -1, "4": -1, "5": 1}
     assert round(rep["gains"]["2"]) == 10208
@@ -49,8 +40,7 @@ def test_check_prints_a_readable_table(capsys: pytest.CaptureFixture[str]) -> No
 
 def test_simulate_json_is_the_run_summary(capsys: pytest.CaptureFixture[str]) -> None:
     """simulate --json prints only the summary, with every key of DESIGN sections 3 and 7."""
-    assert main(["simulate", "paper-g1", "--x0-seed", "0", "--json"]) == 0
-    summary = json.loads(capsys.readouterr().out)
+    summary = main_json(capsys, ["simulate", "paper-g1", "--x0-seed", "0", "--json"])
     assert set(summary) == SUMMARY_KEYS
     assert summary["clock"] == "exact"
     assert summary["total_broadcasts"] == sum(summary["broadcasts"].values())
@@ -87,8 +77,7 @@ def test_x0_file_is_used(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
 
 def test_protocol_overrides_apply(capsys: pytest.CaptureFixture[str]) -> None:
     """--theta and --gain change the run; the summary reports the local gains."""
-    assert main(["simulate", "paper-g1", "--gain", "local", "--theta", "0.8", "--json"]) == 0
-    summary = json.loads(capsys.readouterr().out)
+    summary = main_json(capsys, ["simulate", "paper-g1", "--gain", "local", "--theta", "0.8", "--json"])
     assert round(summary["gains"]["1"]) == 4416
 
 
@@ -113,8 +102,8 @@ def test_bad_topology_files_exit_2_with_one_line(
     path = tmp_path / "bad.yaml"
     path.write_text(dump(doc))
     for command in (["check", str(path)], ["simulate", str(path), "--json"]):
-        line = _bad(capsys, command)
-        assert str(path) in line and expected in line
+        line = main_error(capsys, command, expected)
+        assert str(path) in line
 
 
 @pytest.mark.parametrize(
@@ -132,7 +121,7 @@ def test_bad_arguments_exit_2_with_one_line(
     capsys: pytest.CaptureFixture[str], argv: list[str], expected: str
 ) -> None:
     """Bad flags and overrides: exit 2, one stderr line, nothing on stdout."""
-    assert expected in _bad(capsys, argv)
+    main_error(capsys, argv, expected)
 
 
 @pytest.mark.parametrize(
@@ -151,7 +140,7 @@ def test_bad_x0_files_exit_2(
     path = tmp_path / "x0.json"
     path.write_text(content)
     out = tmp_path / "out"
-    assert expected in _bad(capsys, ["simulate", "paper-g1", "--x0", str(path), "--out", str(out)])
+    main_error(capsys, ["simulate", "paper-g1", "--x0", str(path), "--out", str(out)], expected)
     assert not out.exists()  # nothing half-written
 
 
@@ -160,20 +149,11 @@ def test_generate_writes_a_loadable_network(tmp_path: Path, capsys: pytest.Captu
     path = tmp_path / "net.yaml"
     assert main(["generate", "--agents", "12", "--seed", "4", "--out", str(path)]) == 0
     capsys.readouterr()
-    assert main(["check", str(path), "--json"]) == 0
-    assert len(json.loads(capsys.readouterr().out)["agents"]) == 12
+    assert len(main_json(capsys, ["check", str(path), "--json"])["agents"]) == 12
 
 
 def test_console_script_prints_no_traceback(tmp_path: Path) -> None:
     """The installed entry point: exit 2, one stderr line, nothing on stdout."""
     path = tmp_path / "bad.yaml"
     path.write_text("agents: [1, 2\n")
-    proc = subprocess.run(
-        [sys.executable, "-m", "cli.main", "check", str(path)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert proc.returncode == 2
-    assert proc.stdout == ""
-    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert_one_line_error(run_cli(["check", str(path)]), str(path))

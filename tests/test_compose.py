@@ -10,12 +10,10 @@ from typing import Any
 import pytest
 import yaml
 
-from coordinator.simulate import simulate
+from tests.helpers import exact_trigger_times
 from tests.procs import CLI, end_group, fresh_endpoint
-from topology import load_topology
-from topology.initial import initial_states
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.processes, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -63,11 +61,6 @@ def _run_services(services: dict[str, Any], replace: dict[str, str], router: lis
     return summary
 
 
-def _exact_times() -> dict[str, list[float]]:
-    t = load_topology("paper-g1")
-    return {r.agent: r.trigger_times for r in simulate(t, initial_states(t, 0)).reports}
-
-
 @pytest.mark.parametrize("clock", ["virtual", "realtime"])
 def test_compose_services_run_the_swarm_through_a_router(clock: str, tmp_path: Path) -> None:
     """Router, external coordinator, recorder and five agents joined only through the router,
@@ -80,7 +73,7 @@ def test_compose_services_run_the_swarm_through_a_router(clock: str, tmp_path: P
     summary = _run_services(services, replace, [*CLI, "router", "--listen", endpoint])
     assert summary["clock"] == clock
     if clock == "virtual":
-        assert summary["trigger_times"] == _exact_times()
+        assert summary["trigger_times"] == exact_trigger_times("paper-g1")
     else:
         assert summary["consensus_error"] < 1e-2
     assert (tmp_path / "compose" / "recording.mcap").is_file()
@@ -108,4 +101,4 @@ def test_the_secure_compose_variant_runs_over_mutual_tls(tmp_path: Path) -> None
     router = [*CLI, "router", "--listen", endpoint, "--credentials", str(secrets / "router.json5")]
     summary = _run_services(services, replace, router)
     assert summary["security"] == "tls"
-    assert summary["trigger_times"] == _exact_times()
+    assert summary["trigger_times"] == exact_trigger_times("paper-g1")

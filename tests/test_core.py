@@ -11,6 +11,8 @@ from agents.config import AgentConfig, agent_config
 from agents.core import AgentCore, Broadcast, ProtocolViolation
 from topology import load_topology
 
+pytestmark = pytest.mark.pure
+
 TWO = {
     "name": "pair",
     "dimension": 2,

@@ -15,6 +15,8 @@ import pytest
 from faults.parse import build_plan, load_fault_document, parse_fault_plan, shorthand_rule
 from faults.plan import Delay, FaultPlan, FaultPlanError, LinkRule, uniform_draw
 
+pytestmark = pytest.mark.pure
+
 AGENTS = ["1", "2", "3", "4", "5"]
 HORIZON = 6.0
 EVERYONE = LinkRule(None, None)

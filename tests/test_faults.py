@@ -17,10 +17,13 @@ from faults.parse import parse_fault_plan
 from faults.plan import FaultPlan
 from recorder.mcap_io import read_recording
 from recorder.replay import replay
+from tests.helpers import main_error
 from tests.strategies import idle_fault_plans
 from tests.swarm_threads import run_in_threads
 from topology import Topology, load_topology
 from topology.initial import initial_states
+
+pytestmark = pytest.mark.threads
 
 PAPER = load_topology("paper-g1")
 
@@ -204,8 +207,6 @@ def test_bad_fault_plans_are_one_line_and_exit_2(
     command: str, argv: list[str], needle: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Each bad plan or flag: one line on stderr naming it, exit 2, nothing started or written."""
-    from cli.main import main
-
     files = {
         "unknown.yaml": "links: [{from: '9', to: '*', drop: 0.5}]\n",
         "pause.yaml": "agents: [{agent: '3', pause: [1.0, 0.5]}]\n",
@@ -218,11 +219,7 @@ def test_bad_fault_plans_are_one_line_and_exit_2(
         (tmp_path / name).write_text(text)
     args = [a.replace("{dir}", str(tmp_path)) for a in argv]
     out = tmp_path / "out"
-    assert main([command, "paper-g1", *args, "--out", str(out)]) == 2
-    captured = capsys.readouterr()
-    lines = captured.err.strip().splitlines()
-    assert captured.out == "" and len(lines) == 1 and lines[0].startswith("etswarm: error: ")
-    assert needle in lines[0] and "Traceback" not in captured.err
+    main_error(capsys, [command, "paper-g1", *args, "--out", str(out)], needle)
     assert not out.exists()
 
 

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -13,11 +11,11 @@ import pytest
 from coordinator.simulate import simulate
 from coordinator.summary import build_summary
 from faults.parse import parse_fault_plan
-from tests.procs import CLI, fresh_endpoint, processes_of_run
+from tests.procs import fresh_endpoint, processes_of_run, run_json
 from topology import load_topology
 from topology.initial import initial_states
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
 PLAN = """\
 seed: 5
@@ -44,13 +42,8 @@ def test_a_faulty_networked_run_matches_simulate_and_its_crash_is_real(tmp_path:
     plan_file = tmp_path / "plan.yaml"
     plan_file.write_text(PLAN)
     out = tmp_path / "run"
-    proc = subprocess.run(
-        [*CLI, "run", "paper-g1", "--x0-seed", "0", "--t-end", "4", "--faults", str(plan_file), "--json",
-         "--out", str(out), "--listen", fresh_endpoint(), "--run-id", "faulty1"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    summary = json.loads(proc.stdout)
+    summary = run_json(["run", "paper-g1", "--x0-seed", "0", "--t-end", "4", "--faults", str(plan_file),
+                        "--out", str(out), "--listen", fresh_endpoint(), "--run-id", "faulty1"])  # fmt: skip
     exact = _exact(PLAN, 4.0)
     for key in ("trigger_times", "final_state", "links", "crashed", "consensus_error", "gauge_drift"):
         assert summary[key] == exact[key], key
@@ -62,9 +55,7 @@ def test_a_faulty_networked_run_matches_simulate_and_its_crash_is_real(tmp_path:
     row = next(x for x in summary["links"] if x["from"] == "1" and x["to"] == "2")
     assert row["dropped"] > 0 and summary["verification"]["ok"]
     assert summary["recorded_broadcasts"] == summary["total_broadcasts"]
-    inspect = subprocess.run([*CLI, "inspect", summary["recording"], "--json"], capture_output=True,
-                             text=True, timeout=60)  # fmt: skip
-    info = json.loads(inspect.stdout)
+    info = run_json(["inspect", summary["recording"]], timeout=60)
     faults = info["faults"]
     assert faults["drop"] == sum(x["dropped"] for x in summary["links"])
     assert faults["delay"] == sum(x["delayed"] for x in summary["links"])

@@ -13,6 +13,8 @@ from scipy.integrate import solve_ivp
 from agents.law import Interval, _settle, first_crossing, sat, trigger_time
 from tests.strategies import humped_intervals, intervals
 
+pytestmark = pytest.mark.pure
+
 
 def test_sat_clips_each_component() -> None:
     """sat_D clips component-wise to [-D, D] and leaves small entries alone."""

@@ -19,12 +19,10 @@ from pathlib import Path
 
 import pytest
 
-from coordinator.simulate import simulate
+from tests.helpers import exact_trigger_times
 from tests.procs import CLI, end_group
-from topology import load_topology
-from topology.initial import initial_states
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
 AGENTS = ["1", "2", "3", "4", "5"]
 SUBNET = "10.213.77"  # only inside the namespaces this test makes
@@ -107,10 +105,8 @@ def test_a_swarm_across_namespaces_runs_through_the_router(
     summary = json.loads(out)
     assert summary["verification"]["ok"]
     assert summary["recorded_broadcasts"] == summary["total_broadcasts"]
-    t = load_topology("paper-g1")
     if clock == "virtual":
-        exact = simulate(t, initial_states(t, 0))
-        assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
+        assert summary["trigger_times"] == exact_trigger_times("paper-g1")
     else:
         assert summary["consensus_error"] < 1e-2
         assert summary["delivery_delay_ms"]["p50"] is not None

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -11,22 +10,17 @@ import pytest
 
 from coordinator.simulate import simulate
 from coordinator.summary import build_summary
-from tests.procs import CLI, end_group, fresh_endpoint, processes_of_run
+from tests.helpers import assert_one_line_error, wait_until
+from tests.procs import CLI, end_group, fresh_endpoint, processes_of_run, run_cli, run_json
 from topology import load_topology
 from topology.initial import initial_states
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
 
 def _run(name: str, tmp_path: Path, *extra: str) -> dict[str, Any]:
-    proc = subprocess.run(
-        [*CLI, "run", name, "--clock", "realtime", "--x0-seed", "0", "--json", "--out", str(tmp_path / name),
-         "--listen", fresh_endpoint(), *extra],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    summary: dict[str, Any] = json.loads(proc.stdout)
-    return summary
+    return run_json(["run", name, "--clock", "realtime", "--x0-seed", "0", "--out", str(tmp_path / name),
+                     "--listen", fresh_endpoint(), *extra], timeout=120)  # fmt: skip
 
 
 @pytest.mark.parametrize("name", ["paper-g1", "paper-g1-leader", "random-10"])
@@ -70,16 +64,14 @@ def test_realtime_faults_drops_a_crash_and_a_pause(tmp_path: Path) -> None:
     # copies sent while it was stopped were applied when it woke, 0.5 s late; then it caught up
     assert summary["delivery_delay_ms"]["per_agent"]["2"]["max"] > 300.0
     assert max(summary["trigger_times"]["2"]) > 5.0
-    info = subprocess.run([*CLI, "inspect", summary["recording"], "--json"], capture_output=True, text=True,
-                          timeout=60)  # fmt: skip
-    faults = json.loads(info.stdout)["faults"]
+    faults = run_json(["inspect", summary["recording"]], timeout=60)["faults"]
     assert faults["drop"] == sum(x["dropped"] for x in summary["links"]) and faults["crash"] == 1
 
 
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["--clock", "realtime", "--speed", "0"], "--speed 0.0"),
+        (["--clock", "realtime", "--speed", "0"], "argument --speed: must be a number in (0, 1000], got '0'"),
         (["--speed", "2"], "only the realtime clock has a speed"),
         (["--clock", "realtime", "--external", "--faults", "{pause}"], "a pause needs the launcher"),
         (["--faults", "{pause}"], "pausing needs the realtime clock"),
@@ -90,9 +82,7 @@ def test_bad_realtime_options_are_one_line_and_exit_2(argv: list[str], needle: s
     pause = tmp_path / "pause.yaml"
     pause.write_text("agents: [{agent: '2', pause: [1.0, 0.5]}]\n")
     args = [a.replace("{pause}", str(pause)) for a in argv]
-    proc = subprocess.run([*CLI, "run", "paper-g1", *args, "--out", str(tmp_path / "o")],
-                          capture_output=True, text=True, timeout=60)  # fmt: skip
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and needle in proc.stderr
+    assert_one_line_error(run_cli(["run", "paper-g1", *args, "--out", str(tmp_path / "o")]), needle)
     assert not (tmp_path / "o").exists()
 
 
@@ -128,8 +118,6 @@ def test_a_started_realtime_run_completes_without_its_coordinator(tmp_path: Path
             agents.append(subprocess.Popen(argv, stderr=subprocess.PIPE, process_group=group))
         record = [*CLI, "record", "--run", run_id, "--connect", endpoint, "--out", str(tmp_path / "r.mcap")]
         procs = [*agents, subprocess.Popen(record, stderr=subprocess.DEVNULL, process_group=group)]
-        from tests.procs import wait_until
-
         wait_until(lambda: any(seq >= 2 for seq in fired), 60, "the run to start")
         coordinator.kill()
         coordinator.wait(timeout=10)

@@ -20,30 +20,27 @@ import pytest
 from bus.keys import RunKeys
 from bus.messages import ControlMsg, GrantMsg, StateMsg, encode
 from bus.session import RouterUnreachable, connect_bus
-from coordinator.simulate import simulate
 from security.credentials import read_member
-from tests.procs import CLI, fresh_endpoint, start_run, wait_until
-from topology import load_topology
-from topology.initial import initial_states
+from tests.helpers import assert_one_line_error, exact_trigger_times, wait_until
+from tests.procs import CLI, fresh_endpoint, run_cli, start_run
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
 # A forgery every receiver's acceptance rule lets through: a high seq, a stamp ahead of any
 # receiver's time (the run is somewhere before t = 29 when it arrives) and within the horizon (30).
 FORGED = StateMsg(seq=10**6, t=29.0, x_hat=[9.0, 9.0, 9.0], wall=0.0)
 
 
-def _exact(t_end: float) -> dict[str, list[float]]:
-    t = load_topology("paper-g1", {"horizon": t_end})
-    return {r.agent: r.trigger_times for r in simulate(t, initial_states(t, 0)).reports}
-
-
 def _started(endpoint: str, run_id: str, credentials: Any) -> Any:
     """A bus that has seen agent 1 broadcast after t = 0 (the run is stepping)."""
     bus = connect_bus(endpoint, 10.0, credentials)
     seen: list[int] = []
-    bus.subscribe(RunKeys(run_id).state("1"), lambda k, p: seen.append(msgpack.unpackb(p)["seq"]))
-    wait_until(lambda: any(s >= 2 for s in seen), 60, "the run to start stepping")
+    try:
+        bus.subscribe(RunKeys(run_id).state("1"), lambda k, p: seen.append(msgpack.unpackb(p)["seq"]))
+        wait_until(lambda: any(s >= 2 for s in seen), 60, "the run to start stepping")
+    except BaseException:
+        bus.close()
+        raise
     return bus
 
 
@@ -93,7 +90,8 @@ def test_a_secure_run_refuses_outsiders_and_drops_what_members_may_not_send(
     summary = json.loads(stdout)
     assert summary["security"] == ("tls" if tls else "usrpwd") and summary["verification"]["ok"]
     assert summary["recorded_broadcasts"] == summary["total_broadcasts"]
-    assert summary["trigger_times"] == _exact(30.0)  # nothing the attacks sent got through
+    # nothing the attacks sent got through
+    assert summary["trigger_times"] == exact_trigger_times("paper-g1", 30.0)
     assert sum(summary["rejected"].values()) == 0  # not even to be refused: the router dropped it
     for f in folder.iterdir():
         assert f.stat().st_mode & 0o777 == 0o600
@@ -176,6 +174,4 @@ def test_bad_credentials_are_one_line_and_exit_2(argv: list[str], needle: str, t
     args = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     if args[0] == "run":
         args += ["--run-id", "mine", "--out", str(tmp_path / "o")]
-    proc = subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.count("\n") == 1 and needle in proc.stderr and "Traceback" not in proc.stderr
+    assert_one_line_error(run_cli(args), needle)

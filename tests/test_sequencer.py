@@ -6,6 +6,7 @@ import threading
 from typing import Any
 
 import msgpack
+import pytest
 
 from agents.config import agent_config
 from agents.core import AgentCore
@@ -20,6 +21,8 @@ from coordinator.sequencer import Sequencer
 from faults.parse import parse_fault_plan
 from topology import load_topology
 from topology.initial import initial_states
+
+pytestmark = pytest.mark.pure
 
 CRASH, DELIVER, FIRE = EventKind.CRASH, EventKind.DELIVER, EventKind.FIRE
 START, STATE = Cause.START, Cause.STATE

@@ -15,8 +15,11 @@ from bus.messages import ControlMsg, encode
 from bus.transport import MemoryBus
 from coordinator.spec import RunFailed, RunSpec, Waits
 from coordinator.virtual import VirtualCoordinator
+from tests.helpers import wait_until
 from topology import load_topology
 from topology.initial import initial_states
+
+pytestmark = pytest.mark.threads
 
 PAPER = load_topology("paper-g1")
 
@@ -45,9 +48,7 @@ def test_an_agent_whose_coordinator_never_says_done_leaves_after_its_release_tim
     outcome: list[AgentOutcome] = []
     worker = threading.Thread(target=lambda: outcome.append(node.run()), daemon=True)
     worker.start()
-    deadline = time.monotonic() + 5.0
-    while "etswarm/r/alive/agent/1" not in broker._tokens and time.monotonic() < deadline:
-        time.sleep(0.01)
+    wait_until(lambda: "etswarm/r/alive/agent/1" in broker._tokens, 5.0, "agent 1's token", every=0.01)
     for kind in ("start", "stop"):
         coord_node.publish(keys.control, encode(ControlMsg(kind=kind, t_end=1.0, wall=0.0)))  # type: ignore[arg-type]
     worker.join(timeout=5.0)
@@ -79,9 +80,7 @@ def test_a_recorder_whose_coordinator_vanishes_closes_its_file_and_says_so(tmp_p
 
     worker = threading.Thread(target=record, daemon=True)
     worker.start()
-    deadline = time.monotonic() + 5.0
-    while "etswarm/r/alive/recorder/r" not in broker._tokens and time.monotonic() < deadline:
-        time.sleep(0.01)
+    wait_until(lambda: "etswarm/r/alive/recorder/r" in broker._tokens, 5.0, "the recorder", every=0.01)
     coord_node.close()  # as a kill -9 of the launcher looks to the others
     worker.join(timeout=10.0)
     assert not worker.is_alive() and failure

@@ -12,6 +12,8 @@ from coordinator.summary import build_summary, consensus_error, gauge_average
 from topology import Topology, load_topology
 from topology.initial import initial_states
 
+pytestmark = pytest.mark.pure
+
 
 def _run(name: str, seed: int = 0, **overrides: object) -> tuple[Topology, SimulationResult]:
     t = load_topology(name, dict(overrides) or None)

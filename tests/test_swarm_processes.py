@@ -9,7 +9,6 @@ import signal
 import subprocess
 import time
 from pathlib import Path
-from typing import Any
 
 import msgpack
 import pytest
@@ -19,28 +18,19 @@ from bus.session import open_session
 from bus.transport import ZenohBus
 from coordinator.simulate import simulate
 from coordinator.summary import build_summary
-from tests.procs import CLI, fresh_endpoint, pid_of_agent, processes_of_run, start_run, wait_until
+from tests.helpers import assert_one_line_error, exact_trigger_times, wait_until
+from tests.procs import CLI, fresh_endpoint, pid_of_agent, processes_of_run, run_cli, run_json, start_run
 from topology import load_topology
 from topology.initial import initial_states
 
-pytestmark = pytest.mark.slow
-
-
-def _run_json(name: str, tmp_path: Path, *extra: str) -> dict[str, Any]:
-    proc = subprocess.run(
-        [*CLI, "run", name, "--x0-seed", "0", "--json", "--out", str(tmp_path / "run"),
-         "--listen", fresh_endpoint(), *extra],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    summary: dict[str, Any] = json.loads(proc.stdout)
-    return summary
+pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
 
 @pytest.mark.parametrize("name", ["paper-g1", "paper-g1-leader", "random-20"])
 def test_networked_run_matches_simulate_bit_for_bit(name: str, tmp_path: Path) -> None:
     """Processes over zenoh give simulate's trigger times exactly, and every message counted."""
-    summary = _run_json(name, tmp_path)
+    out = tmp_path / "run"
+    summary = run_json(["run", name, "--x0-seed", "0", "--out", str(out), "--listen", fresh_endpoint()])
     t = load_topology(name)
     exact = simulate(t, initial_states(t, 0))
     expected = build_summary(t, "exact", exact.t_end, exact.reports)
@@ -59,13 +49,10 @@ def test_networked_run_matches_simulate_bit_for_bit(name: str, tmp_path: Path) -
     assert summary["timing"]["agent_handler_cpu_mean_s"] > 0
     assert summary["timing"]["swarm_cpu_per_event_s"] > 0
     assert all(0 < summary["rss_anon_kb"][a] <= summary["max_rss_kb"][a] for a in t.agents)
-    out = tmp_path / "run"
     assert json.loads((out / "summary.json").read_text()) == summary
     for fig in ("trajectories.png", "inputs.png", "triggers.png"):
         assert (out / fig).stat().st_size > 1000
-    inspect = subprocess.run([*CLI, "inspect", summary["recording"], "--json"], capture_output=True,
-                             text=True, timeout=60)  # fmt: skip
-    info = json.loads(inspect.stdout)
+    info = run_json(["inspect", summary["recording"]], timeout=60)
     assert info["total_broadcasts"] == sent and info["verification"]["ok"]
     assert info["control_messages"] == summary["control_messages"]  # the file holds every message
     assert not processes_of_run(summary["run_id"])
@@ -103,18 +90,20 @@ def test_bad_messages_on_a_state_key_are_rejected_and_counted(tmp_path: Path) ->
     summary = json.loads(out)
     assert summary["rejected"] == {"1": 0, "2": len(bad), "3": 0, "4": 0, "5": len(bad)}
     assert summary["verification"] == {"ok": True, "rejected": len(bad)}
-    t = load_topology("paper-g1", {"horizon": 4.0})
-    exact = simulate(t, initial_states(t, 0))
-    assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
+    assert summary["trigger_times"] == exact_trigger_times("paper-g1", 4.0)
 
 
 def _wait_for_agents(endpoint: str, run_id: str, n: int) -> ZenohBus:
     bus = ZenohBus(open_session("client", connect=[endpoint]))
     alive: set[str] = set()
-    bus.watch_tokens(
-        RunKeys(run_id).alive("agent", "*"), lambda k, a: alive.add(k) if a else alive.discard(k)
-    )
-    wait_until(lambda: len(alive) == n, 60, f"{n} agents to join")
+    try:
+        bus.watch_tokens(
+            RunKeys(run_id).alive("agent", "*"), lambda k, a: alive.add(k) if a else alive.discard(k)
+        )
+        wait_until(lambda: len(alive) == n, 60, f"{n} agents to join")
+    except BaseException:
+        bus.close()
+        raise
     return bus
 
 
@@ -124,15 +113,13 @@ def test_wrong_agent_id_exits_2_with_a_clear_message(tmp_path: Path) -> None:
     proc = start_run(["paper-g1", "--t-end", "600", "--listen", endpoint, "--run-id", run_id], tmp_path / "r")
     try:
         _wait_for_agents(endpoint, run_id, 5).close()
-        agent = subprocess.run([*CLI, "agent", "--run", run_id, "--id", "99", "--connect", endpoint],
-                               capture_output=True, text=True, timeout=60)  # fmt: skip
+        agent = run_cli(["agent", "--run", run_id, "--id", "99", "--connect", endpoint])
     finally:
         proc.send_signal(signal.SIGINT)
         proc.communicate(timeout=60)
-    assert agent.returncode == 2
-    assert agent.stderr.strip().splitlines() == [
+    assert assert_one_line_error(agent) == (
         "etswarm: error: agent 99: agent '99' is not in topology 'paper-g1' (agents: 1, 2, 3, 4, 5)"
-    ]
+    )
 
 
 def test_agent_without_coordinator_exits_2_after_its_timeout() -> None:
@@ -142,15 +129,13 @@ def test_agent_without_coordinator_exits_2_after_its_timeout() -> None:
     try:
         time.sleep(0.5)
         started = time.monotonic()
-        agent = subprocess.run([*CLI, "agent", "--run", "nobody", "--id", "1", "--connect", endpoint,
-                                "--timeout", "2"], capture_output=True, text=True, timeout=60)  # fmt: skip
+        agent = run_cli(["agent", "--run", "nobody", "--id", "1", "--connect", endpoint, "--timeout", "2"])
         elapsed = time.monotonic() - started
     finally:
         router.send_signal(signal.SIGINT)
         router.communicate(timeout=30)
-    assert agent.returncode == 2 and elapsed < 30
-    assert "no coordinator for run 'nobody' answered within 2 s" in agent.stderr
-    assert len(agent.stderr.strip().splitlines()) == 1
+    assert elapsed < 30
+    assert_one_line_error(agent, "no coordinator for run 'nobody' answered within 2 s")
 
 
 def test_agent_without_router_exits_2() -> None:
@@ -179,8 +164,7 @@ def test_a_killed_agent_ends_the_run_with_a_clear_error(tmp_path: Path) -> None:
             proc.kill()
     assert proc.returncode == 1
     assert elapsed < 10
-    assert f"agent '3' (pid {victim}) left the run" in err
-    assert err.strip().count("\n") == 0
+    assert_one_line_error(err, f"agent '3' (pid {victim}) left the run")
     wait_until(lambda: not processes_of_run(run_id), 10, "every process of the run to end")
 
 
@@ -214,14 +198,11 @@ def test_a_taken_port_is_a_one_line_error_and_writes_nothing(tmp_path: Path) -> 
     router = subprocess.Popen([*CLI, "router", "--listen", endpoint], stderr=subprocess.DEVNULL)
     try:
         time.sleep(0.5)
-        proc = subprocess.run([*CLI, "run", "paper-g1", "--listen", endpoint, "--out", str(tmp_path / "o")],
-                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        proc = run_cli(["run", "paper-g1", "--listen", endpoint, "--out", str(tmp_path / "o")])
     finally:
         router.send_signal(signal.SIGINT)
         router.wait(timeout=30)
-    assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]
-    assert f"--listen {endpoint}: cannot listen" in proc.stderr and "Address already in use" in proc.stderr
+    assert "Address already in use" in assert_one_line_error(proc, f"--listen {endpoint}: cannot listen")
     assert not (tmp_path / "o").exists()
 
 
@@ -231,18 +212,13 @@ def test_run_through_an_existing_router_launches_its_processes_there(tmp_path: P
     router = subprocess.Popen([*CLI, "router", "--listen", endpoint], stderr=subprocess.DEVNULL)
     try:
         time.sleep(0.5)
-        proc = subprocess.run([*CLI, "run", "paper-g1-leader", "--connect", endpoint, "--t-end", "1",
-                               "--json", "--out", str(tmp_path / "o")],
-                              capture_output=True, text=True, timeout=120)  # fmt: skip
+        summary = run_json(["run", "paper-g1-leader", "--connect", endpoint, "--t-end", "1",
+                            "--out", str(tmp_path / "o")], timeout=120)  # fmt: skip
     finally:
         router.send_signal(signal.SIGINT)
         router.wait(timeout=30)
-    assert proc.returncode == 0, proc.stderr
-    summary = json.loads(proc.stdout)
     assert summary["verification"]["ok"]
-    t = load_topology("paper-g1-leader", {"horizon": 1.0})
-    exact = simulate(t, initial_states(t, 0))
-    assert summary["trigger_times"] == {r.agent: r.trigger_times for r in exact.reports}
+    assert summary["trigger_times"] == exact_trigger_times("paper-g1-leader", 1.0)
 
 
 def test_a_stopped_agent_is_named_as_stopped_with_the_lease(tmp_path: Path) -> None:
@@ -263,9 +239,8 @@ def test_a_stopped_agent_is_named_as_stopped_with_the_lease(tmp_path: Path) -> N
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 1
-    line = err.strip()
-    assert line.count("\n") == 0
-    assert f"agent '2' (pid {victim}) stopped responding" in line and "stopped (state T" in line
+    line = assert_one_line_error(err, f"agent '2' (pid {victim}) stopped responding")
+    assert "stopped (state T" in line
     assert "lease of 10 s" in line
     wait_until(lambda: not processes_of_run(run_id), 10, "every process of the run to end")
 
@@ -279,18 +254,16 @@ def test_a_second_run_with_the_same_id_on_one_router_is_refused_at_once(tmp_path
         time.sleep(0.5)
         first = start_run(["paper-g1", "--connect", endpoint, "--run-id", "twice", "--json"], tmp_path / "a")
         _wait_for_agents(endpoint, "twice", 5).close()
-        argv = [*CLI, "run", "paper-g1", "--connect", endpoint, "--run-id", "twice"]
+        argv = ["run", "paper-g1", "--connect", endpoint, "--run-id", "twice"]
         argv += ["--out", str(tmp_path / "b")]
-        second = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+        second = run_cli(argv)
         out, err = first.communicate(timeout=120)
     finally:
         if first is not None and first.poll() is None:
             first.kill()
         router.send_signal(signal.SIGINT)
         router.wait(timeout=30)
-    assert second.returncode == 2
-    assert second.stderr.strip().count("\n") == 0
-    assert "run id 'twice' is already in use on this router" in second.stderr
+    assert_one_line_error(second, "run id 'twice' is already in use on this router")
     assert not (tmp_path / "b").exists()
     assert first.returncode == 0, err
     assert json.loads(out)["verification"]["ok"]
@@ -338,6 +311,4 @@ def test_kill_9_of_the_launcher_ends_every_process_and_closes_the_recording(tmp_
                 os.kill(pid, signal.SIGKILL)
     log = (out / "logs" / "recorder.log").read_text()
     assert "coordinator of run 'kill9' left before the run was done" in log
-    info = subprocess.run([*CLI, "inspect", str(out / "recording.mcap"), "--json"], capture_output=True,
-                          text=True, timeout=60)  # fmt: skip
-    assert info.returncode == 0 and json.loads(info.stdout)["truncated"] is False
+    assert run_json(["inspect", str(out / "recording.mcap")], timeout=60)["truncated"] is False

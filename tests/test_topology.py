@@ -14,6 +14,8 @@ from tests.strategies import balanced_documents
 from topology import TopologyError, load_topology
 from topology.load import topology_from_document
 
+pytestmark = pytest.mark.pure
+
 PAPER_VARPI = [6620, 10212, 6355, 3880, 7144]
 PAPER_OMEGA = [10004, 10212, 6355, 3880, 13027]
 

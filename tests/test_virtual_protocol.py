@@ -12,9 +12,12 @@ import pytest
 from coordinator.simulate import simulate
 from recorder.mcap_io import RecordingWriter, read_recording
 from recorder.replay import replay
+from tests.helpers import main_error, main_json
 from tests.swarm_threads import run_in_threads
 from topology import load_topology
 from topology.initial import initial_states
+
+pytestmark = pytest.mark.processes
 
 
 @pytest.mark.parametrize("name", ["paper-g1", "paper-g1-leader", "random-12-3"])
@@ -52,8 +55,7 @@ def test_report_and_inspect_work_from_the_recording_alone(
     assert "warning" not in out  # the replay agreed with every recorded broadcast
     for name in ("trajectories.png", "inputs.png", "triggers.png"):
         assert (tmp_path / "fig" / name).read_bytes()[:4] == b"\x89PNG"
-    assert main(["inspect", str(rec_path), "--json"]) == 0
-    info = json.loads(capsys.readouterr().out)
+    info = main_json(capsys, ["inspect", str(rec_path), "--json"])
     assert info["total_broadcasts"] == sum(r.broadcasts for r in result.reports)
     assert info["broadcasts"] == {r.agent: r.broadcasts for r in result.reports}
     assert info["control_messages"] > 0 and info["verification"]["ok"]
@@ -106,7 +108,6 @@ def test_report_of_a_recording_without_every_initial_broadcast_is_a_one_line_err
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """A recording cut before some agent's first broadcast: exit 2 naming file and agent, no figures."""
-    from cli.main import main
     from coordinator.launch import make_run_document
     from recorder.mcap_io import RUN_METADATA
     from topology.load import load_document
@@ -120,7 +121,8 @@ def test_report_of_a_recording_without_every_initial_broadcast_is_a_one_line_err
     first = {"seq": 1, "t": 0.0, "x_hat": [0.0, 0.0, 0.0], "wall": 0.0}
     writer.add("etswarm/r/agent/1/state", "state", first, 1, 1, 1)
     writer.close()
-    assert main(["report", str(path), "--out", str(tmp_path / "fig")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and str(path) in err and "initial broadcast of agent 2" in err
+    line = main_error(
+        capsys, ["report", str(path), "--out", str(tmp_path / "fig")], "initial broadcast of agent 2"
+    )
+    assert str(path) in line
     assert not list((tmp_path / "fig").glob("*.png"))
