@@ -30,6 +30,7 @@ from typing import NamedTuple
 from bus.plan import START_TAG, Cause, EventKind, Plan, Tag
 
 CRASH, DELIVER, FIRE = EventKind.CRASH, EventKind.DELIVER, EventKind.FIRE
+_STATE = Cause.STATE
 
 _NO_PLAN = -1
 MAX_EVENTS = 1_000_000  # the default budget: about 80 s of simulate, far more than any example needs
@@ -118,7 +119,7 @@ class Sequencer:
             self.grants += 1
             self._seq[agent] += 1
             q = self._seq[agent]
-            self.awaiting = dict.fromkeys(self.replanners(agent), Tag(Cause.STATE, agent, q))
+            self.awaiting = dict.fromkeys(self.replanners(agent), Tag(_STATE, agent, q))
             return Event(t, FIRE, agent, -1, q)
         return None
 

@@ -16,6 +16,8 @@ from coordinator.summary import LinkRow
 from faults.inbox import Fates
 from topology.model import FloatArray, Topology
 
+_CRASH, _DELIVER = EventKind.CRASH, EventKind.DELIVER  # read once, not per event
+
 
 @dataclass
 class SimulationResult:
@@ -123,10 +125,10 @@ def simulate(
     while (ev := sequencer.next_event()) is not None:
         i = ev.agent
         rt = runtimes[i]
-        if ev.kind == EventKind.CRASH:
+        if ev.kind == _CRASH:
             reports[i] = rt.crash(ev.t)
             sequencer.answer(i, Tag(Cause.CRASH, i, 0), None)
-        elif ev.kind == EventKind.DELIVER:
+        elif ev.kind == _DELIVER:
             copy, outcome = rt.deliver()
             row = (copy.t_apply, rt.agent, copy.sender, copy.seq)
             (result.stale if outcome == CopyOutcome.STALE else result.delayed_applied).append(row)
