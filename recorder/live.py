@@ -1,0 +1,183 @@
+"""The live view's core: what a running swarm shows a player, from the messages of the run.
+
+Sans-io (the shell is :mod:`recorder.live_server`): fed the decoded messages the bus delivers,
+it answers with :class:`Frame` s, each a message for one Foxglove channel at a sim time. Rules:
+
+1. Every accepted broadcast of agent i gives a frame on ``/agent/<i>/state`` (its seq, stamp,
+   x_hat and the gauge-transformed sigma_i x_hat, the quantity that reaches consensus) and one on
+   ``/swarm`` (broadcasts so far, and the consensus error of the last broadcasts:
+   max_i ||sigma_i x_hat_i - mean_j sigma_j x_hat_j||, or - w0 with a leader; docs/design.md).
+2. A broadcast is accepted by the receivers' own rule (:func:`agents.acceptance.refuse_state`):
+   a seq not above the agent's last, a wrong dimension, a stamp before its last or past the
+   horizon is counted in ``/swarm``'s ``rejected`` and shown nowhere else.
+3. Every fault record (a receiver's claim about its own inbox) adds to ``/faults``: copies
+   dropped, delayed, stale per receiver and in all, and the crashes.
+4. A summary (an agent's end of run) gives ``/agent/<i>/timing``: its broadcasts, and on the
+   real-time clock its lateness and delivery delay (p50, p99, max, in ms).
+5. Frames carry sim time in ns: the player's timeline is the run's, on every clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agents.acceptance import refuse_state
+from bus.data import JSONObject
+from bus.messages import FaultMsg, StateMsg, SummaryMsg
+from topology.model import Topology
+
+STATE_SCHEMA: JSONObject = {
+    "type": "object",
+    "title": "etswarm.AgentState",
+    "properties": {
+        "t": {"type": "number", "description": "sim time of the broadcast (s)"},
+        "seq": {"type": "integer"},
+        "x_hat": {"type": "array", "items": {"type": "number"}},
+        "sigma_x_hat": {"type": "array", "items": {"type": "number"}},
+    },
+}
+SWARM_SCHEMA: JSONObject = {
+    "type": "object",
+    "title": "etswarm.Swarm",
+    "properties": {
+        "t": {"type": "number"},
+        "broadcasts": {"type": "integer"},
+        "consensus_error": {"type": "number"},
+        "rejected": {"type": "integer"},
+        "agent": {"type": "string", "description": "the agent that broadcast"},
+    },
+}
+FAULTS_SCHEMA: JSONObject = {
+    "type": "object",
+    "title": "etswarm.Faults",
+    "properties": {
+        "t": {"type": "number"},
+        "dropped": {"type": "integer"},
+        "delayed": {"type": "integer"},
+        "stale": {"type": "integer"},
+        "crashed": {"type": "integer"},
+        "receiver": {"type": "string", "description": "whose inbox the record is about"},
+    },
+}
+TIMING_SCHEMA: JSONObject = {
+    "type": "object",
+    "title": "etswarm.AgentTiming",
+    "properties": {
+        "broadcasts": {"type": "integer"},
+        "lateness_ms": {"type": "object"},
+        "delivery_delay_ms": {"type": "object"},
+        "crashed": {"type": ["number", "null"]},
+    },
+}
+
+_FAULT_FIELD = {"drop": "dropped", "delay": "delayed", "stale": "stale", "crash": "crashed"}
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One message for one channel: ``topic``, its JSON ``message``, at sim time ``t`` (s)."""
+
+    topic: str
+    message: JSONObject
+    t: float
+
+    @property
+    def log_ns(self) -> int:
+        return int(self.t * 1e9)
+
+
+def schema_of(topic: str) -> JSONObject:
+    """The JSON schema of a live channel (Foxglove plots its numbers without configuration)."""
+    if topic == "/swarm":
+        return SWARM_SCHEMA
+    if topic == "/faults":
+        return FAULTS_SCHEMA
+    return TIMING_SCHEMA if topic.endswith("/timing") else STATE_SCHEMA
+
+
+def _quantiles(values: list[float]) -> JSONObject:
+    if not values:
+        return {"p50": None, "p99": None, "max": None}
+    ms = np.asarray(values, dtype=np.float64) * 1e3
+    return {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)), "max": float(ms.max())}
+
+
+class LiveView:
+    """What the live view shows of one run (rules at the top of this module).
+
+    ``topology`` is the run's; ``t_end`` its horizon.
+    """
+
+    def __init__(self, topology: Topology, t_end: float) -> None:
+        self.topology = topology
+        self.t_end = t_end
+        self.index = {a: i for i, a in enumerate(topology.agents)}
+        self.sigma = topology.sigma.astype(np.float64)
+        self.target = topology.consensus_target()
+        self.gauged = np.zeros((topology.n, topology.dimension))  # sigma_i x_hat_i, last broadcast
+        self.heard = np.zeros(topology.n, dtype=bool)
+        self.last: dict[str, tuple[int, float]] = {}  # agent -> (seq, t) of its last broadcast
+        self.broadcasts = 0
+        self.rejected = 0
+        self.faults: dict[str, int] = dict.fromkeys(_FAULT_FIELD.values(), 0)
+
+    def topics(self) -> list[str]:
+        """Every channel this view can write, in a stable order."""
+        per_agent = [f"/agent/{a}/{what}" for a in self.topology.agents for what in ("state", "timing")]
+        return ["/swarm", "/faults", *per_agent]
+
+    def consensus_error(self) -> float:
+        """Rule 1, over the agents heard from so far (NaN before any)."""
+        rows = self.gauged[self.heard]
+        if not len(rows):
+            return math.nan
+        centre = self.target if self.target is not None else rows.mean(axis=0)
+        return float(np.linalg.norm(rows - centre, axis=1).max())
+
+    def on_state(self, agent: str, msg: StateMsg) -> list[Frame]:
+        """Rules 1 and 2."""
+        i = self.index.get(agent)
+        seq, t = self.last.get(agent, (0, 0.0))
+        why = None if i is not None else "not an agent of the run"
+        why = why or refuse_state(
+            msg.seq, msg.x_hat, dimension=self.topology.dimension, last_seq=seq, t=msg.t,
+            not_before=t, t_end=self.t_end,
+        )  # fmt: skip
+        if why is not None or i is None:
+            self.rejected += 1
+            return []
+        self.last[agent] = (msg.seq, msg.t)
+        self.broadcasts += 1
+        gauged = self.sigma[i] * np.asarray(msg.x_hat, dtype=np.float64)
+        self.gauged[i] = gauged
+        self.heard[i] = True
+        state = {"t": msg.t, "seq": msg.seq, "x_hat": list(msg.x_hat), "sigma_x_hat": gauged.tolist()}
+        swarm = {
+            "t": msg.t, "broadcasts": self.broadcasts, "consensus_error": self.consensus_error(),
+            "rejected": self.rejected, "agent": agent,
+        }  # fmt: skip
+        return [Frame(f"/agent/{agent}/state", state, msg.t), Frame("/swarm", swarm, msg.t)]
+
+    def on_fault(self, receiver: str, msg: FaultMsg) -> list[Frame]:
+        """Rule 3."""
+        if receiver not in self.index or not math.isfinite(msg.t) or not 0.0 <= msg.t <= self.t_end:
+            self.rejected += 1
+            return []
+        self.faults[_FAULT_FIELD[msg.kind]] += 1
+        return [Frame("/faults", {"t": msg.t, **self.faults, "receiver": receiver}, msg.t)]
+
+    def on_summary(self, agent: str, msg: SummaryMsg) -> list[Frame]:
+        """Rule 4 (at the agent's end: its crash time or the horizon)."""
+        if agent not in self.index:
+            self.rejected += 1
+            return []
+        t = msg.crashed if msg.crashed is not None else self.t_end
+        timing: dict[str, Any] = {
+            "broadcasts": msg.broadcasts, "lateness_ms": _quantiles(msg.lateness),
+            "delivery_delay_ms": _quantiles(msg.delivery_delay), "crashed": msg.crashed,
+        }  # fmt: skip
+        return [Frame(f"/agent/{agent}/timing", timing, min(max(t, 0.0), self.t_end))]

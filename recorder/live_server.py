@@ -1,0 +1,180 @@
+"""`etswarm live`: the live view of a running swarm, served over the Foxglove WebSocket protocol.
+
+The shell around :class:`recorder.live.LiveView`. It joins the run like the recorder (the run
+description from the coordinator's ``run`` queryable), listens to every agent's state, fault and
+summary keys, and logs each frame to a Foxglove channel of the same topic, at sim time, with a
+JSON schema (foxglove-sdk's server; subprotocol ``foxglove.sdk.v1``). A player connects to
+``ws://HOST:PORT`` (Foxglove: "Open connection", Foxglove WebSocket). It serves until the run is
+done or its coordinator has gone, then ``linger`` seconds more (so a player can still look),
+and stops; every wait is bounded. ``python -m recorder.live_server`` is its entry point.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+from typing import Any
+
+from bus.clock import Clock, SystemClock
+from bus.keys import RunKeys
+from bus.messages import BadMessage, ControlMsg, FaultMsg, StateMsg, SummaryMsg, decode
+from bus.options import add_member_options, error_line, member_of, wait_seconds
+from bus.transport import Bus
+from recorder.live import Frame, LiveView, schema_of
+from recorder.node import RecorderSetupError, fetch_run
+
+_MODELS: dict[str, Any] = {"state": StateMsg, "fault": FaultMsg, "summary": SummaryMsg}
+
+
+class LiveServer:
+    """Serves one run's live view (module docstring). ``port`` 0: a free one (see :attr:`port`)."""
+
+    def __init__(
+        self, bus: Bus, run_id: str, *, host: str = "127.0.0.1", port: int = 8765,
+        run_timeout: float = 10.0, max_wait: float = 3600.0, linger: float = 0.0,
+        clock: Clock | None = None,
+    ) -> None:  # fmt: skip
+        import foxglove
+
+        self.bus = bus
+        self.keys = RunKeys(run_id)
+        self.run_timeout = run_timeout
+        self.max_wait = max_wait
+        self.linger = linger
+        self.clock = clock or SystemClock()
+        self._foxglove = foxglove
+        self._context = foxglove.Context()
+        self._server = foxglove.start_server(
+            name=f"etswarm {run_id}", host=host, port=port, context=self._context
+        )
+        self.port: int = self._server.port
+        self._channels: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        self._over = threading.Event()
+        self._coordinator_seen = False
+        self.frames = 0
+        self.view: LiveView | None = None
+
+    def run(self) -> int:
+        """Serve until the run is over (and ``linger`` after); the frames served."""
+        from topology.load import topology_from_document
+
+        try:
+            run = fetch_run(self.bus, self.keys, self.run_timeout)
+            topology = topology_from_document(run["topology"], "the run's topology")
+            self.view = LiveView(topology, float(run["t_end"]))
+            for topic in self.view.topics():  # advertised before the first frame: none is lost
+                self._channel(topic)
+            root = self.keys.root
+            for kind in _MODELS:
+                self.bus.subscribe(f"{root}/agent/*/{kind}", self._on_message)
+            self.bus.subscribe(self.keys.control, self._on_control)
+            self.bus.watch_tokens(self.keys.alive("coordinator", "*"), self._on_coordinator)
+            self.clock.wait(self._over, self.max_wait)
+            done = threading.Event()
+            self.clock.wait(done, self.linger)  # nothing sets it: a bounded pause for the player
+            return self.frames
+        finally:
+            self._server.stop()
+
+    def _on_message(self, key: str, payload: bytes) -> None:
+        where = self.keys.parse(key)
+        view = self.view
+        if where is None or where.agent is None or view is None or where.kind not in _MODELS:
+            return
+        with self._lock:
+            try:
+                msg = decode(_MODELS[where.kind], payload)
+            except BadMessage:
+                view.rejected += 1
+                return
+            if isinstance(msg, StateMsg):
+                frames = view.on_state(where.agent, msg)
+            elif isinstance(msg, FaultMsg):
+                frames = view.on_fault(where.agent, msg)
+            else:
+                frames = view.on_summary(where.agent, msg)
+            for frame in frames:
+                self._log(frame)
+
+    def _channel(self, topic: str) -> Any:
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._foxglove.Channel(
+                topic, schema=schema_of(topic), message_encoding="json", context=self._context
+            )
+            self._channels[topic] = channel
+        return channel
+
+    def _log(self, frame: Frame) -> None:
+        self._channel(frame.topic).log(json.dumps(frame.message), log_time=frame.log_ns)
+        self.frames += 1
+
+    def _on_control(self, key: str, payload: bytes) -> None:
+        try:
+            ctl = decode(ControlMsg, payload)
+        except BadMessage:
+            return
+        if ctl.kind == "done":
+            self._over.set()
+
+    def _on_coordinator(self, key: str, alive: bool) -> None:
+        if alive:
+            self._coordinator_seen = True
+        elif self._coordinator_seen:
+            self._over.set()
+
+
+def add_live_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``etswarm live`` (and of this module's entry point)."""
+    p.add_argument("--host", default="127.0.0.1", metavar="HOST", help="address to serve on (127.0.0.1)")
+    p.add_argument("--port", type=int, default=8765, metavar="PORT", help="WebSocket port (8765; 0: any)")
+    p.add_argument("--linger", type=float, default=0.0, metavar="S", help="serve S s more after the run (0)")
+    p.add_argument(
+        "--max-wait", type=wait_seconds, default=3600.0, metavar="S",
+        help="longest time to serve a run (default 3600 s)",
+    )  # fmt: skip
+    add_member_options(p)
+
+
+def live_main(args: argparse.Namespace) -> int:
+    from security.member import join_as
+
+    m = member_of(args)
+    if not 0 <= args.port <= 65535:
+        print(error_line(f"--port {args.port}: must be from 0 to 65535"), file=sys.stderr)
+        return 2
+    bus = join_as("live view", m.connect, m.timeout, {"run id": m.run_id}, m.credentials)
+    if bus is None:
+        return 2
+    try:
+        server = LiveServer(
+            bus, m.run_id, host=args.host, port=args.port, run_timeout=m.timeout, max_wait=args.max_wait,
+            linger=max(0.0, args.linger),
+        )  # fmt: skip
+    except RuntimeError as exc:  # foxglove: the port is taken, the host is not ours
+        bus.close()
+        print(error_line(f"live view: cannot serve on {args.host}:{args.port}:", exc), file=sys.stderr)
+        return 2
+    print(f"live view of run {m.run_id} on ws://{args.host}:{server.port}", file=sys.stderr, flush=True)
+    try:
+        frames = server.run()
+    except RecorderSetupError as exc:
+        print(error_line("live view:", exc), file=sys.stderr)
+        return 2
+    finally:
+        bus.close()
+    print(f"live view: {frames} frames served", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="etswarm live")
+    add_live_options(parser)
+    return live_main(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

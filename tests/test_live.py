@@ -1,0 +1,135 @@
+"""The live view (recorder/live_server.py) seen by a Foxglove WebSocket client this project did not
+write (@foxglove/ws-protocol under node), during real runs on both distributed clocks."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from recorder.mcap_io import read_recording
+from tests.helpers import wait_until
+from tests.procs import CLI, end_group, fresh_endpoint
+from topology import load_topology
+
+pytestmark = [pytest.mark.processes, pytest.mark.slow]
+
+PAPER = load_topology("paper-g1")
+CLIENT = Path(__file__).parent / "live" / "client.cjs"
+
+
+@pytest.fixture(scope="session")
+def node_modules(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The client's packages, installed from the npm registry by the test set-up."""
+    if shutil.which("node") is None or shutil.which("npm") is None:
+        pytest.fail("the live view's client test needs node and npm on PATH")
+    prefix = tmp_path_factory.mktemp("live-client")
+    done = subprocess.run(
+        ["npm", "install", "--prefix", str(prefix), "--no-audit", "--no-fund", "--silent",
+         "@foxglove/ws-protocol@0.8.0", "ws@8"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, f"npm install failed: {done.stderr[-2000:]}"
+    return prefix / "node_modules"
+
+
+def _free_port() -> int:
+    return int(fresh_endpoint().rsplit(":", 1)[1])
+
+
+def _live_run(clock: str, tmp_path: Path, node_modules: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """paper-g1 with --external, the live view and its client started before any agent joins:
+    the run's summary and every line the client printed."""
+    endpoint, port, run_id = fresh_endpoint(), _free_port(), f"live-{clock}"
+    out = tmp_path / "out"
+    procs: list[subprocess.Popen[bytes]] = []
+
+    def start(argv: list[str], **kw: Any) -> subprocess.Popen[bytes]:
+        group = procs[0].pid if procs else 0
+        p = subprocess.Popen(argv, stdin=subprocess.DEVNULL, process_group=group, **kw)
+        procs.append(p)
+        return p
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    files: list[Any] = []
+
+    def log(name: str) -> Any:
+        files.append((logs / name).open("wb"))
+        return files[-1]
+
+    member = ["--run-id", run_id, "--connect", endpoint, "--timeout", "30"]
+    try:
+        coordinator = start(
+            [*CLI, "run", "paper-g1", "--clock", clock, "--external", "--listen", endpoint,
+             "--run-id", run_id, "--out", str(out), "--json", "--t-end", "2"],
+            stdout=subprocess.PIPE, stderr=log("run.log"),
+        )  # fmt: skip
+        live = start(
+            [sys.executable, "-m", "recorder.live_server", *member, "--port", str(port), "--linger", "1"],
+            stdout=subprocess.DEVNULL, stderr=log("live.log"),
+        )  # fmt: skip
+        client_err = logs / "client.log"
+        client = start(
+            ["node", str(CLIENT), f"ws://127.0.0.1:{port}", "90"], stdout=subprocess.PIPE,
+            stderr=log("client.log"), env={**os.environ, "NODE_PATH": str(node_modules)},
+        )  # fmt: skip
+        channels = 2 + 2 * PAPER.n  # /swarm, /faults, and each agent's state and timing
+        subscribed = lambda: client_err.read_text().count("subscribed ") >= channels  # noqa: E731
+        wait_until(subscribed, 60, "the client subscribed to every channel")
+        start([sys.executable, "-m", "recorder.process", *member, "--out", str(out / "recording.mcap")],
+              stderr=log("recorder.log"))  # fmt: skip
+        for a in PAPER.agents:
+            start([sys.executable, "-m", "agents.process", *member, "--id", a],
+                  stderr=log(f"agent-{a}.log"))  # fmt: skip
+        summary_text, _ = coordinator.communicate(timeout=120)
+        assert coordinator.returncode == 0, (logs / "run.log").read_text()[-2000:]
+        assert live.wait(timeout=30) == 0, (logs / "live.log").read_text()[-2000:]
+        lines, _ = client.communicate(timeout=30)
+    finally:
+        if procs:
+            end_group(procs[0].pid, procs)
+        for f in files:
+            f.close()
+    return json.loads(summary_text), [json.loads(line) for line in lines.splitlines()]
+
+
+@pytest.mark.parametrize("clock", ["virtual", "realtime"])
+def test_a_foxglove_client_sees_every_broadcast_of_a_live_run_as_the_recording_has_it(
+    clock: str, tmp_path: Path, node_modules: Path
+) -> None:
+    """Every recorded broadcast reaches the client once on /agent/<id>/state at its sim time (ns),
+    /swarm counts them and carries the consensus error of the last broadcasts, each agent's
+    timing arrives at its end, and nothing is rejected."""
+    summary, lines = _live_run(clock, tmp_path, node_modules)
+    rec = read_recording(Path(summary["recording"]))
+    recorded = sorted((a, m["seq"], m["t"], tuple(m["x_hat"])) for a, m in rec.states)
+    states = [ln for ln in lines if ln["topic"].endswith("/state")]
+    seen = sorted(
+        (ln["topic"].split("/")[2], ln["message"]["seq"], ln["message"]["t"], tuple(ln["message"]["x_hat"]))
+        for ln in states
+    )
+    assert seen == recorded and len(seen) == summary["total_broadcasts"]
+    assert all(int(ln["log_time"]) == int(ln["message"]["t"] * 1e9) for ln in states)
+    swarm = [ln["message"] for ln in lines if ln["topic"] == "/swarm"]
+    assert [m["broadcasts"] for m in swarm] == list(range(1, len(recorded) + 1))
+    assert all(m["rejected"] == 0 for m in swarm)
+    # the last /swarm consensus error, from the last broadcast of each agent, computed here
+    last: dict[str, tuple[int, np.ndarray]] = {}
+    for a, m in rec.states:
+        if a not in last or m["seq"] > last[a][0]:
+            last[a] = (m["seq"], np.asarray(m["x_hat"]))
+    gauged = np.array([PAPER.sigma[PAPER.index(a)] * last[a][1] for a in PAPER.agents])
+    expected = float(np.linalg.norm(gauged - gauged.mean(axis=0), axis=1).max())
+    assert swarm[-1]["consensus_error"] == pytest.approx(expected, rel=1e-12)
+    timing = {ln["topic"].split("/")[2]: ln["message"] for ln in lines if ln["topic"].endswith("/timing")}
+    assert {a: t["broadcasts"] for a, t in timing.items()} == summary["broadcasts"]
+    if clock == "realtime":
+        assert all(t["lateness_ms"]["p99"] is not None for t in timing.values())
