@@ -49,6 +49,7 @@ def _live_run(clock: str, tmp_path: Path, node_modules: Path) -> tuple[dict[str,
     the run's summary and every line the client printed."""
     endpoint, port, run_id = fresh_endpoint(), _free_port(), f"live-{clock}"
     out = tmp_path / "out"
+    out.mkdir()  # the recorder writes its file there: a folder it must find
     procs: list[subprocess.Popen[bytes]] = []
 
     def start(argv: list[str], **kw: Any) -> subprocess.Popen[bytes]:

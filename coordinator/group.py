@@ -1,0 +1,250 @@
+"""`etswarm agents`: a group of agent processes on one host, started and ended together.
+
+Rules:
+
+1. Which agents: ``select_ids(spec, agents)`` with ``agents`` the run's ids in topology order
+   (from the coordinator's ``run`` queryable). A spec is a comma-separated list of ids and
+   ranges ``A..B`` (every agent from A to B in topology order, both included), or a shard
+   ``k/m`` (the k-th of m contiguous blocks of nearly equal size, k from 1). Unknown ids, an
+   empty selection, an id named twice or a bad shard are one-line errors.
+2. One OS process per agent (``python -m agents.process``), all in one process group of their
+   own led by the first, started at most ``rate`` per second (so a thousand interpreters do
+   not import at once).
+3. The group is supervised until every process has exited: each exit is reported as it
+   happens (an agent's status and the last line of its log, when not 0); the group's status
+   is 0 if every agent exited 0, else that of the first that did not (128 + N for signal N).
+4. Ctrl-C or SIGTERM ends the whole group by its id (SIGTERM, then SIGKILL after a grace), and
+   nothing is left running on any exit path.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+
+class SelectionError(ValueError):
+    """A spec that does not select agents of the run; the text is one line naming the item."""
+
+
+def select_ids(spec: str, agents: Sequence[str]) -> list[str]:
+    """The agents a spec names, in topology order (rule 1)."""
+    order = {a: k for k, a in enumerate(agents)}
+    spec = spec.strip()
+    if "/" in spec and ".." not in spec and "," not in spec:
+        k_text, _, m_text = spec.partition("/")
+        try:
+            k, m = int(k_text), int(m_text)
+        except ValueError:
+            raise SelectionError(f"--ids {spec!r}: a shard is k/m with integers, e.g. 2/5") from None
+        if not 1 <= k <= m:
+            raise SelectionError(f"--ids {spec!r}: shard k/m needs 1 <= k <= m")
+        if m > len(agents):
+            raise SelectionError(f"--ids {spec!r}: {m} shards of {len(agents)} agents would leave some empty")
+        n = len(agents)
+        return list(agents[(k - 1) * n // m : k * n // m])
+    chosen: list[str] = []
+    seen: set[str] = set()
+    for item in spec.split(","):
+        item = item.strip()
+        if not item:
+            raise SelectionError(f"--ids {spec!r}: an empty item")
+        if ".." in item:
+            a, _, b = item.partition("..")
+            for end in (a, b):
+                if end not in order:
+                    raise SelectionError(f"--ids {spec!r}: unknown agent {end!r} in range {item!r}")
+            lo, hi = order[a], order[b]
+            if lo > hi:
+                raise SelectionError(f"--ids {spec!r}: range {item!r} runs backwards in topology order")
+            names = list(agents[lo : hi + 1])
+        elif item in order:
+            names = [item]
+        else:
+            raise SelectionError(f"--ids {spec!r}: unknown agent {item!r}")
+        for name in names:
+            if name in seen:
+                raise SelectionError(f"--ids {spec!r}: agent {name!r} is named twice")
+            seen.add(name)
+            chosen.append(name)
+    return sorted(chosen, key=order.__getitem__)
+
+
+@dataclass
+class AgentGroup:
+    """One process per agent in one process group (rules 2 to 4)."""
+
+    logs: Path
+    say: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True)
+    procs: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)
+    pgid: int | None = None
+    _files: list[IO[bytes]] = field(default_factory=list)
+
+    def start(self, agent: str, argv: list[str]) -> None:
+        self.logs.mkdir(parents=True, exist_ok=True)
+        log = (self.logs / f"agent-{agent}.log").open("wb")
+        self._files.append(log)
+        group = 0 if self.pgid is None else self.pgid
+        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log, process_group=group)
+        if self.pgid is None:
+            self.pgid = proc.pid
+        self.procs[agent] = proc
+
+    def start_all(self, argvs: dict[str, list[str]], rate: float) -> None:
+        """Rule 2: at most ``rate`` starts per second."""
+        t0 = time.monotonic()
+        for k, (agent, argv) in enumerate(argvs.items()):
+            delay = t0 + k / rate - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            self.start(agent, argv)
+        self.say(f"started {len(argvs)} agent processes (process group {self.pgid})")
+
+    def last_line(self, agent: str) -> str:
+        try:
+            lines = (self.logs / f"agent-{agent}.log").read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return "(no log)"
+        return lines[-1] if lines else "(empty log)"
+
+    def supervise(self, poll: float = 0.2) -> int:
+        """Rule 3: wait for every process, reporting each exit; the group's status."""
+        running = dict(self.procs)
+        status = 0
+        while running:
+            for agent, proc in list(running.items()):
+                code = proc.poll()
+                if code is None:
+                    continue
+                del running[agent]
+                if code == 0:
+                    continue
+                what = f"was killed by signal {-code}" if code < 0 else f"exited with status {code}"
+                self.say(f"agent {agent} (pid {proc.pid}) {what}: {self.last_line(agent)}")
+                status = status or (128 - code if code < 0 else code)  # the shell's convention
+            if running:
+                time.sleep(poll)
+        failed = sum(1 for p in self.procs.values() if p.returncode != 0)
+        self.say(f"{len(self.procs) - failed} of {len(self.procs)} agents exited 0")
+        return status
+
+    def end(self, grace: float = 3.0) -> None:
+        """Rule 4: SIGTERM the group, then SIGKILL what is left; reap everything."""
+        if self.pgid is not None:
+            for sig in (signal.SIGTERM, signal.SIGKILL):
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(self.pgid, sig)
+                deadline = time.monotonic() + grace
+                while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
+                    time.sleep(0.05)
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+        for f in self._files:
+            f.close()
+
+
+class _Terminated(Exception):
+    """SIGTERM, ended like Ctrl-C but with its own status."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
+def group_main(
+    run_id: str, connect: str, timeout: float, spec: str, logs: Path, *,
+    credentials: Path | None = None, rate: float = 50.0,
+) -> int:  # fmt: skip
+    """Start the agents ``spec`` selects of run ``run_id`` and supervise them (rules 1 to 4)."""
+    from bus.keys import RunKeys
+    from bus.options import error_line
+    from recorder.node import RecorderSetupError, fetch_run
+    from security.member import join_as
+
+    bus = join_as("agents", connect, timeout, {"run id": run_id}, None)
+    if bus is None:
+        return 2
+    try:
+        run = fetch_run(bus, RunKeys(run_id), timeout)
+        ids = select_ids(spec, [str(a) for a in run["agents"]])
+    except (RecorderSetupError, SelectionError) as exc:
+        print(error_line(exc), file=sys.stderr)
+        return 2
+    finally:
+        bus.close()  # the children join on their own sessions
+    if credentials is not None:
+        missing = [a for a in ids if not (credentials / f"agent-{a}.json5").is_file()]
+        if missing:
+            print(error_line(f"--credentials {credentials}: no agent-{missing[0]}.json5"), file=sys.stderr)
+            return 2
+    argvs = {}
+    for a in ids:
+        argv = [sys.executable, "-m", "agents.process", "--run-id", run_id, "--id", a, "--connect", connect]
+        argv += ["--timeout", f"{timeout:g}"]
+        if credentials is not None:
+            argv += ["--credentials", str(credentials / f"agent-{a}.json5")]
+        argvs[a] = argv
+    group = AgentGroup(logs)
+    signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        group.start_all(argvs, rate)
+        return group.supervise()
+    except KeyboardInterrupt:
+        print(f"etswarm: interrupted: stopped the {len(group.procs)} agent processes", file=sys.stderr)
+        return 130
+    except _Terminated:
+        n = len(group.procs)
+        print(f"etswarm: terminated (SIGTERM): stopped the {n} agent processes", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        group.end()
+
+
+def add_group_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``etswarm agents`` (and of this module's entry point)."""
+    from bus.options import wait_seconds
+
+    p.add_argument(
+        "--ids", required=True, metavar="SPEC",
+        help="which agents: ids and ranges A..B (topology order), e.g. 1,4..9, or a shard k/m, e.g. 2/5",
+    )  # fmt: skip
+    p.add_argument("--run-id", "--run", dest="run_id", required=True, metavar="RUN", help="the run to join")
+    p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the zenoh router")
+    p.add_argument(
+        "--timeout", type=wait_seconds, default=30.0, metavar="S",
+        help="longest wait for the router and the coordinator, for each agent (default 30 s)",
+    )  # fmt: skip
+    p.add_argument(
+        "--credentials", type=Path, metavar="DIR",
+        help="a secure run's folder holding agent-<id>.json5 for each agent started here",
+    )  # fmt: skip
+    p.add_argument("--logs", type=Path, default=Path("logs"), metavar="DIR", help="agent logs (./logs)")
+    p.add_argument("--rate", type=float, default=50.0, metavar="R", help="start at most R processes a second")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m coordinator.group --run-id R --connect E --ids SPEC``."""
+    parser = argparse.ArgumentParser(prog="etswarm agents")
+    add_group_options(parser)
+    args = parser.parse_args(argv)
+    if not args.rate > 0:
+        parser.error("--rate must be positive")
+    return group_main(
+        args.run_id, args.connect, args.timeout, args.ids, args.logs, credentials=args.credentials,
+        rate=args.rate,
+    )  # fmt: skip
+
+
+if __name__ == "__main__":
+    sys.exit(main())
