@@ -1,9 +1,10 @@
 """Wire messages: pydantic models at the edge, msgpack on the wire.
 
 Decoding validates: it returns a model or raises :class:`BadMessage` (garbage bytes, wrong
-schema, non-finite numbers, out-of-range integers, vectors longer than any network's
-dimension, ids longer than a key chunk may be, a payload larger than its kind's limit, checked
-before it is unpacked). Checks that need the receiver's state (dimension, increasing seq, time
+schema, non-finite numbers, out-of-range integers, wall times outside [0, MAX_WALL] s (they
+become MCAP's unsigned nanoseconds), vectors longer than any network's dimension, ids longer
+than a key chunk may be, a payload larger than its kind's limit, checked before it is
+unpacked). Checks that need the receiver's state (dimension, increasing seq, time
 not before the receiver's) are the receiver's; they raise or count the same way.
 """
 
@@ -22,6 +23,9 @@ from bus.plan import Cause, EventKind, Plan, Tag
 MAX_SEQ = 2**32 - 1
 MAX_VECTOR = 64
 MAX_ID = 256
+# A wall time (seconds since the epoch) becomes an MCAP time, unsigned 64-bit nanoseconds: every
+# ``wall`` is bounded at the edge to [0, 1e10] s (the year 2286), so that 1e9 wall < 2^64 always.
+MAX_WALL = 1e10
 # Payload sizes, in bytes, before unpacking. A summary grows with the run (trigger times and
 # the states since the last saturation): 64 MiB holds millions of events.
 MAX_PAYLOAD = {"StateMsg": 4096, "PlanMsg": 2048, "GrantMsg": 2048, "ControlMsg": 1024,
@@ -30,6 +34,7 @@ MAX_PAYLOAD = {"StateMsg": 4096, "PlanMsg": 2048, "GrantMsg": 2048, "ControlMsg"
 Seq = Annotated[int, Field(ge=0, le=MAX_SEQ)]
 Id = Annotated[str, Field(min_length=1, max_length=MAX_ID)]
 Count = Annotated[int, Field(ge=0, le=2**63 - 1)]
+Wall = Annotated[float, Field(ge=0.0, le=MAX_WALL)]
 
 
 class BadMessage(ValueError):
@@ -48,7 +53,7 @@ class StateMsg(WireMessage):
     seq: int = Field(ge=1, le=MAX_SEQ)
     t: float = Field(ge=0.0)
     x_hat: list[float] = Field(min_length=1, max_length=MAX_VECTOR)
-    wall: float
+    wall: Wall
 
 
 class PlanMsg(WireMessage):
@@ -67,7 +72,7 @@ class PlanMsg(WireMessage):
     next_kind: Literal["fire", "deliver"] | None = None
     next_sender: Id | None = None
     next_seq: Seq = 0
-    wall: float
+    wall: Wall
 
 
 class GrantMsg(WireMessage):
@@ -83,7 +88,7 @@ class GrantMsg(WireMessage):
     t: float = Field(ge=0.0)
     seq: Seq
     sender: Id | None = None
-    wall: float
+    wall: Wall
 
 
 class FaultMsg(WireMessage):
@@ -95,7 +100,7 @@ class FaultMsg(WireMessage):
     seq: Seq
     t: float = Field(ge=0.0)  # the copy's stamp, or the crash time
     t_apply: float | None = None
-    wall: float
+    wall: Wall
 
 
 class ControlMsg(WireMessage):
@@ -104,9 +109,9 @@ class ControlMsg(WireMessage):
 
     kind: Literal["start", "stop", "done"]
     t_end: float = Field(gt=0.0)
-    wall: float
+    wall: Wall
     # the real-time clock: sim time = speed (wall - t0), t0 on the coordinator's wall clock
-    t0: float | None = None
+    t0: Wall | None = None
     speed: float = Field(default=1.0, gt=0.0)
 
 
@@ -125,7 +130,7 @@ class SummaryMsg(WireMessage):
     lateness: list[float]  # real-time clock: per broadcast, wall fired - wall planned (s)
     max_rss_kb: int  # peak resident memory of the agent process (VmHWM)
     rss_anon_kb: int  # the process's own memory, without shared library pages
-    wall: float
+    wall: Wall
     handled: Count = 0  # state and clock messages handled, and the CPU time they took
     handler_cpu_s: float = 0.0
     keepalives: Count = 0
@@ -150,9 +155,11 @@ class AgentCheck(_Strict):
 
     recorded: Count
     sent: Count | None
-    missing_seqs: list[Seq] = Field(max_length=20)
+    missing_seqs: list[Seq] = Field(max_length=20)  # the first of them
     repeated: Count
     ok: bool
+    missing: Count = 0  # how many of 1..sent were not recorded
+    above_sent: Count = 0  # distinct seqs recorded above the count its summary gives
 
 
 class ReportMsg(_Strict):
@@ -167,6 +174,8 @@ class ReportMsg(_Strict):
     complete: bool
     recording: str = Field(max_length=4096)
     error: str | None = Field(default=None, max_length=1000)  # the recorder could not finish
+    # when ok is false: which members' counts disagree, and how, in one line
+    disagreement: str | None = Field(default=None, max_length=2000)
 
 
 M = TypeVar("M", bound=WireMessage)

@@ -10,11 +10,16 @@ Rules:
 3. When the driver says the steps are over, publish ``control`` stop, collect every agent's
    summary (and the recorder's report), and publish ``control`` done: only then may agents
    and recorder close their sessions.
-4. An agent that crashed by the fault plan is an expected absence: its summary came at its
-   crash, its token may vanish. Any other agent's token vanishing before its summary, or any
-   phase making no progress for its timeout, ends the run with :class:`RunFailed` naming the
-   agent: nothing waits forever.
-5. Messages are handled where the bus delivers them, one at a time under the lock, each
+4. A summary is taken by :func:`agents.acceptance.refuse_summary`, the recorder's rule too:
+   once per agent, in the network's dimension, after the stop (on the real-time clock, from
+   the horizon on), or earlier the crash summary of an agent the fault plan crashes, once its
+   crash is due. An agent that crashed by the fault plan is an expected absence: its summary
+   came at its crash, its token may vanish. Any other agent's token vanishing before its
+   summary, or any phase making no progress for its timeout, ends the run with
+   :class:`RunFailed` naming the agent: nothing waits forever.
+5. The recorder's verification is held against the summaries taken here: a count that
+   differs (an agent's sent, the total recorded) makes it fail, naming the member.
+6. Messages are handled where the bus delivers them, one at a time under the lock, each
    kind by its own handler; the calling thread is the watchdog.
 
 The phases and what moves the run from one to the next (:data:`TRANSITIONS`; any other
@@ -35,6 +40,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from agents.acceptance import come, refuse_summary
 from agents.config import agent_config
 from agents.summary import report_of
 from bus.clock import Clock, SystemClock
@@ -43,6 +49,7 @@ from bus.keys import RunKeys
 from bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
 from bus.transport import Bus
 from coordinator.spec import CoordinatorOutcome, Progress, RunFailed, RunSpec, Waits, plan_document
+from coordinator.summary import cross_check
 
 LEASE_S = 10.0  # zenoh's transport/link/tx/lease default: a silent peer is dropped after it
 
@@ -141,6 +148,10 @@ class RunCoordinator:
         self._alive: set[str] = set()
         self._recorder_alive = False
         self._summaries: dict[str, SummaryMsg] = {}
+        self.refused_summaries = 0
+        self._crash_at = dict(spec.faults.crashes if spec.faults is not None else ())
+        self._t0: float | None = None  # the real-time clock's start, and its speed
+        self._speed = 1.0
         self.crashed: dict[str, float] = {}
         self.recorder_report: JSONObject | None = None
         self.control = 0
@@ -281,7 +292,9 @@ class RunCoordinator:
         if self.cpu_probe is not None:
             self._cpu_at_join = self.cpu_probe()
         self._advance_phase(Phase.STEPS)
-        self._publish_control("start", **self.driver.start_fields())
+        fields = self.driver.start_fields()
+        self._t0, self._speed = fields.get("t0"), float(fields.get("speed", 1.0))
+        self._publish_control("start", **fields)
         self.driver.begin()
 
     def steps_over(self) -> None:
@@ -302,6 +315,9 @@ class RunCoordinator:
         if self.phase == Phase.SUMMARIES and len(self._summaries) == self.topology.n:
             self._advance_phase(Phase.REPORT)
         if self.phase == Phase.REPORT and (self.recorder_report is not None or not self.expect_recorder):
+            if self.recorder_report is not None:
+                sent = {a: m.broadcasts for a, m in self._summaries.items()}
+                cross_check(self.recorder_report, sent, self.topology.agents)
             self._advance_phase(Phase.DONE)
             self._publish_control("done")
             self._finished.set()
@@ -344,6 +360,11 @@ class RunCoordinator:
         self.recorder_report = report.model_dump()
         self._maybe_finish()
 
+    def _come(self, t: float) -> bool:
+        """Whether sim time ``t`` has come on the real-time clock (by this host's wall clock)."""
+        return self.driver.clock_name == "realtime" and come(t, t0=self._t0, speed=self._speed,
+                                                             wall=self.clock.wall())  # fmt: skip
+
     def _on_summary(self, key: str, payload: bytes) -> None:
         parts = self.keys.parse(key)
         if parts is None or parts.agent not in self.index:
@@ -352,15 +373,25 @@ class RunCoordinator:
         try:
             summary = decode(SummaryMsg, payload)
         except BadMessage:
+            self.refused_summaries += 1
             return
+        crash_at = self._crash_at.get(agent)
+        realtime = self.driver.clock_name == "realtime"
+        # On the virtual clock a crash is due once granted: the driver's on_crash_report says.
+        due = crash_at is not None and (self._come(crash_at) or not realtime)
+        stopped = self.phase in (Phase.SUMMARIES, Phase.REPORT, Phase.DONE) or self._come(self.t_end)
+        why = refuse_summary(
+            summary, dimension=self.topology.dimension, t_end=self.t_end, taken=agent in self._summaries,
+            stopped=stopped, crash_at=crash_at, crash_due=due,
+        )  # fmt: skip
+        if why is not None:
+            self.refused_summaries += 1
+            return
+        self._summaries[agent] = summary
         if summary.crashed is not None:
-            if agent in self._summaries:
-                return
-            self._summaries[agent] = summary
             self.crashed[agent] = summary.crashed
             if not self.driver.on_crash_report(self.index[agent]):
                 del self._summaries[agent], self.crashed[agent]  # no crash of it was due
+                self.refused_summaries += 1
             return
-        if agent not in self._summaries:  # on the real-time clock agents report at their horizon
-            self._summaries[agent] = summary
-            self._maybe_finish()
+        self._maybe_finish()

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, TypedDict
 
 import numpy as np
 
 from agents.core import AgentReport, state_at
+from bus.data import JSONObject
 from topology.model import FloatArray, Topology
 
 # The run summary as JSON-ready data: its keys are the contract of docs/design.md.
@@ -97,3 +98,25 @@ def percentiles(values: Sequence[float]) -> dict[str, float | None]:
         return {"p50": None, "p99": None, "max": None}
     v = sorted(values)
     return {"p50": v[(len(v) - 1) // 2], "p99": v[min(len(v) - 1, int(0.99 * len(v)))], "max": v[-1]}
+
+
+def cross_check(report: JSONObject, sent: Mapping[str, int], agents: Sequence[str]) -> None:
+    """Hold the recorder's verification (``report``, changed in place) against the summaries
+    the coordinator took (``sent``: agent -> broadcasts): it stays ok only if every agent's
+    row is ok with the same count and the recorded total equals the total sent. Otherwise
+    ``ok`` is false and ``disagreement`` names the members, in one line."""
+    rows = report.get("agents") or {}
+    why = [] if report.get("ok") is True else [str(report.get("disagreement") or "the recorder's verdict")]
+    for a in agents:
+        row = rows.get(a) or {}
+        if row.get("sent") != sent.get(a):
+            why.append(f"agent '{a}': the recorder verified {row.get('sent')} sent, the coordinator took "
+                       f"a summary of {sent.get(a)}")  # fmt: skip
+        elif row.get("ok") is not True and report.get("ok") is True:
+            why.append(f"agent '{a}': its row is not verified")
+    total = sum(sent.get(a, 0) for a in agents)
+    if report.get("recorded_broadcasts") != total:
+        why.append(f"{report.get('recorded_broadcasts')} broadcasts recorded, {total} sent by the agents")
+    if why:
+        report["ok"] = False
+        report["disagreement"] = "; ".join(dict.fromkeys(why))[:2000]

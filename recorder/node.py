@@ -5,11 +5,16 @@ Rules:
 1. Fetch the run description from ``run`` (retrying until a timeout), open the file, write
    the description as metadata, subscribe to ``etswarm/<run>/**``, declare
    ``alive/recorder/<run>``.
-2. Every message is written on its key's channel. A message on a ``state`` key that a
-   receiver would refuse (the acceptance rule of :mod:`agents.acceptance`, with sim time
-   not before the sender's last) is written to ``<key>/rejected`` with the reason and
-   counted, never as a broadcast. What the fault layers did (``agent/<id>/fault``) goes on
-   one ``faults`` channel, each record with the receiver named.
+2. Every message is written on its key's channel. A message refused is written to
+   ``<key>/rejected`` with the reason and counted, never as a broadcast: one that fails its
+   schema (a ``wall`` outside [0, 1e10] s, so every MCAP time fits its 64 bits), a state a
+   receiver would refuse (:func:`agents.acceptance.refuse_state`, within the horizon and not
+   before the sender's last), a summary the coordinator would refuse
+   (:func:`agents.acceptance.refuse_summary`: before the stop, a second one, the wrong
+   dimension), a fault record beyond what its receiver can claim
+   (:class:`recorder.verify.FaultClaims`). Fault records (``agent/<id>/fault``) go on one
+   ``faults`` channel, each with the receiver named; one naming a broadcast not recorded yet
+   is held until it is (bounded), and refused if it never is.
 3. The file is flushed at least every ``flush_interval`` seconds: a crash loses at most the
    chunk in progress.
 4. After ``control`` stop, once every agent's summary is in (or ``finish_timeout`` passed),
@@ -27,11 +32,13 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import time
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
-from agents.acceptance import refuse_state
+from agents.acceptance import come, refuse_state, refuse_summary
 from bus.data import JSONObject
 from bus.keys import RunKeys
 from bus.messages import (
@@ -50,13 +57,17 @@ from bus.messages import (
 )
 from bus.transport import Bus, ask
 from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
-from recorder.verify import verify_counts
+from recorder.verify import FAULT_NOTE, FaultClaims, crashes_of, neighbours_of, verify_counts
 
 # The message model of each kind of key: agent/<id>/<kind>, and the run's own clock/control.
 _MODELS: dict[str, type[WireMessage]] = {
     "plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg, "fault": FaultMsg, "clock": GrantMsg,
     "control": ControlMsg,
 }  # fmt: skip
+MAX_NS = 2**64 - 1  # MCAP's times are unsigned 64-bit nanoseconds
+MAX_HELD = 16  # fault records held per (receiver, sender) until the broadcast they name is recorded
+# The recording's word on its fault records: how many, how many refused, and what they are.
+FAULTS_METADATA = "etswarm.faults"
 
 
 class RecorderSetupError(RuntimeError):
@@ -76,7 +87,9 @@ def fetch_run(bus: Bus, keys: RunKeys, timeout: float) -> JSONObject:
         data = decode_obj(reply[1]) if reply[0] else None
     except BadMessage:
         data = None
-    if not isinstance(data, dict) or "agents" not in data:
+    t_end = data.get("t_end") if isinstance(data, dict) else None
+    horizon = isinstance(t_end, int | float) and not isinstance(t_end, bool) and 0 < t_end < math.inf
+    if not isinstance(data, dict) or "agents" not in data or not horizon:
         raise RecorderSetupError(f"bad run description from the coordinator of run '{keys.run_id}'")
     return data
 
@@ -106,14 +119,27 @@ class RecorderNode:
         self._done = False
         self._coordinator_seen = self._coordinator_lost = False
         self.rejected = 0
-        self.faults = 0
+        self.faults = 0  # fault records written, and refused
+        self.faults_refused = 0
 
     def run(self) -> JSONObject:
         keys = self.keys
         run = fetch_run(self.bus, keys, self.run_timeout)
         agents = [str(a) for a in run["agents"]]
         self.dimension = int((run.get("topology") or {}).get("dimension", 0)) or None
+        self.t_end = float(run["t_end"])
+        self.realtime = run.get("clock") == "realtime"
+        self.crashes = crashes_of(run.get("faults"))
+        self.claims = FaultClaims(neighbours_of(agents, run.get("topology")), self.crashes, self.t_end)
         self._last: dict[str, tuple[int, float]] = {}
+        self._held: dict[str, list[tuple[int, JSONObject, int, int]]] = {}  # by sender
+        self._holding: dict[tuple[str, str], int] = {}  # held per (receiver, sender)
+        self._stopped = False
+        self._t0: float | None = None
+        self._speed = 1.0
+        self._crash_granted: set[str] = set()
+        self._fault_counts: Counter[tuple[str, str, str]] = Counter()  # (receiver, sender, kind)
+        self._links: dict[str, dict[str, dict[str, int]]] = {}  # each taken summary's links
         try:
             writer = RecordingWriter(self.out)
         except OSError as exc:
@@ -171,10 +197,15 @@ class RecorderNode:
             if time.monotonic() - last_flush >= self.flush_interval:
                 writer.flush()
                 last_flush = time.monotonic()
+        self._refuse_held(writer)
         verification = verify_counts(agents, seqs, sent)
         verification["rejected"] = self.rejected
         verification["complete"] = len(sent) == len(agents)
-        writer.metadata(VERIFICATION_METADATA, {k: json.dumps(v) for k, v in verification.items()})
+        stored = {k: v for k, v in verification.items() if k != "disagreement"}
+        writer.metadata(VERIFICATION_METADATA, {k: json.dumps(v) for k, v in stored.items()})
+        claims = {"recorded": self.faults, "refused": self.faults_refused, "note": FAULT_NOTE,
+                  "unlike_summaries": self._unlike_summaries(sent)}  # fmt: skip
+        writer.metadata(FAULTS_METADATA, {k: json.dumps(v) for k, v in claims.items()})
         writer.flush()
         verification["recording"] = str(self.out)
         self.bus.publish(keys.recorder_report, encode(ReportMsg.model_validate(verification)))
@@ -184,16 +215,89 @@ class RecorderNode:
             for key, payload, log_ns in drain():
                 self._record(writer, key, payload, log_ns, seqs, sent)
             time.sleep(self.poll_interval)
+        self._refuse_held(writer)
         return verification
 
     def _check_state(self, agent: str, msg: StateMsg) -> None:
         """The receivers' acceptance rule, so that only real broadcasts are counted."""
         last_seq, last_t = self._last.get(agent, (0, 0.0))
         why = refuse_state(msg.seq, msg.x_hat, dimension=self.dimension, last_seq=last_seq, t=msg.t,
-                           not_before=last_t)  # fmt: skip
+                           not_before=last_t, t_end=self.t_end)  # fmt: skip
         if why is not None:
             raise BadMessage(why)
         self._last[agent] = (msg.seq, msg.t)
+
+    def _come(self, t: float) -> bool:
+        return come(t, t0=self._t0, speed=self._speed, wall=self.wall())
+
+    def _check_summary(self, agent: str, msg: SummaryMsg, sent: dict[str, int]) -> None:
+        """The coordinator's rule for a summary (the same function), so both take the same one."""
+        if agent not in self.claims.neighbours:
+            raise BadMessage(f"a summary of '{agent}', not an agent of the run")
+        crash_at = self.crashes.get(agent)
+        if crash_at is None:
+            due = False
+        else:
+            due = self._come(crash_at) if self.realtime else agent in self._crash_granted
+        why = refuse_summary(
+            msg, dimension=self.dimension, t_end=self.t_end, taken=agent in sent, crash_at=crash_at,
+            stopped=self._stopped or (self.realtime and self._come(self.t_end)), crash_due=due,
+        )  # fmt: skip
+        if why is not None:
+            raise BadMessage(why)
+
+    def _check_fault(self, agent: str, msg: FaultMsg) -> bool:
+        """Bound what a receiver claims (:class:`FaultClaims`); True if the broadcast the record
+        names is not recorded yet (then the record is held)."""
+        why = self.claims.refuse(agent, msg.kind, msg.sender, msg.seq, msg.t, msg.t_apply)
+        ahead = msg.sender is not None and msg.seq > self._last.get(msg.sender, (0, 0.0))[0]
+        if why is None and ahead and self._holding.get((agent, msg.sender or ""), 0) >= MAX_HELD:
+            why = f"{msg.kind} record of {msg.sender}/{msg.seq}, a broadcast not recorded"
+        if why is not None:
+            raise BadMessage(why)
+        self.claims.take(agent, msg.kind, msg.sender, msg.seq)
+        return ahead
+
+    def _unlike_summaries(self, sent: dict[str, int]) -> list[str]:
+        """Links whose fault records disagree with the link counts in the receiver's own summary
+        (both are the receiver's claims; the first 20)."""
+        out: list[str] = []
+        for receiver in [a for a in self.claims.neighbours if a in sent]:
+            links = self._links.get(receiver, {})
+            for sender in sorted(self.claims.neighbours[receiver]):
+                for kind, name in (("drop", "dropped"), ("delay", "delayed"), ("stale", "stale")):
+                    records = self._fault_counts[(receiver, sender, kind)]
+                    claimed = links.get(sender, {}).get(name, 0)
+                    if records != claimed and len(out) < 20:
+                        out.append(f"{sender} -> {receiver}: {records} {kind} records, its summary says "
+                                   f"{claimed} {name}")  # fmt: skip
+        return out
+
+    def _release(self, writer: RecordingWriter, sender: str, seq: int) -> None:
+        """Write the held fault records that name ``sender``'s broadcasts up to ``seq``."""
+        held = self._held[sender]
+        for item in [h for h in held if h[0] <= seq]:
+            held.remove(item)
+            _, data, log_ns, wall_ns = item
+            self._holding[(str(data["receiver"]), sender)] -= 1
+            writer.add(self.keys.faults, "fault", data, log_ns, wall_ns, 0)
+            self.faults += 1
+            self._fault_counts[(str(data["receiver"]), sender, str(data["kind"]))] += 1
+        if not held:
+            del self._held[sender]
+
+    def _refuse_held(self, writer: RecordingWriter) -> None:
+        """Fault records whose broadcast never came are refused, as claims beyond the record."""
+        for sender, held in self._held.items():
+            for seq, data, log_ns, _ in held:
+                self.rejected += 1
+                self.faults_refused += 1
+                why = f"{data['kind']} record of {sender}/{seq}, a broadcast not recorded"
+                key = self.keys.fault(str(data["receiver"]))
+                writer.add(f"{key}/rejected", "rejected", {"error": why, "size": 0, "head_hex": ""},
+                           log_ns, log_ns, 0)  # fmt: skip
+        self._held.clear()
+        self._holding.clear()
 
     def _record(
         self,
@@ -211,18 +315,27 @@ class RecorderNode:
         if where is None or model is None:
             return None  # config/run queries, liveliness, the recorder's own report
         agent = where.agent or ""
+        held = False
         try:
+            if not 0 <= log_ns <= MAX_NS:  # the router's stamp: refused, never clamped
+                log_ns = time.time_ns()
+                raise BadMessage("a receive time outside MCAP's 64-bit nanoseconds")
             msg = decode(model, payload)
             if isinstance(msg, StateMsg):
                 self._check_state(agent, msg)
+            elif isinstance(msg, SummaryMsg):
+                self._check_summary(agent, msg, sent)
+            elif isinstance(msg, FaultMsg):
+                held = self._check_fault(agent, msg)
         except BadMessage as exc:
             self.rejected += 1
+            self.faults_refused += kind == "fault"
             writer.add(f"{key}/rejected", "rejected",
                        {"error": str(exc), "size": len(payload), "head_hex": payload[:32].hex()},
                        log_ns, log_ns, 0)  # fmt: skip
             return None
         data = msg.model_dump()
-        wall_ns = int(data.get("wall", 0.0) * 1e9)
+        wall_ns = int(data["wall"] * 1e9)  # bounded by the schema: 0 <= wall <= MAX_WALL
         seq = 0
         if isinstance(msg, StateMsg):
             seq = msg.seq
@@ -230,11 +343,25 @@ class RecorderNode:
                 seqs[agent].append(seq)
         elif isinstance(msg, SummaryMsg):
             sent[agent] = msg.broadcasts
-        elif kind == "fault":
+            self._links[agent] = msg.links
+        elif isinstance(msg, FaultMsg):
             key, data = self.keys.faults, {"receiver": agent, **data}
+            if held:
+                sender = msg.sender or ""
+                self._held.setdefault(sender, []).append((msg.seq, data, log_ns, wall_ns))
+                self._holding[(agent, sender)] = self._holding.get((agent, sender), 0) + 1
+                return None
             self.faults += 1
+            self._fault_counts[(agent, msg.sender or "", msg.kind)] += 1
+        elif isinstance(msg, GrantMsg) and msg.kind == "crash" and msg.agent == agent:
+            self._crash_granted.add(agent)
         writer.add(key, kind, data, log_ns, wall_ns, seq)
+        if isinstance(msg, StateMsg) and self._held and agent in self._held:
+            self._release(writer, agent, msg.seq)
         if not isinstance(msg, ControlMsg):
             return None
+        if msg.kind == "start" and self._t0 is None:
+            self._t0, self._speed = msg.t0, msg.speed
+        self._stopped = self._stopped or msg.kind == "stop"
         self._done = self._done or msg.kind == "done"
         return str(msg.kind)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -87,3 +88,54 @@ def idle_fault_plans(draw: st.DrawFn, agents: Sequence[str], horizon: float) -> 
             rule["window"] = [a, draw(st.floats(a, horizon))]
         rules.append(rule)
     return {"seed": draw(st.integers(0, 2**32)), "links": rules}
+
+
+@st.composite
+def recorded_counts(
+    draw: st.DrawFn, max_agents: int = 4, max_sent: int = 40
+) -> tuple[list[str], dict[str, list[int]], dict[str, int]]:
+    """What a recorder may hold at the end of a run: agents, each one's recorded seqs and the
+    counts their summaries give. Some agents are exact (seqs 1..sent, in any order); others
+    have gaps, repeats, seqs above their count, or no summary at all."""
+    agents = [str(k) for k in range(1, draw(st.integers(1, max_agents)) + 1)]
+    seqs: dict[str, list[int]] = {}
+    sent: dict[str, int] = {}
+    for a in agents:
+        n = draw(st.integers(1, max_sent))
+        got = list(range(1, n + 1))
+        if draw(st.booleans()):  # a faulty record: lose, repeat or add some
+            got = [s for s in got if draw(st.integers(0, 9)) != 0]
+            got += draw(st.lists(st.sampled_from(range(1, n + 1)), max_size=3))
+            got += draw(st.lists(st.integers(n + 1, n + 5), max_size=2))
+        seqs[a] = draw(st.permutations(got))
+        if draw(st.integers(0, 7)) > 0:  # mostly a summary; sometimes a count off by a little
+            sent[a] = max(1, n + draw(st.sampled_from([0, 0, 0, -1, 1])))
+    return agents, seqs, sent
+
+
+@st.composite
+def crossing_intervals(draw: st.DrawFn) -> Interval:
+    """Intervals whose F is negative at 0 and positive at tau = 3, so that the event is in (0, 3].
+
+    With ``|e0| <= |s|``, ``||e(3)||^2 >= 4 a``; psi never exceeds ``max(psi0, delta g / beta)``
+    (eq. 10 without its error term); psi0 = ``theta max(varpi c - g, 0) + u`` makes ``F(0) <= -u``,
+    and a gain above ``(theta g + u + delta g / beta) / (3 theta a)`` makes ``F(3) > 0``.
+    """
+    d = 3
+    level = draw(st.floats(0.05, 2.0))
+    mags = draw(st.lists(st.floats(0.1, 1.0), min_size=d, max_size=d))
+    signs = draw(st.lists(st.sampled_from([-1.0, 1.0]), min_size=d, max_size=d))
+    s = np.array(mags) * np.array(signs) * level
+    a = float(s @ s)
+    direction = np.array(draw(st.lists(st.floats(-1.0, 1.0, **finite), min_size=d, max_size=d)))
+    norm = float(np.linalg.norm(direction))
+    e0 = np.zeros(d) if norm < 1e-3 else direction / norm * math.sqrt(a) * draw(st.floats(0.0, 1.0))
+    beta = draw(st.floats(0.1, 5.0))
+    delta = draw(st.floats(0.0, 1.0))
+    theta = (1 - delta) / beta + draw(st.floats(0.01, 2.0))
+    g = draw(st.floats(0.0, 0.9)) * a
+    u = draw(st.floats(1e-3, 2.0))
+    gain = max(draw(st.floats(1.0, 2e4)), 2.0 * (theta * g + u + delta * g / beta) / (3.0 * theta * a))
+    c = float(e0 @ e0)
+    return Interval(a=a, b=-2.0 * float(e0 @ s), c=c, g=g, psi0=theta * max(gain * c - g, 0.0) + u,
+                    gain=gain, theta=theta, beta=beta, delta=delta)  # fmt: skip

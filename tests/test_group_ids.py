@@ -42,7 +42,7 @@ def test_shards_cover_every_agent_once_in_contiguous_blocks_of_nearly_equal_size
         ("1/13", "13 shards of 12 agents"),
     ],
 )
-def test_a_spec_that_selects_no_agent_of_the_run_is_a_one_line_error_naming_it(spec: str, needle: str) -> None:
+def test_a_spec_that_selects_no_agent_of_the_run_is_a_one_line_error(spec: str, needle: str) -> None:
     """Each bad spec names itself and what is wrong, on one line."""
     with pytest.raises(SelectionError) as err:
         select_ids(spec, AGENTS)
