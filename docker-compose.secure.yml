@@ -8,6 +8,9 @@
 # Each service gets only its own files as compose secrets (mounted under /run/secrets); no
 # password or key is on a command line. tests/test_compose.py runs these commands locally.
 x-member: &member
+  build: .
+  image: etswarm:latest
+  depends_on: [router]
   environment:
     PYTHONUNBUFFERED: "1"
 
@@ -30,6 +33,8 @@ services:
               "--out", "/out/compose/recording.mcap", "--timeout", "60"]
     secrets: [recorder.json5, recorder.pem, recorder.key, ca.pem]
 
+  # A secure member has files of its own: no claimed ids here, one service per agent instead.
+  agent: {deploy: {replicas: 0}}
   agent-1: {<<: *member, secrets: [agent-1.json5, agent-1.pem, agent-1.key, ca.pem], command: ["etswarm", "agent", "--run-id", "compose", "--id", "1", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-1.json5", "--timeout", "60"]}
   agent-2: {<<: *member, secrets: [agent-2.json5, agent-2.pem, agent-2.key, ca.pem], command: ["etswarm", "agent", "--run-id", "compose", "--id", "2", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-2.json5", "--timeout", "60"]}
   agent-3: {<<: *member, secrets: [agent-3.json5, agent-3.pem, agent-3.key, ca.pem], command: ["etswarm", "agent", "--run-id", "compose", "--id", "3", "--connect", "tls/router:7447", "--credentials", "/run/secrets/agent-3.json5", "--timeout", "60"]}

@@ -1,13 +1,18 @@
-# The paper's leaderless swarm in containers: a zenoh router, the coordinator, the recorder and
-# one container per agent, all joined through the router. The same commands join agents from
-# other machines: point --connect at the router's address.
+# A swarm in containers, for any topology: a zenoh router, the coordinator, the recorder and one
+# container per agent, all joined through the router. Agents claim their ids from the coordinator,
+# so the number of agent containers is a scale, not a list of services:
 #
-#   docker compose up --build        (the summary and recording land in ./out/compose)
-#   ETSWARM_CLOCK=realtime docker compose up --build   (every agent on wall time)
+#   docker compose up --build                                     paper-g1, five agents
+#   etswarm generate --agents 40 --out topologies/net.yaml
+#   ETSWARM_TOPOLOGY=/topologies/net.yaml docker compose up --build --scale agent=40
+#                                  (./topologies is mounted read-only into the coordinator)
+#   ETSWARM_CLOCK=realtime docker compose up --build               every agent on wall time
 #
-# Every service runs the commands `etswarm run` starts locally (tests exercise them there):
-# `etswarm run --connect ... --external` starts no processes and waits for the agents and the
-# recorder to join; `etswarm agent` and `etswarm record` join a run by its id.
+# The summary and the recording land in ./out/compose. Every service runs the commands `etswarm
+# run` starts locally (tests/test_compose.py runs them here): `etswarm run --connect ...
+# --external` starts no processes and waits for every agent and the recorder; `etswarm agent
+# --claim` takes the next agent id nobody has; `etswarm record` joins by the run id. The same
+# commands join agents from other machines: point --connect at the router's address.
 x-etswarm: &etswarm
   build: .
   image: etswarm:latest
@@ -23,10 +28,10 @@ services:
 
   coordinator:
     <<: *etswarm
-    command: ["etswarm", "run", "paper-g1", "--x0-seed", "0", "--run-id", "compose",
+    command: ["etswarm", "run", "${ETSWARM_TOPOLOGY:-paper-g1}", "--x0-seed", "0", "--run-id", "compose",
               "--clock", "${ETSWARM_CLOCK:-virtual}",
               "--connect", "tcp/router:7447", "--external", "--out", "/out/compose"]
-    volumes: ["./out:/out"]
+    volumes: ["./out:/out", "./topologies:/topologies:ro"]
 
   recorder:
     <<: *etswarm
@@ -34,8 +39,8 @@ services:
               "--out", "/out/compose/recording.mcap", "--timeout", "60"]
     volumes: ["./out:/out"]
 
-  agent-1: {<<: *etswarm, command: ["etswarm", "agent", "--run-id", "compose", "--id", "1", "--connect", "tcp/router:7447", "--timeout", "60"]}
-  agent-2: {<<: *etswarm, command: ["etswarm", "agent", "--run-id", "compose", "--id", "2", "--connect", "tcp/router:7447", "--timeout", "60"]}
-  agent-3: {<<: *etswarm, command: ["etswarm", "agent", "--run-id", "compose", "--id", "3", "--connect", "tcp/router:7447", "--timeout", "60"]}
-  agent-4: {<<: *etswarm, command: ["etswarm", "agent", "--run-id", "compose", "--id", "4", "--connect", "tcp/router:7447", "--timeout", "60"]}
-  agent-5: {<<: *etswarm, command: ["etswarm", "agent", "--run-id", "compose", "--id", "5", "--connect", "tcp/router:7447", "--timeout", "60"]}
+  agent:
+    <<: *etswarm
+    command: ["etswarm", "agent", "--claim", "--run-id", "compose", "--connect", "tcp/router:7447",
+              "--timeout", "60"]
+    deploy: {replicas: 5}

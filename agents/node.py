@@ -43,7 +43,7 @@ from agents.runtime import AgentRuntime
 from agents.summary import summary_message
 from agents.virtual import VirtualAgent
 from bus.clock import Clock, ClockKind, SystemClock
-from bus.keys import RunKeys
+from bus.keys import RunKeys, check_chunk
 from bus.messages import BadMessage, ControlMsg, GrantMsg, StateMsg, decode, decode_obj, encode
 from bus.transport import Bus, ask
 
@@ -144,6 +144,23 @@ def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> JoinInf
         raise AgentSetupError(f"bad configuration from the coordinator: {exc}") from None
     crash_at = next((t for a, t in faults.crashes if a == agent), None) if faults is not None else None
     return JoinInfo(config, x0, ranks, faults, max_silence, clock, speed, crash_at)
+
+
+def claim_id(bus: Bus, keys: RunKeys, timeout: float) -> str:
+    """An agent id nobody has claimed, from the coordinator (``etswarm agent --claim``)."""
+    reply = ask(bus, keys.claim, timeout)
+    if reply is None:
+        raise AgentSetupError(
+            f"no coordinator for run '{keys.run_id}' answered within {timeout:g} s (asked {keys.claim})"
+        )
+    ok, payload = reply
+    text = payload.decode("utf-8", "replace")
+    if not ok:
+        raise AgentSetupError(text)
+    try:
+        return check_chunk("agent id", text)
+    except ValueError as exc:
+        raise AgentSetupError(f"the coordinator handed out a bad id: {exc}") from None
 
 
 class AgentNode:

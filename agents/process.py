@@ -1,7 +1,7 @@
 """`etswarm agent`: one agent as its own OS process, talking over zenoh (a thin shell).
 
 Exit status: 0 after a completed run, 2 when it cannot join (unknown id, no router, no
-coordinator within the timeout), 1 when the run broke off (coordinator lost).
+coordinator within the timeout, no id left to claim), 1 when the run broke off (coordinator lost).
 """
 
 from __future__ import annotations
@@ -11,21 +11,26 @@ import sys
 from pathlib import Path
 
 from agents.driver import AgentSetupError
-from agents.node import AgentNode, CoordinatorLost
+from agents.node import AgentNode, CoordinatorLost, claim_id
+from bus.keys import RunKeys
 from bus.options import add_member_options, error_line, member_of
 
 
 def agent_main(
-    run_id: str, agent: str, connect: str, config_timeout: float, credentials: Path | None = None
+    run_id: str, agent: str | None, connect: str, config_timeout: float, credentials: Path | None = None
 ) -> int:
-    """Run one agent until the coordinator stops it; the exit status is returned."""
+    """Run one agent until the coordinator stops it; the exit status is returned. ``agent``
+    None: claim an id from the coordinator first (``--claim``)."""
     from security.member import join_as
 
-    ids = {"run id": run_id, "agent id": agent}
-    bus = join_as(f"agent {agent}", connect, config_timeout, ids, credentials)
+    ids = {"run id": run_id} if agent is None else {"run id": run_id, "agent id": agent}
+    bus = join_as(f"agent {agent or '(claiming)'}", connect, config_timeout, ids, credentials)
     if bus is None:
         return 2
     try:
+        if agent is None:
+            agent = claim_id(bus, RunKeys(run_id), config_timeout)
+            print(f"agent {agent}: claimed from the coordinator", file=sys.stderr, flush=True)
         outcome = AgentNode(bus, run_id, agent, config_timeout=config_timeout).run()
     except AgentSetupError as exc:
         print(error_line(f"agent {agent}:", exc), file=sys.stderr)
@@ -47,7 +52,11 @@ def agent_main(
 
 def add_agent_options(p: argparse.ArgumentParser) -> None:
     """The options of ``etswarm agent`` (and of this module's lean entry point)."""
-    p.add_argument("--id", required=True, metavar="ID", help="this agent's id in the topology")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--id", metavar="ID", help="this agent's id in the topology")
+    who.add_argument(
+        "--claim", action="store_true", help="take the next agent id nobody has claimed from the coordinator"
+    )
     add_member_options(p)
 
 

@@ -38,7 +38,7 @@ def check_chunk(kind: str, value: str) -> str:
 
 class KeyParts(NamedTuple):
     """A key of a run taken apart: its ``kind`` (state, plan, summary, fault, clock, control,
-    config, run, report, alive) and the agent (or token id) it names; ``role`` for tokens."""
+    config, run, claim, report, alive) and the agent (or token id) it names; ``role`` for tokens."""
 
     kind: str
     agent: str | None = None
@@ -88,6 +88,11 @@ class RunKeys:
         return f"{self.root}/run"
 
     @property
+    def claim(self) -> str:
+        """Queryable: the coordinator hands out the next agent id nobody has claimed."""
+        return f"{self.root}/claim"
+
+    @property
     def recorder_report(self) -> str:
         return f"{self.root}/recorder/report"
 
@@ -116,7 +121,7 @@ class RunKeys:
             return KeyParts("alive", rest[2], rest[1])
         if len(rest) == 2 and head in ("clock", "config"):
             return KeyParts(head, rest[1])
-        if len(rest) == 1 and head in ("control", "run"):
+        if len(rest) == 1 and head in ("control", "run", "claim"):
             return KeyParts(head)
         if rest == ["recorder", "report"]:
             return KeyParts("report")

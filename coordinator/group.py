@@ -2,11 +2,13 @@
 
 Rules:
 
-1. Which agents: ``select_ids(spec, agents)`` with ``agents`` the run's ids in topology order
-   (from the coordinator's ``run`` queryable). A spec is a comma-separated list of ids and
-   ranges ``A..B`` (every agent from A to B in topology order, both included), or a shard
-   ``k/m`` (the k-th of m contiguous blocks of nearly equal size, k from 1). Unknown ids, an
-   empty selection, an id named twice or a bad shard are one-line errors.
+1. Which agents: ``--count K`` claims K ids from the coordinator (``claim``: the ids nobody
+   has, :mod:`coordinator.claims`); else ``select_ids(spec, agents)`` with ``agents`` the
+   run's ids in topology order (from the coordinator's ``run`` queryable). A spec is a
+   comma-separated list of ids and ranges ``A..B`` (every agent from A to B in topology
+   order, both included), or a shard ``k/m`` (the k-th of m contiguous blocks of nearly equal
+   size, k from 1). Unknown ids, an empty selection, an id named twice or a bad shard are
+   one-line errors.
 2. One OS process per agent (``python -m agents.process``), all in one process group of their
    own led by the first, started at most ``rate`` per second (so a thousand interpreters do
    not import at once).
@@ -163,10 +165,13 @@ def _raise_terminated(signum: int, frame: object) -> None:
 
 
 def group_main(
-    run_id: str, connect: str, timeout: float, spec: str, logs: Path, *,
+    run_id: str, connect: str, timeout: float, spec: str | int, logs: Path, *,
     credentials: Path | None = None, rate: float = 50.0,
 ) -> int:  # fmt: skip
-    """Start the agents ``spec`` selects of run ``run_id`` and supervise them (rules 1 to 4)."""
+    """Start the agents ``spec`` selects of run ``run_id`` (an int: that many ids claimed from
+    the coordinator) and supervise them (rules 1 to 4)."""
+    from agents.driver import AgentSetupError
+    from agents.node import claim_id
     from bus.keys import RunKeys
     from bus.options import error_line
     from recorder.node import RecorderSetupError, fetch_run
@@ -175,10 +180,14 @@ def group_main(
     bus = join_as("agents", connect, timeout, {"run id": run_id}, None)
     if bus is None:
         return 2
+    keys = RunKeys(run_id)
     try:
-        run = fetch_run(bus, RunKeys(run_id), timeout)
-        ids = select_ids(spec, [str(a) for a in run["agents"]])
-    except (RecorderSetupError, SelectionError) as exc:
+        if isinstance(spec, int):
+            ids = [claim_id(bus, keys, timeout) for _ in range(spec)]
+        else:
+            run = fetch_run(bus, keys, timeout)
+            ids = select_ids(spec, [str(a) for a in run["agents"]])
+    except (RecorderSetupError, SelectionError, AgentSetupError) as exc:
         print(error_line(exc), file=sys.stderr)
         return 2
     finally:
@@ -215,10 +224,14 @@ def add_group_options(p: argparse.ArgumentParser) -> None:
     """The options of ``etswarm agents`` (and of this module's entry point)."""
     from bus.options import wait_seconds
 
-    p.add_argument(
-        "--ids", required=True, metavar="SPEC",
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument(
+        "--ids", metavar="SPEC",
         help="which agents: ids and ranges A..B (topology order), e.g. 1,4..9, or a shard k/m, e.g. 2/5",
     )  # fmt: skip
+    which.add_argument(
+        "--count", type=int, metavar="K", help="K agents, their ids claimed from the coordinator (compose)"
+    )
     p.add_argument("--run-id", "--run", dest="run_id", required=True, metavar="RUN", help="the run to join")
     p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the zenoh router")
     p.add_argument(
@@ -240,9 +253,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.rate > 0:
         parser.error("--rate must be positive")
+    if args.count is not None and not args.count >= 1:
+        parser.error("--count must be at least 1")
     return group_main(
-        args.run_id, args.connect, args.timeout, args.ids, args.logs, credentials=args.credentials,
-        rate=args.rate,
+        args.run_id, args.connect, args.timeout, args.ids if args.count is None else args.count, args.logs,
+        credentials=args.credentials, rate=args.rate,
     )  # fmt: skip
 
 

@@ -38,19 +38,18 @@ from collections.abc import Callable
 from enum import StrEnum
 from typing import Any, Protocol
 
-import numpy as np
-
 from agents.acceptance import come, refuse_summary
-from agents.config import agent_config
 from agents.summary import report_of
 from bus.clock import Clock, SystemClock
 from bus.data import JSONObject
 from bus.keys import RunKeys
 from bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
 from bus.transport import Bus
-from coordinator.spec import CoordinatorOutcome, Progress, RunFailed, RunSpec, Waits, plan_document
+from coordinator.claims import Claims
+from coordinator.spec import CoordinatorOutcome, Progress, RunFailed, RunSpec, Waits, config_document
 from coordinator.summary import cross_check
 
+CLAIM_LEASE_S = 30.0  # a claimed id not joined within it may be claimed again
 LEASE_S = 10.0  # zenoh's transport/link/tx/lease default: a silent peer is dropped after it
 
 
@@ -122,7 +121,6 @@ class RunCoordinator:
         self.spec = spec
         self.keys = RunKeys(spec.run_id)
         self.topology = topology = spec.topology
-        self.x0 = np.asarray(spec.x0, dtype=np.float64)
         self.t_end = spec.t_end
         self.driver = driver
         self.run_document = spec.run_document
@@ -130,8 +128,6 @@ class RunCoordinator:
         self.waits = waits or Waits()
         self.progress = progress
         self.clock = clock or SystemClock()
-        self.faults = plan_document(spec.faults)  # what config/<id> serves of the plan
-        self.max_silence = spec.max_silence
         self.pids: dict[str, int] = {}
         # what is known of an agent whose token vanished (e.g. "its process is stopped")
         self.describe_absence: Callable[[str], str | None] = lambda agent: None
@@ -146,6 +142,7 @@ class RunCoordinator:
         self.phase = Phase.JOIN
         self._progress_at = self.clock.monotonic()
         self._alive: set[str] = set()
+        self.claims = Claims(topology.agents, CLAIM_LEASE_S)
         self._recorder_alive = False
         self._summaries: dict[str, SummaryMsg] = {}
         self.refused_summaries = 0
@@ -172,6 +169,7 @@ class RunCoordinator:
         keys = self.keys
         self.bus.serve(f"{keys.root}/config/*", self._config_reply)
         self.bus.serve(keys.run, lambda _k: (True, encode_obj(self.run_document)))
+        self.bus.serve(keys.claim, self._claim_reply)
         self.bus.subscribe(f"{keys.root}/agent/*/summary", self.guarded(self._on_summary))
         self.bus.subscribe(keys.recorder_report, self.guarded(self._on_recorder_report))
         self.bus.watch_tokens(f"{keys.root}/alive/*/*", self.guarded(self._on_token))
@@ -186,19 +184,15 @@ class RunCoordinator:
             topo = self.topology
             known = ", ".join(topo.agents[:10]) + (", ..." if topo.n > 10 else "")
             return False, f"agent '{agent}' is not in topology '{topo.name}' (agents: {known})".encode()
-        cfg = agent_config(self.topology, i, self.t_end)
-        return True, encode_obj(
-            {
-                "config": cfg.to_dict(),
-                "x0": self.x0[i].tolist(),
-                "ranks": {j: self.index[j] for j in cfg.neighbours},
-                "agents": list(self.topology.agents),
-                "faults": self.faults,
-                "max_silence": self.max_silence,
-                "clock": self.driver.clock_name,
-                "speed": self.driver.speed,
-            }
-        )
+        return True, encode_obj(config_document(self.spec, i, self.driver.clock_name, self.driver.speed))
+
+    def _claim_reply(self, key: str) -> tuple[bool, bytes]:
+        """An agent id for a process that does not know its own (:mod:`coordinator.claims`)."""
+        with self.lock:
+            agent = self.claims.claim(self.clock.monotonic()) if self.phase == Phase.JOIN else None
+        if agent is None:
+            return False, f"no agent of run '{self.keys.run_id}' is left to claim".encode()
+        return True, agent.encode()
 
     # -- the run (watchdog) --------------------------------------------------------------
     def run(self) -> CoordinatorOutcome:
@@ -330,6 +324,7 @@ class RunCoordinator:
         if parts.role == "agent" and ident in self.index:
             if alive:
                 self._alive.add(ident)
+                self.claims.joined(ident)
                 self._maybe_start()
             elif ident not in self._summaries:
                 pid = self.pids.get(ident)

@@ -70,3 +70,23 @@ class CoordinatorOutcome:
     steps_seconds: float = 0.0
     steps_cpu_seconds: float | None = None  # CPU of every process of the swarm while stepping
     crashed: dict[str, float] = field(default_factory=dict)
+
+
+def config_document(spec: RunSpec, i: int, clock: str, speed: float) -> JSONObject:
+    """What ``config/<id>`` serves agent ``i``: its row of the topology, x0, its neighbours'
+    ranks, the agents, the fault plan, the keepalive and the clock."""
+    from agents.config import agent_config
+
+    topology = spec.topology
+    cfg = agent_config(topology, i, spec.t_end)
+    index = {a: k for k, a in enumerate(topology.agents)}
+    return {
+        "config": cfg.to_dict(),
+        "x0": [float(v) for v in spec.x0[i]],
+        "ranks": {j: index[j] for j in cfg.neighbours},
+        "agents": list(topology.agents),
+        "faults": plan_document(spec.faults),
+        "max_silence": spec.max_silence,
+        "clock": clock,
+        "speed": speed,
+    }

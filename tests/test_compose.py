@@ -1,8 +1,12 @@
-"""docker-compose.yml cannot run here (no docker engine): run the commands its services run."""
+"""docker-compose.yml cannot run here (no docker engine): Debian's docker-compose validates and
+resolves it (`config`: interpolation, merges, replicas), and the test runs the commands its
+services run, one process per container, through a router."""
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -17,20 +21,38 @@ pytestmark = [pytest.mark.processes, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _services(*files: str) -> dict[str, Any]:
-    """The services of compose files merged as `docker compose -f A -f B` does for commands."""
-    services: dict[str, Any] = {}
-    for name in files:
-        for service, spec in yaml.safe_load((ROOT / name).read_text())["services"].items():
-            services.setdefault(service, {}).update(spec)
+def _config(*files: str, **env: str) -> dict[str, Any]:
+    """`docker-compose -f A [-f B] config` with ``env``: the services as compose resolves them."""
+    compose = shutil.which("docker-compose")
+    if compose is None:
+        pytest.fail("docker-compose (Debian's package) is needed to validate the compose files")
+    argv = [compose, *(a for f in files for a in ("-f", str(ROOT / f))), "config"]
+    env = {**os.environ, **env}
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=60, env=env, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    services: dict[str, Any] = yaml.safe_load(done.stdout)["services"]
     return services
 
 
-def _run_services(services: dict[str, Any], replace: dict[str, str], router: list[str]) -> dict[str, Any]:
-    """Start ``router``, then the coordinator, recorder and agents with their compose commands
-    (``replace``: what compose's hosts, mounts and interpolation stand for here); the summary."""
+def _containers(services: dict[str, Any], scale: int | None = None) -> list[str]:
+    """The containers `docker compose up [--scale agent=N]` starts, as service names (a service
+    with replicas R stands R times)."""
+    names = []
+    for name, spec in services.items():
+        replicas = (spec.get("deploy") or {}).get("replicas", 1)
+        if name == "agent" and scale is not None:
+            replicas = scale
+        names += [name] * int(replicas)
+    return names
+
+
+def _run_services(
+    services: dict[str, Any], replace: dict[str, str], router: list[str], scale: int | None = None
+) -> dict[str, Any]:
+    """Start ``router``, then every container but the router with its service's command
+    (``replace``: what compose's hosts and mounts stand for here); the run's summary."""
     def argv(name: str) -> list[str]:
-        cmd = list(services[name]["command"])
+        cmd = [str(c) for c in services[name]["command"]]
         for old, new in replace.items():
             cmd = [c.replace(old, new) for c in cmd]
         assert cmd[0] == "etswarm"
@@ -39,16 +61,15 @@ def _run_services(services: dict[str, Any], replace: dict[str, str], router: lis
     router_proc = subprocess.Popen(router, stderr=subprocess.DEVNULL, process_group=0)
     procs: list[subprocess.Popen[bytes]] = []
     try:
-        others = [n for n in services if n not in ("router", "coordinator")]
-        assert sorted(others) == ["agent-1", "agent-2", "agent-3", "agent-4", "agent-5", "recorder"]
         coordinator = subprocess.Popen(
             [*argv("coordinator"), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
             process_group=router_proc.pid,
         )  # fmt: skip
         procs.append(coordinator)
-        for name in others:
-            p = subprocess.Popen(argv(name), stderr=subprocess.DEVNULL, process_group=router_proc.pid)
-            procs.append(p)
+        for name in _containers(services, scale):
+            if name not in ("router", "coordinator"):
+                p = subprocess.Popen(argv(name), stderr=subprocess.DEVNULL, process_group=router_proc.pid)
+                procs.append(p)
         out, err = coordinator.communicate(timeout=180)
         assert coordinator.returncode == 0, err
         for p in procs[1:]:
@@ -63,12 +84,14 @@ def _run_services(services: dict[str, Any], replace: dict[str, str], router: lis
 
 @pytest.mark.parametrize("clock", ["virtual", "realtime"])
 def test_compose_services_run_the_swarm_through_a_router(clock: str, tmp_path: Path) -> None:
-    """Router, external coordinator, recorder and five agents joined only through the router,
-    on the clock ETSWARM_CLOCK selects (compose's ${VAR:-default} interpolation done here)."""
-    services = _services("docker-compose.yml")
+    """Router, external coordinator, recorder and five agent replicas that claim their ids,
+    joined only through the router, on the clock ETSWARM_CLOCK selects."""
+    services = _config("docker-compose.yml", ETSWARM_CLOCK=clock)
     assert services["router"]["image"].startswith("eclipse/zenoh")
+    assert _containers(services).count("agent") == 5 and "--claim" in services["agent"]["command"]
     endpoint = fresh_endpoint()
-    replace = {"tcp/router:7447": endpoint, "/out": str(tmp_path), "${ETSWARM_CLOCK:-virtual}": clock}
+    (tmp_path / "compose").mkdir()
+    replace = {"tcp/router:7447": endpoint, "/out": str(tmp_path)}
     # The eclipse/zenoh router stands in as `etswarm router` (same role: a plain zenoh router).
     summary = _run_services(services, replace, [*CLI, "router", "--listen", endpoint])
     assert summary["clock"] == clock
@@ -80,11 +103,32 @@ def test_compose_services_run_the_swarm_through_a_router(clock: str, tmp_path: P
     assert (tmp_path / "compose" / "summary.json").is_file()
 
 
+def test_any_topology_runs_in_compose_by_its_file_and_a_scale(tmp_path: Path) -> None:
+    """A generated 12-agent network in ./topologies, ETSWARM_TOPOLOGY naming it and
+    `--scale agent=12`: no file edited, every agent claims one id, simulate's trigger times."""
+    topologies = tmp_path / "topologies"
+    topologies.mkdir()
+    generate = [*CLI, "generate", "--agents", "12", "--seed", "3", "--out", str(topologies / "net.yaml")]
+    made = subprocess.run(generate, capture_output=True, timeout=60)
+    assert made.returncode == 0, made.stderr
+    services = _config("docker-compose.yml", ETSWARM_TOPOLOGY="/topologies/net.yaml")
+    assert any(str(v).endswith("/topologies:/topologies:ro") for v in services["coordinator"]["volumes"])
+    endpoint = fresh_endpoint()
+    (tmp_path / "compose").mkdir()
+    replace = {"tcp/router:7447": endpoint, "/out": str(tmp_path), "/topologies": str(topologies)}
+    summary = _run_services(services, replace, [*CLI, "router", "--listen", endpoint], scale=12)
+    assert len(summary["agents"]) == 12 and summary["topology"] != "paper-g1"
+    expected = subprocess.run([*CLI, "simulate", str(topologies / "net.yaml"), "--x0-seed", "0", "--json"],
+                              capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert summary["trigger_times"] == json.loads(expected.stdout)["trigger_times"]
+
+
 def test_the_secure_compose_variant_runs_over_mutual_tls(tmp_path: Path) -> None:
     """docker-compose.secure.yml: every link on tls/, each member by its certificate, its files
-    as secrets; the run verifies and matches simulate (zenohd -c router.json5 stands in as
-    `etswarm router --credentials router.json5`)."""
-    services = _services("docker-compose.yml", "docker-compose.secure.yml")
+    as secrets (so one service per agent, none claimed); the run verifies and matches simulate
+    (zenohd -c router.json5 stands in as `etswarm router --credentials router.json5`)."""
+    services = _config("docker-compose.yml", "docker-compose.secure.yml")
+    assert "agent" not in _containers(services)  # no claiming agent joins a secure run
     secrets = tmp_path / "secrets"
     make = [*CLI, "credentials", "paper-g1", "--run-id", "compose", "--tls", "--router-host", "127.0.0.1"]
     make += ["--mount", str(secrets), "--out", str(secrets)]
@@ -92,12 +136,12 @@ def test_the_secure_compose_variant_runs_over_mutual_tls(tmp_path: Path) -> None
     router_cmd = services["router"]["command"]
     assert router_cmd[:2] == ["-c", "/run/secrets/router.json5"] and "tls/0.0.0.0:7447" in router_cmd
     endpoint = "tls/" + fresh_endpoint()[len("tcp/") :]
-    replace = {"tls/router:7447": endpoint, "/run/secrets": str(secrets), "/out": str(tmp_path),
-               "${ETSWARM_CLOCK:-virtual}": "virtual"}  # fmt: skip
+    (tmp_path / "compose").mkdir()
+    replace = {"tls/router:7447": endpoint, "/run/secrets": str(secrets), "/out": str(tmp_path)}
     for name, spec in services.items():  # each service gets only its own files
-        if name != "router":
+        if name not in ("router", "agent"):
             own = {f"{name}.json5", f"{name}.pem", f"{name}.key", "ca.pem"}
-            assert set(spec["secrets"]) == own, name
+            assert {s["source"] if isinstance(s, dict) else s for s in spec["secrets"]} == own, name
     router = [*CLI, "router", "--listen", endpoint, "--credentials", str(secrets / "router.json5")]
     summary = _run_services(services, replace, router)
     assert summary["security"] == "tls"
