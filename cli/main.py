@@ -2,22 +2,28 @@
 
 - 0: done; 1: a run that broke off or did not verify (one line naming the cause);
 - 2: bad input of any kind (one line ``etswarm: error: ...`` on stderr, naming the item);
-- 130: Ctrl-C; 143: SIGTERM (``etswarm run``).
+- 130: Ctrl-C; 143: SIGTERM (``etswarm run``);
+- 141 (128 + SIGPIPE), quietly: stdout (or stderr) closed under us, ``etswarm ... | head``.
 ``--json`` output goes alone on stdout. Each command group's module adds its parsers with
 ``set_defaults(handler=...)``; the handler returns the exit status.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
 import sys
 from collections.abc import Sequence
 
 from bus.options import error_line
 from cli import members, network, recordings, run, simulate
-from cli.options import Parser, UsageError
+from cli.options import Failed, Parser, UsageError
 from topology.errors import TopologyError
 
 EXIT_USAGE = 2
+EXIT_FAILED = 1
+EXIT_PIPE = 128 + signal.SIGPIPE
 DOCS = "the contracts (topology format, summary keys, key expressions, fault plans): docs/design.md"
 
 
@@ -49,14 +55,35 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.print_help()
             return 0
         status: int = args.handler(args)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return status
-    except (UsageError, TopologyError) as exc:
+    except BrokenPipeError:
+        return _closed_pipe()
+    except (UsageError, TopologyError, Failed) as exc:
         # One line whatever a file name or value held (a newline in a path, say).
-        print(error_line(exc), file=sys.stderr)
-        return EXIT_USAGE
+        return _say(error_line(exc), EXIT_FAILED if isinstance(exc, Failed) else EXIT_USAGE)
     except KeyboardInterrupt:
-        print("etswarm: interrupted", file=sys.stderr)
-        return 130
+        return _say("etswarm: interrupted", 130)
+
+
+def _say(line: str, status: int) -> int:
+    try:
+        print(line, file=sys.stderr)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return _closed_pipe()
+    return status
+
+
+def _closed_pipe() -> int:
+    """The reader of our output went away (``| head``): end quietly, and keep the interpreter
+    from complaining when it flushes the dead stream again at exit."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(devnull, stream.fileno())
+    os.close(devnull)
+    return EXIT_PIPE
 
 
 if __name__ == "__main__":

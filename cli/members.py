@@ -61,16 +61,26 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_credentials(args: argparse.Namespace) -> int:
-    from bus.keys import check_chunk
+    from cli.checks import check_mount, check_router_host
     from coordinator.launch import neighbour_ids
-    from security.credentials import CredentialsError, members, write_credentials
+    from security.credentials import CredentialsError, members
+    from security.ids import check_run_id
+    from security.write import write_credentials
     from topology.load import load_topology
 
+    try:
+        check_run_id(args.run_id)
+    except ValueError as exc:
+        raise UsageError(f"--run-id: {exc}") from None
+    if args.router_host is not None and not args.tls:
+        raise UsageError("--router-host: only a --tls run's router has a certificate to name it in")
+    hosts = [check_router_host(h) for h in args.router_host or ["127.0.0.1", "localhost"]]
+    mount = check_mount(args.mount)
+    if args.out.is_symlink():
+        raise UsageError(f"--out {args.out}: is a symbolic link (credentials are never written through one)")
     topology = load_topology(args.topology)
     try:
-        check_chunk("run id", args.run_id)
-        hosts = args.router_host or ["127.0.0.1", "localhost"]
-        write_credentials(args.out, args.run_id, neighbour_ids(topology), args.tls, hosts, args.mount)
+        write_credentials(args.out, args.run_id, neighbour_ids(topology), args.tls, hosts, mount)
     except (ValueError, CredentialsError) as exc:
         raise UsageError(str(exc)) from None
     count = len(members(topology.agents))
@@ -83,19 +93,23 @@ def cmd_router(args: argparse.Namespace) -> int:
     import threading
 
     from bus.session import open_session, zenoh_error_text
-    from security.credentials import CredentialsError, read_router
+    from cli.checks import listen_endpoint
+    from security.credentials import CredentialsError, loose_files, read_router
 
+    listen = listen_endpoint("--listen", args.listen)
     try:
         doc = None if args.credentials is None else read_router(args.credentials)
     except CredentialsError as exc:
         raise UsageError(str(exc)) from None
+    if args.credentials is not None:
+        warn_loose(str(args.credentials), loose_files([args.credentials]))
     try:
-        session = open_session("router", listen=[args.listen], credentials=doc)
+        session = open_session("router", listen=[listen], credentials=doc)
     except Exception as exc:
-        raise UsageError(f"--listen {args.listen}: cannot listen ({zenoh_error_text(exc)})") from None
+        raise UsageError(f"--listen {listen}: cannot listen ({zenoh_error_text(exc)})") from None
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    print(f"zenoh router listening on {args.listen} (Ctrl-C to stop)", file=sys.stderr)
+    print(f"zenoh router listening on {listen} (Ctrl-C to stop)", file=sys.stderr)
     try:
         while not stop.wait(0.5):
             pass
@@ -104,3 +118,12 @@ def cmd_router(args: argparse.Namespace) -> int:
     finally:
         session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves close() untyped
     return 0
+
+
+def warn_loose(where: str, loose: list[str]) -> None:
+    """One line on stderr if credentials files are readable or writable by others."""
+    from security.credentials import loose_warning
+
+    line = loose_warning(where, loose)
+    if line is not None:
+        print(line, file=sys.stderr)

@@ -28,6 +28,11 @@ class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
 
 
+class Failed(Exception):
+    """A run that broke off or did not verify (or a recording that does not): one line naming
+    the cause, exit status 1."""
+
+
 class Parser(argparse.ArgumentParser):
     """argparse with the one-line error contract, and no abbreviated options (``--run`` is the
     alias of ``--run-id`` only where a member joins a run, never a prefix of another option)."""
@@ -172,6 +177,13 @@ def faults_of(args: argparse.Namespace, topology: Topology, clock: ClockKind) ->
 
 def add_out(p: argparse.ArgumentParser, what: str, required: bool = False) -> None:
     p.add_argument("--out", type=Path, required=required, metavar="DIR", help=what)
+
+
+def add_force(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--force", action="store_true",
+        help="replace the run an existing --out folder holds (else such a folder is refused)",
+    )  # fmt: skip
 
 
 def add_json(p: argparse.ArgumentParser, what: str) -> None:

@@ -104,13 +104,11 @@ def print_inspect(info: JSONObject) -> None:
         for row in info["links"]:
             print(f"       {row['from']:>6} {row['to']:>6} {row['sent']:7d} {row['delivered']:10d} "
                   f"{row['dropped']:8d} {row['delayed']:8d} {row['stale']:6d}")  # fmt: skip
-    v = info["verification"]
-    if v is None:
+    if info["verification"] is None:
         cut = "the file was cut short (no footer)" if info["truncated"] else "the recorder did not finish"
         print(f"verification: none ({cut})")
-    else:
-        state = "ok" if v["ok"] else "FAILED"
-        print(f"verification: {state} ({v['recorded_broadcasts']} recorded, {v['sent_broadcasts']} sent)")
+    else:  # the metadata's word, and whether the recorded messages bear it out
+        print(f"verification: {info['verification_line']}")
 
 
 class Progress:

@@ -12,10 +12,12 @@ from typing import Any
 
 from bus.clock import ClockKind
 from bus.options import error_line, in_range, wait_seconds
-from cli.files import check_out_dir, write_atomic
+from cli.files import Staging, check_out_dir, clear_run, make_dirs, remove_dirs, stage_run_outputs
 from cli.options import (
+    Failed,
     UsageError,
     add_faults,
+    add_force,
     add_initial_state,
     add_json,
     add_out,
@@ -44,6 +46,7 @@ def add_parsers(sub: Any) -> None:
     )
     add_initial_state(p)
     add_out(p, "summary, recording, figures and logs (default out/RUN)")
+    add_force(p)
     add_json(p, "the run summary")
     p.add_argument("--run-id", metavar="RUN", help="run id (default: random)")
     p.add_argument(
@@ -80,30 +83,43 @@ def _on_term(signum: int, frame: object) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     import uuid
 
-    from coordinator.launch import RunOptions, run_swarm
+    from cli.checks import check_wall, listen_endpoint
+    from coordinator.launch import RunOptions, check_credentials, run_swarm
     from coordinator.spec import RunFailed
+    from security.ids import check_run_id
 
     clock = ClockKind(args.clock)
+    try:
+        run_id = check_run_id(args.run_id) if args.run_id is not None else uuid.uuid4().hex[:8]
+    except ValueError as exc:
+        raise UsageError(f"--run-id: {exc}") from None
     topology, document = topology_and_document(args)
     x0 = initial_state_of(args, topology)
     faults = faults_of(args, topology, clock)
     if args.speed != 1.0 and clock != ClockKind.REALTIME:
         raise UsageError("--speed: only the realtime clock has a speed")
+    if clock == ClockKind.REALTIME:
+        check_wall(topology.horizon, args.speed)
     if faults.plan is not None and faults.plan.pauses and args.external:
         raise UsageError("--external: a pause needs the launcher to own the agent's process (SIGSTOP)")
     if args.credentials is not None and not (args.secure or args.tls):
         raise UsageError("--credentials: only a --secure run uses credentials")
-    run_id = args.run_id or uuid.uuid4().hex[:8]
+    listen = None if args.listen is None else listen_endpoint("--listen", args.listen)
     out = args.out if args.out is not None else Path("out") / run_id
-    check_out_dir(out)
+    check_out_dir(out, runs=True, force=args.force, keep=args.credentials)
     progress = Progress(topology.horizon) if sys.stderr.isatty() and not args.json else None
-    signal.signal(signal.SIGTERM, _on_term)
     opts = RunOptions(
-        out=out, run_id=run_id, connect=args.connect, listen=args.listen, external=args.external,
+        out=out, run_id=run_id, connect=args.connect, listen=listen, external=args.external,
         step_timeout=args.step_timeout, progress=progress, faults=faults.plan,
         max_silence=faults.max_silence, clock=clock, speed=args.speed, max_events=faults.max_events,
         secure=args.secure or args.tls, credentials=args.credentials, tls=args.tls,
     )  # fmt: skip
+    try:
+        check_credentials(opts, run_id, topology)  # before anything is written
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    made = _prepare(out, args.force, args.credentials)
+    signal.signal(signal.SIGTERM, _on_term)
     try:
         summary = run_swarm(topology, x0, topology.horizon, document, opts)
     except RunFailed as exc:
@@ -117,16 +133,22 @@ def cmd_run(args: argparse.Namespace) -> int:
             return 128 + signal.SIGTERM
         print(f"etswarm: interrupted: stopped every process of run {run_id}", file=sys.stderr)
         return 130
-    except ValueError as exc:
+    except ValueError as exc:  # found while setting up, before any process started
+        _undo(out, made, generated=opts.secure and args.credentials is None)
         raise UsageError(str(exc)) from None
     _end(progress)
-    write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     recording = Path(summary["recording"])
     try:
-        mismatches = draw_from_recording(recording, out) if recording.is_file() else None
-    except UsageError as exc:  # the run itself is over and summarised: say so, and go on
-        print(f"etswarm: warning: no figures: {exc}", file=sys.stderr)
-        mismatches = None
+        with Staging(out) as stage:  # the summary and the figures appear together, or not at all
+            stage_run_outputs(stage, summary, None)
+            try:
+                mismatches = draw_from_recording(recording, stage.folder) if recording.is_file() else None
+            except UsageError as exc:  # the run itself is over and summarised: say so, and go on
+                print(f"etswarm: warning: no figures: {exc}", file=sys.stderr)
+                mismatches = None
+            stage.commit()
+    except UsageError as exc:
+        raise Failed(f"run {run_id}: {exc}") from None
     if args.json:
         print(json.dumps(summary))
     else:
@@ -143,6 +165,26 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("etswarm: error: the recording does not match the agents' counts", file=sys.stderr)
         return 1
     return 0
+
+
+def _prepare(out: Path, force: bool, keep: Path | None) -> list[Path]:
+    """The output folder, made (and with --force, cleared of the previous run); the folders made."""
+    try:
+        if force and out.is_dir():
+            clear_run(out, keep)
+        return make_dirs(out)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write ({exc.strerror or exc})") from None
+
+
+def _undo(out: Path, made: list[Path], generated: bool) -> None:
+    """A run refused while it was set up leaves nothing: its generated credentials, the
+    folders made for it."""
+    import shutil
+
+    if generated:
+        shutil.rmtree(out / "credentials", ignore_errors=True)
+    remove_dirs(made)
 
 
 def _end(progress: Progress | None) -> None:

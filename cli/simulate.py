@@ -7,10 +7,11 @@ import json
 from typing import Any
 
 from bus.clock import ClockKind
-from cli.files import check_out_dir, write_run_outputs
+from cli.files import Staging, check_out_dir, clear_run, stage_run_outputs
 from cli.options import (
     UsageError,
     add_faults,
+    add_force,
     add_initial_state,
     add_json,
     add_out,
@@ -27,6 +28,7 @@ def add_parsers(sub: Any) -> None:
     add_topology(p)
     add_initial_state(p)
     add_out(p, "write summary.json, events.jsonl and the figures here")
+    add_force(p)
     add_json(p, "the run summary")
     add_faults(p)
     p.set_defaults(handler=cmd_simulate)
@@ -40,7 +42,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     topology = topology_of(args)
     x0 = initial_state_of(args, topology)
     faults = faults_of(args, topology, ClockKind.EXACT)
-    check_out_dir(args.out)
+    check_out_dir(args.out, runs=True, force=args.force)
     plan = faults.plan
     try:
         result = simulate(
@@ -57,10 +59,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         events = [
             {"t": b.t, "agent": b.agent, "seq": b.seq, "x_hat": list(b.x_hat)} for b in result.broadcasts
         ]
-        write_run_outputs(args.out, summary, events)
-        draw_figures(
-            topology, result.traces, summary["trigger_times"], result.t_end, summary["t_sf"], args.out
-        )
+        with Staging(args.out) as stage:  # all of them, or none
+            stage_run_outputs(stage, summary, events)
+            draw_figures(
+                topology, result.traces, summary["trigger_times"], result.t_end, summary["t_sf"], stage.folder
+            )
+            if args.force:
+                clear_run(args.out)
+            stage.commit()
     if args.json:
         print(json.dumps(summary))
     else:

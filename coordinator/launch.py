@@ -8,24 +8,18 @@ ended by that group's id on any exit path: success, failure, Ctrl-C or SIGTERM.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import signal
-import subprocess
 import sys
-import threading
-import time
 import uuid
-from collections.abc import Callable, Collection
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
 
 from bus.clock import ClockKind
 from bus.data import JSONObject
 from bus.keys import check_chunk
 from bus.session import kind_of
-from coordinator.lifecycle import LEASE_S, RunCoordinator
+from coordinator.lifecycle import RunCoordinator
+from coordinator.processes import Pauses, ProcessGroup
 from coordinator.realtime import RealtimeClock, RealtimeCoordinator
 from coordinator.sequencer import MAX_EVENTS
 from coordinator.simulate import link_rows
@@ -34,103 +28,8 @@ from coordinator.summary import LinkRow, Summary, build_summary, percentiles
 from coordinator.virtual import VirtualCoordinator
 from faults.plan import FaultPlan
 from security.credentials import ROUTER_FILE, read_member, read_router
+from security.ids import check_run_id
 from topology.model import Document, FloatArray, Topology
-
-
-@dataclass
-class ProcessGroup:
-    """Child processes sharing one process group, ended together by its id."""
-
-    logs: Path
-    procs: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)
-    pgid: int | None = None
-    _files: list[IO[bytes]] = field(default_factory=list)
-
-    def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
-        self.logs.mkdir(parents=True, exist_ok=True)
-        log = (self.logs / f"{name}.log").open("wb")
-        self._files.append(log)
-        # The first child leads a new group in our session (a child in another session could
-        # not join it); a terminal's Ctrl-C reaches only the foreground group, we end this one.
-        group = 0 if self.pgid is None else self.pgid
-        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log, process_group=group)
-        if self.pgid is None:
-            self.pgid = proc.pid
-        self.procs[name] = proc
-        return proc
-
-    def cpu_seconds(self) -> float:
-        """CPU time (user + system) used so far by this process and every child still running."""
-        ticks = os.sysconf("SC_CLK_TCK")
-        total = sum(os.times()[:2])
-        for proc in self.procs.values():
-            try:
-                with open(f"/proc/{proc.pid}/stat") as f:
-                    fields = f.read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue  # already gone: not part of the swarm's steps any more
-            total += (int(fields[11]) + int(fields[12])) / ticks  # utime, stime
-        return total
-
-    def check_alive(self, expected_gone: Collection[str] = ()) -> None:
-        """RunFailed if a child exited early with an error (with the last line of its log);
-        the children named in ``expected_gone`` (crashed by the fault plan) may be gone."""
-        for name, proc in self.procs.items():
-            code = proc.poll()
-            if code not in (None, 0) and name not in expected_gone:
-                raise RunFailed(f"{name} (pid {proc.pid}) exited with status {code}: {self.last_line(name)}")
-
-    def stopped(self, name: str) -> str | None:
-        """Why a live child is silent, if /proc says: stopped by a signal, or a zombie."""
-        proc = self.procs.get(name)
-        if proc is None or proc.poll() is not None:
-            return None
-        try:
-            with open(f"/proc/{proc.pid}/stat") as f:
-                state = f.read().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            return None
-        if state in ("T", "t"):
-            return (
-                f"its process is stopped (state {state}, e.g. SIGSTOP) and was silent for the zenoh "
-                f"lease of {LEASE_S:g} s"
-            )
-        return None
-
-    def last_line(self, name: str) -> str:
-        try:
-            lines = (self.logs / f"{name}.log").read_text(errors="replace").strip().splitlines()
-        except OSError:
-            return "(no log)"
-        return lines[-1] if lines else "(empty log)"
-
-    def wait(self, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        for proc in self.procs.values():
-            try:
-                proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
-            except subprocess.TimeoutExpired:
-                return False
-        return True
-
-    def end(self) -> int:
-        """SIGTERM the group, then SIGKILL what is left; the number of processes that needed it."""
-        running = [p for p in self.procs.values() if p.poll() is None]
-        if self.pgid is not None:
-            for sig, grace in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-                try:
-                    os.killpg(self.pgid, sig)
-                except ProcessLookupError:
-                    break
-                if self.wait(grace):
-                    break
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-        for f in self._files:
-            f.close()
-        return len(running)
 
 
 def _member(folder: Path | None, member: str) -> list[str]:
@@ -143,17 +42,39 @@ def neighbour_ids(topology: Topology) -> dict[str, list[str]]:
     return {a: [topology.agents[j] for j, _ in topology.neighbours(i)] for i, a in enumerate(topology.agents)}
 
 
-def secure_folder(opts: RunOptions, run_id: str, topology: Topology) -> Path:
-    """The run's credentials: the given folder (checked) or a new one in OUT/credentials."""
-    from security.credentials import CredentialsError, check_folder, write_credentials
+def check_credentials(opts: RunOptions, run_id: str, topology: Topology) -> None:
+    """A given credentials folder, checked (made for this run id and topology: ValueError
+    otherwise) before anything is written; a warning on stderr if others may read it."""
+    from security.credentials import CredentialsError, check_folder, loose_files, loose_warning
 
+    if opts.credentials is None:
+        return
     try:
-        if opts.credentials is not None and opts.external and opts.connect is not None:
-            read_member(opts.credentials / "coordinator.json5")  # the others bring their own files
-            return opts.credentials
-        if opts.credentials is not None:
-            check_folder(opts.credentials, run_id, topology.agents)
-            return opts.credentials
+        if opts.external and opts.connect is not None:
+            coordinator = opts.credentials / "coordinator.json5"
+            read_member(coordinator)  # the others bring their own files
+            loose = loose_files([coordinator])
+        else:
+            loose = check_folder(opts.credentials, run_id, neighbour_ids(topology))
+    except CredentialsError as exc:
+        raise ValueError(str(exc)) from None
+    line = loose_warning(f"--credentials {opts.credentials}", loose)
+    if line is not None:
+        print(line, file=sys.stderr)
+    opts.credentials_checked = True
+
+
+def secure_folder(opts: RunOptions, run_id: str, topology: Topology) -> Path:
+    """The run's credentials: the given folder (:func:`check_credentials`) or a new one in
+    OUT/credentials."""
+    from security.credentials import CredentialsError
+    from security.write import write_credentials
+
+    if opts.credentials is not None:
+        if not opts.credentials_checked:
+            check_credentials(opts, run_id, topology)
+        return opts.credentials
+    try:
         return write_credentials(opts.out / "credentials", run_id, neighbour_ids(topology), opts.tls)
     except CredentialsError as exc:
         raise ValueError(str(exc)) from None
@@ -177,36 +98,7 @@ class RunOptions:
     secure: bool = False
     credentials: Path | None = None  # a folder made by `etswarm credentials` (else OUT/credentials)
     tls: bool = False
-
-
-class Pauses:
-    """The plan's pauses on the real-time clock: SIGSTOP at ``at``, SIGCONT ``duration`` later
-    (sim seconds), sent by the launcher, which owns the processes, on its own thread."""
-
-    def __init__(self, group: ProcessGroup, pauses: tuple[tuple[str, float, float], ...]) -> None:
-        self.group = group
-        self.pauses = pauses
-        self.started = False
-        self._cancel = threading.Event()
-
-    def start(self, t0: float, speed: float) -> None:
-        self.started = True
-        for agent, at, duration in self.pauses:
-            proc = self.group.procs[f"agent-{agent}"]
-            threading.Thread(
-                target=self._pause, args=(proc, t0 + at / speed, duration / speed), daemon=True
-            ).start()
-
-    def _pause(self, proc: subprocess.Popen[bytes], at_wall: float, for_s: float) -> None:
-        if self._cancel.wait(max(0.0, at_wall - time.time())):
-            return
-        with contextlib.suppress(ProcessLookupError):
-            proc.send_signal(signal.SIGSTOP)
-            self._cancel.wait(for_s)
-            proc.send_signal(signal.SIGCONT)  # also when the run ends early: never leave it stopped
-
-    def cancel(self) -> None:
-        self._cancel.set()
+    credentials_checked: bool = False  # check_credentials already ran
 
 
 def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[LinkRow]:
@@ -265,8 +157,7 @@ def run_swarm(
     from bus.session import RouterUnreachable, connect_bus, free_tcp_endpoint, open_session, zenoh_error_text
     from bus.transport import ZenohBus
 
-    run_id = opts.run_id or uuid.uuid4().hex[:8]
-    check_chunk("run id", run_id)
+    run_id = check_run_id(opts.run_id or uuid.uuid4().hex[:8])
     for a in topology.agents:
         check_chunk("agent id", a)
     recording = opts.out / "recording.mcap"
@@ -311,7 +202,11 @@ def run_swarm(
         except ValueError:
             bus.close()
             raise
-    opts.out.mkdir(parents=True, exist_ok=True)
+    try:
+        opts.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        bus.close()
+        raise ValueError(f"--out {opts.out}: cannot write ({exc.strerror or exc})") from None
     group = ProcessGroup(opts.out / "logs")
     coordinator.describe_absence = lambda agent: group.stopped(f"agent-{agent}")
     pauses = Pauses(group, opts.faults.pauses if opts.faults is not None else ())

@@ -17,6 +17,10 @@ from faults.plan import Delay, FaultPlan, FaultPlanError, LinkRule
 
 CLOCKS = ("exact", "virtual", "realtime")
 MAX_FILE_BYTES = 1 << 20  # a plan is a few rules; anything larger is a mistake, not a plan
+# The largest delay parameter (a constant, a uniform bound, an exponential mean), in sim seconds:
+# the ceiling of any horizon. An exponential draw is at most 36.8 means (the largest draw below
+# 1), so every delay is finite and below 3.7e10 s, and so is every stamp + delay.
+MAX_DELAY_S = 1e9
 MAX_RULES = 10_000
 MAX_AGENT_ENTRIES = 10_000
 
@@ -34,18 +38,19 @@ except AttributeError:  # pragma: no cover - depends on how PyYAML was built
 def load_fault_document(path: Path) -> JSONObject:
     """Read a YAML plan file: its raw document, not yet checked (see :func:`parse_fault_plan`).
 
-    Raises FaultPlanError naming the file if it cannot be read, is larger than 1 MiB, is not
-    YAML, or is not a mapping at the top level.
+    Raises FaultPlanError naming the file if it cannot be read, is not a regular file (a named
+    pipe is never opened for a blocking read, a device never read), is larger than 1 MiB (told
+    before reading), is not YAML, or is not a mapping at the top level.
     """
+    from topology.limits import FileRefused, read_regular
+
     label = str(path)
     try:
-        with open(path, "rb") as fh:
-            # Read one byte past the limit rather than trusting a stat taken before the read.
-            data = fh.read(MAX_FILE_BYTES + 1)
+        data = read_regular(path, MAX_FILE_BYTES)
+    except FileRefused as exc:
+        raise FaultPlanError(f"{label}: {exc}; not a fault plan") from None
     except OSError as exc:
         raise FaultPlanError(f"{label}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise FaultPlanError(f"{label}: larger than {MAX_FILE_BYTES} bytes (1 MiB); not a fault plan")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
@@ -172,18 +177,23 @@ class _Checker:
             a = self.number(arg, where)
             if a < 0.0:
                 raise self.fail(where, f"{_show(arg)} is negative")
-            return Delay("constant", a)
+            return Delay("constant", self.at_most_max_delay(a, where))
         if kind == "uniform":
             lo, hi = self.pair(arg, where, "[low, high]")
             if lo < 0.0:
                 raise self.fail(where, f"low bound {_show(arg[0])} is negative")
             if lo > hi:
                 raise self.fail(where, f"bounds {_show(arg)} are inverted (low > high)")
-            return Delay("uniform", lo, hi)
+            return Delay("uniform", lo, self.at_most_max_delay(hi, where))
         mean = self.number(arg, where)
         if mean <= 0.0:
             raise self.fail(where, f"mean {_show(arg)} is not positive")
-        return Delay("exponential", mean)
+        return Delay("exponential", self.at_most_max_delay(mean, where))
+
+    def at_most_max_delay(self, value: float, where: str) -> float:
+        if value > MAX_DELAY_S:
+            raise self.fail(where, f"{_show(value)} s is over the limit of {MAX_DELAY_S:g} s for a delay")
+        return value
 
     def rule(self, value: object, where: str) -> LinkRule:
         raw = self.mapping(value, where, _RULE_KEYS)
@@ -226,6 +236,9 @@ class _Checker:
         self.sim_time(at, f"{p}[0]")
         if duration <= 0.0:
             raise self.fail(f"{p}[1]", f"duration {_show(raw['pause'][1])} is not positive")
+        if duration > self.horizon:  # and so its wall time is within the run's (t_end / speed)
+            longer = f"duration {_show(raw['pause'][1])} is longer than the run ({_show(self.horizon)})"
+            raise self.fail(f"{p}[1]", longer)
         return agent, at, duration
 
 
@@ -276,6 +289,12 @@ def parse_fault_plan(
             crashes.append(entry)
         else:
             pauses.append(entry)
+    if check.order and len(crashed_at) == len(check.order):
+        last = max(crashed_at.values())
+        raise check.fail(
+            f"agents[{last}].crash", "every agent crashes: the consensus error and the gauge drift are "
+            "over the agents alive at the horizon, so leave at least one",
+        )  # fmt: skip
     return FaultPlan(seed=seed, links=links, crashes=tuple(crashes), pauses=tuple(pauses))
 
 
@@ -320,6 +339,8 @@ def build_plan(
             raise check.fail("--drop", f"{_show(drop)} is outside [0, 1]")
     if delay is not None and check.number(delay, "--delay") < 0.0:
         raise check.fail("--delay", f"{_show(delay)} is negative")
+    if delay is not None:
+        check.at_most_max_delay(delay, "--delay")
     if seed is not None and not _is_seed(seed):
         raise check.fail("--fault-seed", f"{_show(seed)} is not an integer in [0, 2**63)")
     merged: JSONObject = dict(doc) if doc is not None else {}

@@ -7,27 +7,22 @@ recording is self-contained; the recorder's verification is stored as metadata a
 
 from __future__ import annotations
 
-import io
 import json
 import math
-import struct
-import zlib
+import os
 from collections import Counter
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-import zstandard
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import EndOfFile, McapError
-from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Footer, Header, McapRecord, Message, Metadata, Schema
+from mcap.records import Channel, Footer, Metadata
 from mcap.writer import CompressionType, Writer
-from pydantic import ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from bus.data import JSONObject
-from bus.messages import ControlMsg, FaultMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg
+from bus.messages import MAX_ID, ControlMsg, FaultMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg
+from recorder.mcap_records import Msg, RecordingFormatError, records
+from recorder.mcap_records import RecordingTooLarge as _TooLarge
 
 SCHEMAS: JSONObject = {
     "state": StateMsg,
@@ -50,7 +45,9 @@ class RecordingWriter:
 
     def __init__(self, path: Path, chunk_size: int = 64 * 1024) -> None:
         self.path = path
-        self._stream: IO[bytes] = path.open("wb")
+        # Never through a link: a symbolic link at the path is an error (ELOOP), not followed.
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+        self._stream: IO[bytes] = os.fdopen(fd, "wb")
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="etswarm")
         self._schemas: dict[str, int] = {}
@@ -117,23 +114,24 @@ class Recording:
 
 
 class RecordingError(ValueError):
-    """A file that is not an etswarm recording; the text says why, in one line."""
+    """A file that is not an etswarm recording, or over a reading limit; the text says why, in
+    one line (:class:`RecordingTooLarge` names the limit and how to raise it)."""
 
 
-MAGIC = b"\x89MCAP0\r\n"
-MAX_CHUNK_BYTES = 256 * 2**20  # uncompressed; the recorder writes chunks of 64 KiB
-# What the record parsers raise on bytes that are not a record of their kind (a complete record
-# that is damaged, or not MCAP at all): short reads, bad UTF-8, failed CRCs, bad zstd frames.
-_DAMAGED = (struct.error, McapError, ValueError, zstandard.ZstdError)
+class RecordingTooLarge(RecordingError):
+    """A recording over a reading limit (``topology.limits``: ETSWARM_MAX_RECORDING_BYTES,
+    ETSWARM_MAX_MESSAGES, or 256 MiB for one chunk)."""
 
 
 def read_recording(path: Path) -> Recording:
-    """Read an etswarm MCAP file in one pass: complete, or cut short at any byte by a crash.
+    """Read an etswarm MCAP file in one bounded pass: complete, or cut short at any byte.
 
     A file cut short (or damaged) yields every message up to its last complete, intact record,
     with ``truncated`` set; ``run`` is empty when the file holds no run description (cut inside
     its first records). A file that does not start with the MCAP magic, or whose run description,
-    verification or messages are not what the recorder writes, raises :class:`RecordingError`.
+    verification or messages are not what the recorder writes (states, summaries and fault
+    records are validated with the wire's models), raises :class:`RecordingError`; a file over a
+    reading limit (:mod:`recorder.mcap_records`) raises :class:`RecordingTooLarge`.
     """
     run: JSONObject | None = None
     verification: JSONObject | None = None
@@ -145,32 +143,44 @@ def read_recording(path: Path) -> Recording:
     first = last = None
     footer = False
     channels: dict[int, Channel] = {}
-    for record in _records(path):
-        if isinstance(record, Channel):
-            channels[record.id] = record
-        elif isinstance(record, Metadata):
-            if record.name == RUN_METADATA:
-                run = _run_description(_metadata(record))
-            elif record.name == VERIFICATION_METADATA:
-                verification = _verification(_metadata(record))
-        elif isinstance(record, Footer):
-            footer = True
-        elif isinstance(record, Message) and record.channel_id in channels:
-            channel = channels[record.channel_id]
-            counts[channel.topic] += 1
-            first = record.log_time if first is None else min(first, record.log_time)
-            last = record.log_time if last is None else max(last, record.log_time)
-            kind = channel.metadata.get("kind", "")
-            if kind == "state":
-                states.append((_agent_of(channel), _message(channel, record, StateMsg)))
-            elif kind in ("plan", "clock", "control"):
-                control += 1
-            elif kind == "summary":
-                summaries[_agent_of(channel)] = _message(channel, record, None)
-            elif kind == "rejected":
-                rejected += 1
-            elif kind == "fault":
-                faults.append(_message(channel, record, None))
+    agents: dict[int, str] = {}
+    try:
+        for record in records(path):
+            if isinstance(record, Msg):
+                channel = channels.get(record.channel_id)
+                if channel is None:
+                    continue
+                counts[channel.topic] += 1
+                first = record.log_time if first is None else min(first, record.log_time)
+                last = record.log_time if last is None else max(last, record.log_time)
+                kind = channel.metadata.get("kind", "")
+                if kind == "state":  # the agent's id once per channel, not once per message
+                    agent = agents.get(record.channel_id)
+                    if agent is None:
+                        agent = agents[record.channel_id] = _agent_of(channel)
+                    states.append((agent, _message(channel, record, StateMsg)))
+                elif kind in ("plan", "clock", "control"):
+                    control += 1
+                elif kind == "summary":  # the first one counts, as for the recorder
+                    summaries.setdefault(_agent_of(channel), _message(channel, record, SummaryMsg))
+                elif kind == "rejected":
+                    rejected += 1
+                elif kind == "fault":
+                    faults.append(_fault(channel, record))
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+                agents.pop(record.id, None)
+            elif isinstance(record, Metadata):
+                if record.name == RUN_METADATA:
+                    run = _run_description(_metadata(record))
+                elif record.name == VERIFICATION_METADATA:
+                    verification = _verification(_metadata(record))
+            elif isinstance(record, Footer):
+                footer = True
+    except RecordingFormatError as exc:
+        raise RecordingError(str(exc)) from None
+    except _TooLarge as exc:
+        raise RecordingTooLarge(str(exc)) from None
     d = run["topology"].get("dimension") if run is not None else None
     for agent, m in states:  # the recorder's own acceptance rule: x_hat has d entries
         if isinstance(d, int) and len(m["x_hat"]) != d:
@@ -205,130 +215,109 @@ _RUN_FIELDS: dict[str, tuple[type, ...]] = {
 _KIND = {dict: "map", list: "list", str: "string", int: "number", float: "number", bool: "boolean"}
 
 
+def _bad(what: str) -> RecordingError:
+    return RecordingError(f"not an etswarm recording ({what})")
+
+
 def _run_description(run: JSONObject) -> JSONObject:
     for key, types in _RUN_FIELDS.items():
         value = run.get(key)
         if key not in run:
-            raise RecordingError(f"not an etswarm recording (run metadata '{key}' is missing)")
+            raise _bad(f"run metadata '{key}' is missing")
         if not isinstance(value, types) or isinstance(value, bool):
             got, want = _KIND.get(type(value), type(value).__name__), _KIND[types[0]]
-            raise RecordingError(f"not an etswarm recording (run metadata '{key}' is a {got}, not a {want})")
+            raise _bad(f"run metadata '{key}' is a {got}, not a {want}")
     if not all(isinstance(a, str) for a in run["agents"]):
-        raise RecordingError("not an etswarm recording (run metadata 'agents' is not a list of ids)")
+        raise _bad("run metadata 'agents' is not a list of ids")
     if not (math.isfinite(run["t_end"]) and run["t_end"] > 0):
-        raise RecordingError("not an etswarm recording (run metadata 't_end' is not a positive number)")
-    if "x0" in run and not isinstance(run["x0"], dict):
-        raise RecordingError("not an etswarm recording (run metadata 'x0' is not a map)")
+        raise _bad("run metadata 't_end' is not a positive number")
+    for key, kind in (("x0", "a map"), ("faults", "a map or null")):
+        if key in run and not (isinstance(run[key], dict) or (key == "faults" and run[key] is None)):
+            raise _bad(f"run metadata '{key}' is not {kind}")
+    for key, may_be_null in (("speed", False), ("max_silence", True)):
+        value = run.get(key)
+        if key in run and not (may_be_null and value is None) and not _positive(value):
+            raise _bad(f"run metadata '{key}' is not a positive number" + (" or null" if may_be_null else ""))
+    if not isinstance(run.get("security", "off"), str):
+        raise _bad("run metadata 'security' is not a string")
     return run
 
 
+def _positive(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and 0 < value < math.inf
+
+
+class _AgentVerdict(BaseModel):
+    """One agent's row of the verification: the fields ``inspect`` checks (more may follow)."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+    recorded: int = Field(ge=0)
+    sent: int | None = Field(ge=0)
+    ok: bool
+
+
+class _Verification(BaseModel):
+    """The ``etswarm.verification`` metadata, as the recorder writes it (strict: "yes" is not
+    True); fields beyond these are kept as they are."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+    ok: bool
+    recorded_broadcasts: int = Field(ge=0)
+    sent_broadcasts: int = Field(ge=0)
+    agents: dict[str, _AgentVerdict] = {}
+    rejected: int = Field(default=0, ge=0)
+    complete: bool = True
+
+
 def _verification(data: JSONObject) -> JSONObject:
-    ok = isinstance(data.get("ok"), bool)
-    counts = all(isinstance(data.get(k), int) for k in ("recorded_broadcasts", "sent_broadcasts"))
-    if not (ok and counts):
-        raise RecordingError("not an etswarm recording (verification metadata without ok and counts)")
-    return data
+    try:
+        checked = _Verification.model_validate(data)
+    except ValidationError as exc:
+        raise _bad(f"verification metadata: {_first_error(exc)}") from None
+    return {k: v for k, v in checked.model_dump().items() if k in data}
+
+
+def _first_error(exc: ValidationError) -> str:
+    """The first problem pydantic found, as ``field.path: what`` (one line, short)."""
+    err = exc.errors()[0]
+    where = ".".join(str(p) for p in err["loc"]) or "the message"
+    return " ".join(f"{where}: {err['msg']}"[:160].split())
 
 
 def _agent_of(channel: Channel) -> str:
     parts = channel.topic.split("/")
     if len(parts) != 5 or parts[2] != "agent":
-        raise RecordingError(f"not an etswarm recording (topic {channel.topic!r} is not an agent's key)")
+        raise _bad(f"topic {channel.topic!r} is not an agent's key")
     return parts[3]
 
 
-def _message(channel: Channel, record: Message, model: Any) -> JSONObject:
+def _data(channel: Channel, record: Msg) -> JSONObject:
     data = _json(record.data, f"a message on {channel.topic}")
     if not isinstance(data, dict):
-        raise RecordingError(f"not an etswarm recording (a message on {channel.topic} is not a map)")
-    if model is not None:
-        try:
-            model.model_validate(data)
-        except ValidationError:
-            raise RecordingError(
-                f"not an etswarm recording (a message on {channel.topic} is not a {model.__name__})"
-            ) from None
+        raise _bad(f"a message on {channel.topic} is not a map")
     return data
 
 
-class _ExactStream(ReadDataStream):
-    """A record's bytes, read strictly: a read past its end is damage, not a short string."""
-
-    def read(self, length: int) -> bytes:
-        data = super().read(length)
-        if len(data) != length:
-            raise EndOfFile()
-        return data
-
-
-def _records(path: Path) -> Iterator[McapRecord]:
-    """Every complete record in file order (chunks opened), stopping quietly where a crash cut
-    the file or a record is damaged: a recording cut short keeps every message up to its last
-    complete record. Memory is bounded by the largest record, and no record is read past the
-    end of the file."""
-    with path.open("rb") as f:
-        magic = f.read(len(MAGIC))
-        if magic != MAGIC:
-            raise RecordingError("not an MCAP file (it does not start with the MCAP magic)")
-        remaining = path.stat().st_size - len(MAGIC)
-        while True:
-            head = f.read(9)
-            if len(head) < 9:
-                return
-            opcode, length = struct.unpack("<BQ", head)
-            remaining -= 9
-            if length > remaining:  # the file ends inside this record
-                return
-            body = f.read(length)
-            if len(body) < length:
-                return
-            remaining -= length
-            try:
-                records = _parse(opcode, body)
-            except _DAMAGED:
-                return
-            yield from records
-            if opcode == Opcode.FOOTER:
-                return
+def _validated(channel: Channel, data: JSONObject, model: type[BaseModel]) -> JSONObject:
+    """``data`` checked with the wire's model, as the model has it (types as the model says)."""
+    try:
+        out: JSONObject = model.model_validate(data).model_dump()
+    except ValidationError as exc:
+        raise _bad(f"a message on {channel.topic} is not a {model.__name__}: {_first_error(exc)}") from None
+    return out
 
 
-def _parse(opcode: int, body: bytes) -> list[McapRecord]:
-    """The records of one complete record: itself, or the records inside a chunk."""
-    stream = _ExactStream(io.BytesIO(body))
-    if opcode == Opcode.HEADER:
-        return [Header.read(stream)]
-    if opcode == Opcode.FOOTER:
-        return [Footer.read(stream)]
-    if opcode == Opcode.SCHEMA:
-        return [Schema.read(stream)]
-    if opcode == Opcode.CHANNEL:
-        return [Channel.read(stream)]
-    if opcode == Opcode.MESSAGE:
-        return [Message.read(stream, len(body))]
-    if opcode == Opcode.METADATA:
-        return [Metadata.read(stream)]
-    if opcode == Opcode.CHUNK:
-        return _chunk_records(Chunk.read(stream))
-    return []  # indexes, statistics, attachments, data end: nothing this reader needs
+def _message(channel: Channel, record: Msg, model: type[BaseModel]) -> JSONObject:
+    return _validated(channel, _data(channel, record), model)
 
 
-def _chunk_records(chunk: Chunk) -> list[McapRecord]:
-    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
-        raise McapError(f"chunk of {chunk.uncompressed_size} bytes")
-    if chunk.compression == "zstd":
-        data = zstandard.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
-    elif chunk.compression == "":
-        data = chunk.data
-    else:
-        raise McapError(f"unsupported compression {chunk.compression!r}")
-    if len(data) != chunk.uncompressed_size or (
-        chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc
-    ):
-        raise McapError("chunk fails its size or CRC check")
-    records: list[McapRecord] = []
-    stream = _ExactStream(io.BytesIO(data))
-    while stream.count < len(data):
-        opcode, length = stream.read1(), stream.read8()
-        body = stream.read(length)
-        records.extend(_parse(opcode, body) if opcode != Opcode.CHUNK else [])
-    return records
+def _fault(channel: Channel, record: Msg) -> JSONObject:
+    """A fault record: the receiver (an agent id) and a FaultMsg."""
+    data = _data(channel, record)
+    receiver = data.pop("receiver", None)
+    if not isinstance(receiver, str) or not 0 < len(receiver) <= MAX_ID:
+        raise _bad(f"a message on {channel.topic} names no receiver")
+    fault = _validated(channel, data, FaultMsg)
+    if fault["kind"] == "delay" and not (fault["t_apply"] is not None and fault["t_apply"] >= fault["t"]):
+        raise _bad(f"a delay on {channel.topic} is applied before it was sent (t_apply < t)")
+    return {"receiver": receiver, **fault}

@@ -16,8 +16,9 @@ from recorder.node import RecorderFailed, RecorderNode, RecorderSetupError
 def record_main(run_id: str, connect: str, out: Path, timeout: float, credentials: Path | None = None) -> int:
     from security.member import join_as
 
-    if out.exists() and out.is_dir():
-        print(error_line(f"--out {out}: is a directory"), file=sys.stderr)
+    why = _unwritable(out)
+    if why is not None:
+        print(error_line(f"--out {out}: {why}"), file=sys.stderr)
         return 2
     bus = join_as("recorder", connect, timeout, {"run id": run_id}, credentials)
     if bus is None:
@@ -39,6 +40,27 @@ def record_main(run_id: str, connect: str, out: Path, timeout: float, credential
         file=sys.stderr,
     )
     return 0
+
+
+def _unwritable(out: Path) -> str | None:
+    """Why the recording cannot be written at ``out``, told before joining (None: it can be)."""
+    import os
+
+    if out.is_symlink():
+        return "is a symbolic link (a recording is never written through one)"
+    if out.is_dir():
+        return "is a directory"
+    folder = out.parent
+    if not folder.is_dir():  # not yet: a launcher on another host may still be making it
+        return None
+    try:
+        if os.statvfs(folder).f_flag & os.ST_RDONLY:
+            return "cannot write (Read-only file system)"
+    except OSError as exc:
+        return f"cannot write ({exc.strerror})"
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return "cannot write (Permission denied)"
+    return None
 
 
 def add_record_options(p: argparse.ArgumentParser) -> None:

@@ -12,8 +12,13 @@ expects them:
   loadable with ``zenoh.Config.from_file``. Members: ``coordinator``, ``recorder``,
   ``agent-<id>``.
 
-Folder 0700, files 0600; a password is never on a command line, in a log, a recording or a
-summary. Rules per member, on the run's keys only (``etswarm/<run>/...``):
+Folder 0700, files 0600, written by :mod:`security.write` (never through a link); a password is
+never on a command line, in a log, a recording or a summary. Files are read only if they are
+regular files within their size limit (a FIFO or ``/dev/zero`` is refused, never read), and a
+folder is checked against the run it is used for: its access control must be the one this
+module derives from the run id and the topology (:func:`check_folder`).
+
+Rules per member, on the run's keys only (``etswarm/<run>/...``):
 
 * agent i: put its own ``agent/<i>/state|plan|summary|fault``, declare ``alive/agent/<i>``,
   query ``config/<i>``, subscribe to its neighbours' ``state``, its ``clock/<i>``, ``control``,
@@ -31,7 +36,6 @@ from __future__ import annotations
 
 import json
 import os
-import secrets
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -170,82 +174,21 @@ def access_control(
     }
 
 
-def _write_private(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` with mode 0600 from the start (never readable by others)."""
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(path, 0o600)
+MEMBER_FILE_BYTES = 1 << 20  # a member's file is a few hundred bytes; a key or certificate less
 
 
-def write_credentials(
-    out: Path,
-    run_id: str,
-    neighbours: Mapping[str, Sequence[str]],
-    tls: bool = False,
-    router_hosts: Sequence[str] = ("127.0.0.1", "localhost"),
-    mount: Path | None = None,
-) -> Path:
-    """Make a run's credentials folder (module docstring); ``neighbours``: agent -> its neighbours.
+def router_file_bytes() -> int:
+    """The limit of a router's file (and its user dictionary), which grows with the network (its
+    access control has rules per agent: 17 MB for random-10000): 64 MiB per 10,000 agents the
+    agent limit allows (64 MiB at the default limit)."""
+    from topology.limits import max_agents
 
-    With ``tls`` every member is a certificate of a run CA (:mod:`security.tls`) instead of a user
-    and password, and the access control names members by their certificates' common names;
-    ``router_hosts`` are the names and addresses the members reach the router by. ``mount``
-    is where the members will find these files, if not here (a container's ``/run/secrets``).
-    """
-    everyone = members(list(neighbours))
-    try:
-        out.mkdir(parents=True, exist_ok=True, mode=0o700)
-        os.chmod(out, 0o700)
-        folder = mount if mount is not None else out.resolve()
-        acl = access_control(run_id, neighbours, "cert_common_names" if tls else "usernames")
-        if tls:
-            from security.tls import write_certificates
-
-            write_certificates(out, everyone, router_hosts)
-            ca = str(folder / "ca.pem")
-            router_tls = {
-                "root_ca_certificate": ca,
-                "listen_private_key": str(folder / "router.key"),
-                "listen_certificate": str(folder / "router.pem"),
-                "enable_mtls": True,
-            }
-            router: dict[str, Any] = {"transport": {"link": {"tls": router_tls}}, "access_control": acl}
-            fragments = {
-                m: {
-                    "transport": {
-                        "link": {
-                            "tls": {
-                                "root_ca_certificate": ca,
-                                "connect_private_key": str(folder / f"{m}.key"),
-                                "connect_certificate": str(folder / f"{m}.pem"),
-                                "enable_mtls": True,  # else the client presents no certificate
-                            }
-                        }
-                    }
-                }
-                for m in everyone
-            }
-        else:
-            passwords = {m: secrets.token_urlsafe(24) for m in everyone}
-            _write_private(out / USERS_FILE, "".join(f"{m}:{pw}\n" for m, pw in passwords.items()))
-            usrpwd = {"dictionary_file": str(folder / USERS_FILE)}
-            router = {"transport": {"auth": {"usrpwd": usrpwd}}, "access_control": acl}
-            fragments = {
-                m: {"transport": {"auth": {"usrpwd": {"user": m, "password": pw}}}}
-                for m, pw in passwords.items()
-            }
-        _write_private(out / ROUTER_FILE, json.dumps(router, indent=2) + "\n")
-        for m, fragment in fragments.items():
-            _write_private(out / f"{m}.json5", json.dumps(fragment, indent=2) + "\n")
-    except OSError as exc:
-        raise CredentialsError(f"{out}: cannot write the credentials ({exc.strerror or exc})") from None
-    return out
+    return (64 << 20) * max(1, -(-max_agents() // 10_000))
 
 
 def read_member(path: Path) -> dict[str, Any]:
     """A member's fragment (user and password, or TLS files), checked; CredentialsError names it."""
-    doc: dict[str, Any] = _read(path)
+    doc: dict[str, Any] = _read(path, MEMBER_FILE_BYTES)
     transport = doc.get("transport") if isinstance(doc, dict) else None
     if isinstance(transport, dict) and isinstance(transport.get("link"), dict):
         tls = transport["link"].get("tls")
@@ -253,9 +196,10 @@ def read_member(path: Path) -> dict[str, Any]:
         if not isinstance(tls, dict) or not all(isinstance(tls.get(k), str) for k in files):
             raise CredentialsError(f"{path}: not a member's credentials (transport/link/tls files)")
         for k in files:
-            _readable(path, Path(tls[k]))
+            _readable(path, Path(tls[k]), MEMBER_FILE_BYTES)
         return doc
-    usrpwd = transport.get("auth", {}).get("usrpwd", {}) if isinstance(transport, dict) else None
+    auth = transport.get("auth") if isinstance(transport, dict) else None
+    usrpwd = auth.get("usrpwd") if isinstance(auth, dict) else None
     if not isinstance(usrpwd, dict) or not all(isinstance(usrpwd.get(k), str) for k in ("user", "password")):
         raise CredentialsError(
             f"{path}: not a member's credentials (transport/auth/usrpwd user and password)"
@@ -265,51 +209,134 @@ def read_member(path: Path) -> dict[str, Any]:
 
 def read_router(path: Path) -> dict[str, Any]:
     """The router's auth (a user dictionary or TLS files) and access control, checked."""
-    doc: dict[str, Any] = _read(path)
+    doc: dict[str, Any] = _read(path, router_file_bytes())
     if not isinstance(doc, dict) or not isinstance(doc.get("access_control"), dict):
         raise CredentialsError(f"{path}: not a router's credentials (no access_control)")
     try:
         if kind_of(doc) == "tls":
             tls = doc["transport"]["link"]["tls"]
             for k in ("root_ca_certificate", "listen_private_key", "listen_certificate"):
-                _readable(path, Path(tls[k]))
+                _readable(path, Path(tls[k]), MEMBER_FILE_BYTES)
         else:
             usrpwd = doc["transport"]["auth"]["usrpwd"]
             dictionary = Path(usrpwd["dictionary_file"])
             if not dictionary.is_absolute():
                 dictionary = path.parent / dictionary
-            _readable(path, dictionary)
+            _readable(path, dictionary, router_file_bytes())
             usrpwd["dictionary_file"] = str(dictionary)
-    except (KeyError, TypeError):
+    except (KeyError, TypeError, AttributeError):
         raise CredentialsError(
             f"{path}: not a router's credentials (usrpwd dictionary or TLS files)"
         ) from None
     return doc
 
 
-def _readable(source: Path, path: Path) -> None:
+def _readable(source: Path, path: Path, limit: int) -> None:
+    """A file zenoh will read (a key, a certificate, the user dictionary): a regular file within
+    ``limit`` that we may read (zenoh would block on a FIFO, or read /dev/zero for ever)."""
+    from topology.limits import not_regular, size_text
+
+    try:
+        st = os.stat(path)
+    except OSError:
+        raise CredentialsError(f"{source}: {path} cannot be read") from None
+    why = not_regular(st.st_mode)
+    if why is None and st.st_size > limit:
+        why = f"larger than {size_text(limit)}"
+    if why is not None:
+        raise CredentialsError(f"{source}: {path}: {why}; not a credentials file")
     if not os.access(path, os.R_OK):
         raise CredentialsError(f"{source}: {path} cannot be read")
 
 
-def _read(path: Path) -> Any:
+def _read(path: Path, limit: int) -> Any:
+    """A credentials file's JSON: only a regular file, its size checked before it is read."""
+    from topology.limits import FileRefused, read_regular
+
     try:
-        if path.stat().st_size > 1 << 20:
-            raise CredentialsError(f"{path}: larger than 1 MiB; not a credentials file")
-        return json.loads(path.read_text())
+        data = read_regular(path, limit)
+    except FileRefused as exc:
+        raise CredentialsError(f"{path}: {exc}; not a credentials file") from None
     except OSError as exc:
         raise CredentialsError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    try:
+        return json.loads(data)
     except (ValueError, RecursionError):
         raise CredentialsError(f"{path}: not JSON5 as etswarm writes it (JSON)") from None
 
 
-def check_folder(folder: Path, run_id: str, agents: Sequence[str]) -> None:
-    """CredentialsError unless ``folder`` holds the router's and every member's file, for this run."""
+def _canonical(acl: Any) -> Any:
+    """An access control as sets (so that the order of rules, subjects or keys does not count)."""
+
+    def keyed(items: Any, fields: tuple[str, ...]) -> dict[str, tuple[Any, ...]]:
+        out = {}
+        for item in items:
+            out[str(item["id"])] = tuple(
+                frozenset(v) if isinstance(v, list) else v for v in (item.get(f) for f in fields)
+            )
+        return out
+
+    return (
+        acl.get("enabled"), acl.get("default_permission"),
+        keyed(acl.get("rules", []), ("messages", "flows", "permission", "key_exprs")),
+        keyed(acl.get("subjects", []), ("usernames", "cert_common_names")),
+        keyed(acl.get("policies", []), ("rules", "subjects")),
+    )  # fmt: skip
+
+
+def check_folder(folder: Path, run_id: str, neighbours: Mapping[str, Sequence[str]]) -> list[str]:
+    """CredentialsError unless ``folder`` holds the router's and every member's file, made for
+    this run id *and this topology*: its access control must be the one
+    :func:`access_control` derives from them (the agents and each one's neighbours), so
+    credentials made for another network are refused, not run until they stall. Returns the
+    files that others may read or write (to warn about)."""
     if not folder.is_dir():
         raise CredentialsError(f"--credentials {folder}: not a folder (make one with `etswarm credentials`)")
     router = read_router(folder / ROUTER_FILE)
-    keys = [k for rule in router["access_control"].get("rules", []) for k in rule.get("key_exprs", [])]
+    acl = router["access_control"]
+    keys = [k for rule in acl.get("rules", []) if isinstance(rule, dict)
+            for k in rule.get("key_exprs", []) if isinstance(k, str)]  # fmt: skip
     if not any(k.startswith(f"{RunKeys(run_id).root}/") for k in keys):
         raise CredentialsError(f"--credentials {folder}: made for another run id than '{run_id}'")
-    for m in members(agents):
+    subject = "cert_common_names" if kind_of(router) == "tls" else "usernames"
+    try:
+        same = _canonical(acl) == _canonical(access_control(run_id, neighbours, subject))
+    except (KeyError, TypeError, AttributeError):
+        where = folder / ROUTER_FILE
+        raise CredentialsError(f"{where}: not a router's credentials (access_control)") from None
+    if not same:
+        made = [s.get("id") for s in acl.get("subjects", []) if isinstance(s, dict)]
+        theirs = sorted(str(m)[len("agent-"):] for m in made if str(m).startswith("agent-"))
+        ours = sorted(neighbours)
+        what = "agents" if theirs != ours else "neighbours"
+        raise CredentialsError(
+            f"--credentials {folder}: made for another topology (its access control names other "
+            f"{what} than this network's {len(ours)} agents); make them for this one"
+        )
+    files = [folder / ROUTER_FILE]
+    for m in members(list(neighbours)):
         read_member(folder / f"{m}.json5")
+        files.append(folder / f"{m}.json5")
+    return loose_files(files + [p for p in folder.iterdir() if p.suffix in (".key", ".pem", ".txt")])
+
+
+def loose_files(paths: Sequence[Path]) -> list[str]:
+    """The names of those of ``paths`` that others (group, world) may read or write."""
+    out = []
+    for p in paths:
+        try:
+            mode = os.stat(p).st_mode
+        except OSError:
+            continue
+        if mode & 0o077:
+            out.append(f"{p.name} ({mode & 0o777:04o})")
+    return out
+
+
+def loose_warning(where: str, loose: Sequence[str]) -> str | None:
+    """The one line that warns about loose permissions (None: there are none)."""
+    if not loose:
+        return None
+    shown = ", ".join(loose[:3]) + (f" and {len(loose) - 3} more" if len(loose) > 3 else "")
+    return (f"etswarm: warning: {where}: credentials others may read: {shown}; "
+            "chmod 600 them (and 700 their folder)")  # fmt: skip

@@ -6,11 +6,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bus.keys import check_chunk
 from bus.options import error_line
 from bus.session import RouterUnreachable, connect_bus, exit_on_sigterm
 from bus.transport import ZenohBus
-from security.credentials import CredentialsError, read_member
+from security.credentials import CredentialsError, loose_files, loose_warning, read_member
+from security.ids import check_agent_id, check_run_id
 
 
 def join_as(
@@ -23,11 +23,15 @@ def join_as(
     """
     try:
         for what, value in ids.items():
-            check_chunk(what, value)
+            (check_run_id if what == "run id" else check_agent_id)(value, what)
         doc = None if credentials is None else read_member(credentials)
     except (ValueError, CredentialsError) as exc:
         print(error_line(exc), file=sys.stderr)
         return None
+    if credentials is not None:
+        line = loose_warning(f"--credentials {credentials}", loose_files([credentials]))
+        if line is not None:
+            print(line, file=sys.stderr)
     exit_on_sigterm()
     try:
         return connect_bus(connect, timeout_s, doc)

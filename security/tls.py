@@ -5,29 +5,21 @@ per member, a key and a certificate whose common name is the member (``coordinat
 ``recorder``, ``agent-<id>``, and ``router`` for the router's listening side, with the host
 names and addresses the members will connect to as subject alternative names). The router's
 access control then names members by their certificates' common names; no password is used.
-Files: ``ca.pem``, ``<member>.pem``, ``<member>.key`` (keys 0600).
+Files: ``ca.pem``, ``<member>.pem``, ``<member>.key``, returned as bytes for
+:mod:`security.write` to write (mode 0600, never through a link).
 """
 
 from __future__ import annotations
 
 import datetime
 import ipaddress
-import os
 from collections.abc import Sequence
-from pathlib import Path
 
 VALID_DAYS = 30
 
 
-def _private(path: Path, data: bytes) -> None:
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.chmod(path, 0o600)
-
-
-def write_certificates(folder: Path, members: Sequence[str], router_hosts: Sequence[str]) -> None:
-    """``ca.pem`` and a key and certificate per member and for the router, in ``folder``."""
+def certificates(members: Sequence[str], router_hosts: Sequence[str]) -> dict[str, bytes]:
+    """``ca.pem`` and a key and certificate per member and for the router, by file name."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -68,7 +60,7 @@ def write_certificates(folder: Path, members: Sequence[str], router_hosts: Seque
         )
         .sign(ca_key, hashes.SHA256())
     )
-    (folder / "ca.pem").write_bytes(ca.public_bytes(serialization.Encoding.PEM))
+    files = {"ca.pem": ca.public_bytes(serialization.Encoding.PEM)}
     for member in [*members, "router"]:
         key = ec.generate_private_key(ec.SECP256R1())
         names: list[x509.GeneralName] = [x509.DNSName(member)]
@@ -88,12 +80,8 @@ def write_certificates(folder: Path, members: Sequence[str], router_hosts: Seque
             )
             .sign(ca_key, hashes.SHA256())
         )
-        _private(
-            folder / f"{member}.key",
-            key.private_bytes(
-                serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()
-            ),
+        files[f"{member}.key"] = key.private_bytes(
+            serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()
         )
-        (folder / f"{member}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
-        os.chmod(folder / f"{member}.pem", 0o600)
-    os.chmod(folder / "ca.pem", 0o600)
+        files[f"{member}.pem"] = cert.public_bytes(serialization.Encoding.PEM)
+    return files
