@@ -23,7 +23,7 @@ services:
     <<: *member
     command: ["etswarm", "run", "paper-g1", "--x0-seed", "0", "--run-id", "compose",
               "--clock", "${ETSWARM_CLOCK:-virtual}", "--secure", "--tls", "--credentials", "/run/secrets",
-              "--connect", "tls/router:7447", "--external", "--out", "/out/compose"]
+              "--connect", "tls/router:7447", "--external", "--out", "/out/compose", "--force"]
     secrets: [coordinator.json5, coordinator.pem, coordinator.key, ca.pem]
 
   recorder:

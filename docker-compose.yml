@@ -30,7 +30,7 @@ services:
     <<: *etswarm
     command: ["etswarm", "run", "${ETSWARM_TOPOLOGY:-paper-g1}", "--x0-seed", "0", "--run-id", "compose",
               "--clock", "${ETSWARM_CLOCK:-virtual}",
-              "--connect", "tcp/router:7447", "--external", "--out", "/out/compose"]
+              "--connect", "tcp/router:7447", "--external", "--out", "/out/compose", "--force"]
     volumes: ["./out:/out", "./topologies:/topologies:ro"]
 
   recorder:

@@ -28,10 +28,10 @@ _CHUNK = re.compile(r"^[A-Za-z0-9_.\-+=:@%~]+$")
 
 def check_chunk(kind: str, value: str) -> str:
     """``value`` if it can stand as one key-expression chunk, else ValueError naming it."""
-    if not _CHUNK.match(value):
+    if not _CHUNK.match(value) or value.startswith("@"):  # '@' starts a zenoh verbatim chunk
         raise ValueError(
             f"{kind} '{value}' cannot be used in a key expression "
-            "(allowed: letters, digits and _ . - + = : @ % ~)"
+            "(allowed: letters, digits and _ . - + = : @ % ~, not starting with @)"
         )
     return value
 

@@ -94,7 +94,8 @@ def print_inspect(info: JSONObject) -> None:
     print(f"control messages: {info['control_messages']}; rejected on the wire: {info['rejected']}; "
           f"security: {info['security']}")  # fmt: skip
     f = info["faults"]
-    print(f"faults: {f['drop']} dropped, {f['delay']} delayed, {f['stale']} stale, {f['crash']} crashed")
+    print(f"faults (each receiver's claim about its own inbox): {f['drop']} dropped, {f['delay']} delayed, "
+          f"{f['stale']} stale, {f['crash']} crashed")  # fmt: skip
     for key, what in (("lateness_ms", "lateness (ms)"), ("delivery_delay_ms", "delivery delay (ms)")):
         if info.get(key) and info[key]["p50"] is not None:
             q = info[key]

@@ -162,7 +162,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         if mismatches:
             print(f"warning: replaying the recording disagreed with {mismatches} broadcast(s)")
     if not summary["verification"]["ok"]:
-        print("etswarm: error: the recording does not match the agents' counts", file=sys.stderr)
+        why = summary["verification"].get("disagreement")
+        print(error_line("the recording does not match the agents' counts" + (f": {why}" if why else "")),
+              file=sys.stderr)  # fmt: skip
         return 1
     return 0
 

@@ -254,7 +254,10 @@ def run_swarm(
         recording=str(recording),  # our own path: never one that came off the wire
         security=security,
         run_id=run_id,
-        verification={"ok": report.get("ok"), "rejected": report.get("rejected")},
+        verification={
+            "ok": report.get("ok"), "rejected": report.get("rejected"),
+            "disagreement": report.get("disagreement"),
+        },
         rejected={a: outcome.summaries[a].rejected for a in topology.agents},
         wall_seconds=outcome.wall_seconds,
         timing=timing_of(outcome),

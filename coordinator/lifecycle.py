@@ -50,6 +50,8 @@ from coordinator.spec import CoordinatorOutcome, Progress, RunFailed, RunSpec, W
 from coordinator.summary import cross_check
 
 CLAIM_LEASE_S = 30.0  # a claimed id not joined within it may be claimed again
+RECORDER_GRACE_S = 1.0  # how long a vanished recorder's last words may take to arrive
+RECORDER_LEFT = "the recorder left the run before its verification (liveliness lost)"
 LEASE_S = 10.0  # zenoh's transport/link/tx/lease default: a silent peer is dropped after it
 
 
@@ -144,6 +146,7 @@ class RunCoordinator:
         self._alive: set[str] = set()
         self.claims = Claims(topology.agents, CLAIM_LEASE_S)
         self._recorder_alive = False
+        self._recorder_gone_at: float | None = None
         self._summaries: dict[str, SummaryMsg] = {}
         self.refused_summaries = 0
         self._crash_at = dict(spec.faults.crashes if spec.faults is not None else ())
@@ -208,6 +211,10 @@ class RunCoordinator:
                     self.fail(exc)
                     break
             with self.lock:
+                gone = self._recorder_gone_at
+                if gone is not None and self.clock.monotonic() - gone > RECORDER_GRACE_S:
+                    self.fail(RunFailed(RECORDER_LEFT))
+                    break
                 if self.phase == Phase.STEPS:
                     self.driver.tick()
                 limit = self.waits.join if self.phase == Phase.JOIN else self.waits.step
@@ -341,7 +348,8 @@ class RunCoordinator:
             if alive:
                 self._maybe_start()
             elif self.expect_recorder and self.recorder_report is None:
-                raise RunFailed("the recorder left the run before its verification (liveliness lost)")
+                # its error report (a full disk) may still be on its way: the watchdog waits for it
+                self._recorder_gone_at = self.clock.monotonic()
 
     def _on_recorder_report(self, key: str, payload: bytes) -> None:
         try:

@@ -70,6 +70,8 @@ MAX_HELD = 16  # fault records held per (receiver, sender) until the broadcast t
 FAULTS_METADATA = "etswarm.faults"
 
 
+REPORT_GRACE_S = 2.0  # how long a failing recorder waits for the coordinator to hear its report
+
 class RecorderSetupError(RuntimeError):
     """The recorder cannot start (no coordinator answered, unwritable file)."""
 
@@ -159,6 +161,12 @@ class RecorderNode:
         msg = ReportMsg(ok=False, recorded_broadcasts=0, sent_broadcasts=0, agents={}, rejected=self.rejected,
                         complete=False, recording=str(self.out), error=why)  # fmt: skip
         self.bus.publish(self.keys.recorder_report, encode(msg))
+        # Stay until the coordinator has acted on it (it ends the run and leaves), at most
+        # REPORT_GRACE_S: closing the session at once could lose the report, and the run would
+        # fail with "the recorder left" instead of the real cause.
+        deadline = time.monotonic() + REPORT_GRACE_S
+        while not self._coordinator_lost and time.monotonic() < deadline:
+            time.sleep(0.02)
 
     def _on_coordinator(self, key: str, alive: bool) -> None:
         if alive:

@@ -89,7 +89,7 @@ def test_bad_messages_on_a_state_key_are_rejected_and_counted(tmp_path: Path) ->
     assert proc.returncode == 0, err
     summary = json.loads(out)
     assert summary["rejected"] == {"1": 0, "2": len(bad), "3": 0, "4": 0, "5": len(bad)}
-    assert summary["verification"] == {"ok": True, "rejected": len(bad)}
+    assert summary["verification"] == {"ok": True, "rejected": len(bad), "disagreement": None}
     assert summary["trigger_times"] == exact_trigger_times("paper-g1", 4.0)
 
 
