@@ -45,7 +45,12 @@ def session_config(
     if mode == "router":
         # The router stamps every sample with its HLC time: the recorder's receive times.
         cfg.insert_json5("timestamping/enabled", "true")
-    if connect:
+    if connect and mode == "router":
+        # A router linked to others: open at once and keep trying the links in the background
+        # (a router of the chain may start after this one, or restart).
+        cfg.insert_json5("connect/timeout_ms", "0")
+        cfg.insert_json5("connect/exit_on_failure", "false")
+    elif connect:
         # Clients fail at once if the router is not up yet; wait for it up to the timeout.
         cfg.insert_json5("connect/timeout_ms", str(connect_timeout_ms))
         cfg.insert_json5("connect/exit_on_failure", "true")

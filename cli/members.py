@@ -27,9 +27,24 @@ def add_parsers(sub: Any) -> None:
         "--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT", help="default tcp/0.0.0.0:7447"
     )
     p.add_argument(
+        "--connect", action="append", metavar="ENDPOINT",
+        help="another router to link to (repeatable): routers on several hosts make one network",
+    )  # fmt: skip
+    p.add_argument(
         "--credentials", type=Path, metavar="FILE", help="a secure run's router.json5 (auth, access control)"
     )
     p.set_defaults(handler=cmd_router)
+
+    from coordinator.group import add_group_options
+    from recorder.live_server import add_live_options
+
+    p = sub.add_parser("agents", help="a group of agent processes on this host, started and ended together")
+    add_group_options(p)
+    p.set_defaults(handler=cmd_agents)
+
+    p = sub.add_parser("live", help="serve a running swarm to Foxglove (WebSocket) as it runs")
+    add_live_options(p)
+    p.set_defaults(handler=cmd_live)
 
     p = sub.add_parser("credentials", help="make a secure run's credentials: the router's and each member's")
     p.add_argument("topology", metavar="TOPOLOGY", help="a YAML file or a built-in name")
@@ -51,6 +66,25 @@ def cmd_agent(args: argparse.Namespace) -> int:
 
     m = member_of(args)
     return agent_main(m.run_id, args.id, m.connect, m.timeout, m.credentials)
+
+
+def cmd_agents(args: argparse.Namespace) -> int:
+    from coordinator.group import group_main
+
+    if not args.rate > 0:
+        raise UsageError(f"--rate {args.rate:g}: must be a positive number of starts a second")
+    if args.count is not None and args.count < 1:
+        raise UsageError(f"--count {args.count}: must be at least 1")
+    spec = args.ids if args.count is None else args.count
+    return group_main(
+        args.run_id, args.connect, args.timeout, spec, args.logs, credentials=args.credentials, rate=args.rate
+    )
+
+
+def cmd_live(args: argparse.Namespace) -> int:
+    from recorder.live_server import live_main
+
+    return live_main(args)
 
 
 def cmd_record(args: argparse.Namespace) -> int:
@@ -104,12 +138,13 @@ def cmd_router(args: argparse.Namespace) -> int:
     if args.credentials is not None:
         warn_loose(str(args.credentials), loose_files([args.credentials]))
     try:
-        session = open_session("router", listen=[listen], credentials=doc)
+        session = open_session("router", listen=[listen], connect=args.connect or [], credentials=doc)
     except Exception as exc:
         raise UsageError(f"--listen {listen}: cannot listen ({zenoh_error_text(exc)})") from None
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    print(f"zenoh router listening on {listen} (Ctrl-C to stop)", file=sys.stderr)
+    linked = "".join(f", linked to {c}" for c in args.connect or [])
+    print(f"zenoh router listening on {listen}{linked} (Ctrl-C to stop)", file=sys.stderr)
     try:
         while not stop.wait(0.5):
             pass

@@ -48,6 +48,10 @@ def add_parsers(sub: Any) -> None:
     add_out(p, "summary, recording, figures and logs (default out/RUN)")
     add_force(p)
     add_json(p, "the run summary")
+    p.add_argument(
+        "--live", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+        help="serve the running swarm to Foxglove on ws://127.0.0.1:PORT (default 8765; 0: any free port)",
+    )  # fmt: skip
     p.add_argument("--run-id", metavar="RUN", help="run id (default: random)")
     p.add_argument(
         "--connect", metavar="ENDPOINT", help="use an existing zenoh router instead of embedding one"
@@ -104,6 +108,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--external: a pause needs the launcher to own the agent's process (SIGSTOP)")
     if args.credentials is not None and not (args.secure or args.tls):
         raise UsageError("--credentials: only a --secure run uses credentials")
+    if args.live is not None and (args.secure or args.tls):
+        raise UsageError("--live: not on a secure run yet (the live view has no credentials of its own)")
+    if args.live is not None and not 0 <= args.live <= 65535:
+        raise UsageError(f"--live {args.live}: a port is from 0 to 65535")
     listen = None if args.listen is None else listen_endpoint("--listen", args.listen)
     out = args.out if args.out is not None else Path("out") / run_id
     check_out_dir(out, runs=True, force=args.force, keep=args.credentials)
@@ -112,7 +120,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         out=out, run_id=run_id, connect=args.connect, listen=listen, external=args.external,
         step_timeout=args.step_timeout, progress=progress, faults=faults.plan,
         max_silence=faults.max_silence, clock=clock, speed=args.speed, max_events=faults.max_events,
-        secure=args.secure or args.tls, credentials=args.credentials, tls=args.tls,
+        secure=args.secure or args.tls, credentials=args.credentials, tls=args.tls, live=args.live,
     )  # fmt: skip
     try:
         check_credentials(opts, run_id, topology)  # before anything is written

@@ -9,6 +9,7 @@ ended by that group's id on any exit path: success, failure, Ctrl-C or SIGTERM.
 from __future__ import annotations
 
 import sys
+import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -16,8 +17,9 @@ from pathlib import Path
 
 from bus.clock import ClockKind
 from bus.data import JSONObject
-from bus.keys import check_chunk
+from bus.keys import RunKeys, check_chunk
 from bus.session import kind_of
+from bus.transport import Bus
 from coordinator.lifecycle import RunCoordinator
 from coordinator.processes import Pauses, ProcessGroup
 from coordinator.realtime import RealtimeClock, RealtimeCoordinator
@@ -99,6 +101,7 @@ class RunOptions:
     credentials: Path | None = None  # a folder made by `etswarm credentials` (else OUT/credentials)
     tls: bool = False
     credentials_checked: bool = False  # check_credentials already ran
+    live: int | None = None  # serve the live view on this port (0: any free one)
 
 
 def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[LinkRow]:
@@ -212,6 +215,8 @@ def run_swarm(
     pauses = Pauses(group, opts.faults.pauses if opts.faults is not None else ())
     try:
         coordinator.serve()
+        if opts.live is not None:
+            start_live(group, bus, coordinator.keys, connect_to, opts.live, join_timeout)
         if not opts.external:
             record = [sys.executable, "-m", "recorder.process", "--run-id", run_id, "--connect", connect_to]
             record += ["--out", str(recording), "--timeout", f"{join_timeout:g}"]
@@ -279,3 +284,25 @@ def realtime_figures(outcome: CoordinatorOutcome, speed: float) -> JSONObject:
             "per_agent": {a: percentiles(vs) for a, vs in per.items()},
         }
     return out
+
+
+LIVE_START_S = 30.0  # how long the live view may take to join before the run gives up on it
+
+
+def start_live(group: ProcessGroup, bus: Bus, keys: RunKeys, connect: str, port: int, timeout: float) -> None:
+    """Start the live view (:mod:`recorder.live_server`) in the run's group and wait until it
+    listens to the run (its token), so that it sees the run from its first broadcast."""
+    argv = [sys.executable, "-m", "recorder.live_server", "--run-id", keys.run_id, "--connect", connect]
+    argv += ["--port", str(port), "--timeout", f"{timeout:g}"]
+    proc = group.start("live", argv)
+    deadline = time.monotonic() + LIVE_START_S
+    while not bus.live_tokens(keys.alive("live", keys.run_id), 0.2):  # it listens once its token is up
+        if proc.poll() is not None:
+            raise RunFailed(f"the live view (pid {proc.pid}) exited with status {proc.returncode}: "
+                            f"{group.last_line('live')}")  # fmt: skip
+        if time.monotonic() > deadline:
+            last = group.last_line("live")
+            raise RunFailed(f"the live view did not join within {LIVE_START_S:g} s: {last}")
+        time.sleep(0.05)
+    where = group.last_line("live").rsplit(" on ", 1)[-1]  # "live view of run R on ws://HOST:PORT"
+    print(f"live view on {where} (in Foxglove: Open connection, Foxglove WebSocket)", file=sys.stderr)

@@ -72,6 +72,7 @@ class LiveServer:
                 self.bus.subscribe(f"{root}/agent/*/{kind}", self._on_message)
             self.bus.subscribe(self.keys.control, self._on_control)
             self.bus.watch_tokens(self.keys.alive("coordinator", "*"), self._on_coordinator)
+            self.bus.declare_token(self.keys.alive("live", self.keys.run_id))  # listening: `run --live` waits
             self.clock.wait(self._over, self.max_wait)
             done = threading.Event()
             self.clock.wait(done, self.linger)  # nothing sets it: a bounded pause for the player

@@ -134,3 +134,17 @@ def test_a_foxglove_client_sees_every_broadcast_of_a_live_run_as_the_recording_h
     assert {a: t["broadcasts"] for a, t in timing.items()} == summary["broadcasts"]
     if clock == "realtime":
         assert all(t["lateness_ms"]["p99"] is not None for t in timing.values())
+
+
+def test_run_live_serves_the_whole_run_and_says_where(tmp_path: Path) -> None:
+    """`etswarm run paper-g1 --live 0`: the live view joins before any agent, says its address,
+    serves a frame per broadcast on each of two channels and one timing per agent, and leaves
+    with the run."""
+    out = tmp_path / "out"
+    done = subprocess.run([*CLI, "run", "paper-g1", "--live", "0", "--out", str(out), "--json"],
+                          capture_output=True, text=True, timeout=180)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert "live view on ws://127.0.0.1:" in done.stderr
+    served = (out / "logs" / "live.log").read_text().strip().splitlines()[-1]
+    assert served == f"live view: {2 * summary['total_broadcasts'] + PAPER.n} frames served"
