@@ -46,9 +46,10 @@ def session_config(
         # The router stamps every sample with its HLC time: the recorder's receive times.
         cfg.insert_json5("timestamping/enabled", "true")
     if connect and mode == "router":
-        # A router linked to others: open at once and keep trying the links in the background
-        # (a router of the chain may start after this one, or restart).
-        cfg.insert_json5("connect/timeout_ms", "0")
+        # A router linked to others keeps trying its links in the background (a router of the
+        # chain may start after this one, or restart); measured here: -1 opens in 0.5 s and links
+        # once the other router is up, 0 never retries.
+        cfg.insert_json5("connect/timeout_ms", "-1")
         cfg.insert_json5("connect/exit_on_failure", "false")
     elif connect:
         # Clients fail at once if the router is not up yet; wait for it up to the timeout.

@@ -177,6 +177,16 @@ def group_main(
     from recorder.node import RecorderSetupError, fetch_run
     from security.member import join_as
 
+    if credentials is not None:
+        # A secure run's access control lets agent i ask only for its own row: the group cannot
+        # read the agent order or claim ids, so it takes the ids as listed.
+        if isinstance(spec, int) or any(".." in s or "/" in s for s in spec.split(",")):
+            why = "a secure run's group takes a plain list of --ids (no ranges, shards or --count)"
+            print(error_line(f"--credentials: {why}: only the coordinator may read the agent order"),
+                  file=sys.stderr)  # fmt: skip
+            return 2
+        listed = [s.strip() for s in spec.split(",")]
+        return _start_and_supervise(run_id, connect, timeout, listed, logs, credentials, rate)
     bus = join_as("agents", connect, timeout, {"run id": run_id}, None)
     if bus is None:
         return 2
@@ -192,6 +202,15 @@ def group_main(
         return 2
     finally:
         bus.close()  # the children join on their own sessions
+    return _start_and_supervise(run_id, connect, timeout, ids, logs, credentials, rate)
+
+
+def _start_and_supervise(
+    run_id: str, connect: str, timeout: float, ids: list[str], logs: Path, credentials: Path | None,
+    rate: float,
+) -> int:  # fmt: skip
+    from bus.options import error_line
+
     if credentials is not None:
         missing = [a for a in ids if not (credentials / f"agent-{a}.json5").is_file()]
         if missing:

@@ -139,3 +139,36 @@ def test_ctrl_c_or_sigterm_ends_the_whole_group(sig: int, tmp_path: Path) -> Non
     finally:
         host.close()
     assert "stopped the 5 agent processes" in host.log("host")
+
+
+def test_a_group_joins_a_secure_run_with_each_agent_on_its_own_credentials(tmp_path: Path) -> None:
+    """`--credentials DIR` (a folder of `etswarm credentials`): each agent process gets only its
+    own file, the run verifies; a range or a shard is refused in one line (only the coordinator
+    may read the agent order on a secure router)."""
+    import json
+
+    endpoint, run_id = fresh_endpoint(), "secure-group"
+    host = Host(tmp_path)
+    creds = tmp_path / "creds"
+    made = subprocess.run([*CLI, "credentials", "paper-g1", "--run-id", run_id, "--out", str(creds)],
+                          capture_output=True, timeout=60)  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    try:
+        run = _coordinator(host, endpoint, run_id, "--secure", "--credentials", str(creds))
+        member = ["--run-id", run_id, "--connect", endpoint]
+        recorder = ["--credentials", str(creds / "recorder.json5")]
+        recorder += ["--out", str(tmp_path / "out" / "recording.mcap")]
+        host.start("recorder", [sys.executable, "-m", "recorder.process", *member, *recorder])
+        refused = subprocess.run([*GROUP, *member, "--ids", "1..5", "--credentials", str(creds)],
+                                 capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert refused.returncode == 2 and "plain list of --ids" in refused.stderr
+        group = host.start("host", [*GROUP, *member, "--ids", "1,2,3,4,5", "--credentials", str(creds),
+                                    "--logs", str(tmp_path / "host-logs")])  # fmt: skip
+        text, _ = run.communicate(timeout=120)
+        assert run.returncode == 0, host.log("run")
+        assert group.wait(timeout=60) == 0
+    finally:
+        host.close()
+    summary = json.loads(text)
+    assert summary["security"] == "usrpwd" and summary["verification"]["ok"]
+    assert summary["trigger_times"] == exact_trigger_times("paper-g1")

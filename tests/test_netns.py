@@ -110,3 +110,84 @@ def test_a_swarm_across_namespaces_runs_through_the_router(
     else:
         assert summary["consensus_error"] < 1e-2
         assert summary["delivery_delay_ms"]["p50"] is not None
+
+
+@pytest.fixture
+def chain() -> Iterator[dict[str, str]]:
+    """Namespaces for three routers in a chain: r1 (with the coordinator and recorder host
+    `control`), r2 and r3, and an agent host per agent; one bridge joins them all."""
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2's `ip`")
+    tag = f"etc{os.getpid() % 100000}"
+    bridge = f"{tag}-br"
+    roles = {"r1": f"{tag}-r1", "r2": f"{tag}-r2", "r3": f"{tag}-r3", "control": f"{tag}-c",
+             **{f"agent-{a}": f"{tag}-a{a}" for a in AGENTS}}  # fmt: skip
+    made: list[str] = []
+    try:
+        _ip("netns", "add", bridge)
+        made.append(bridge)
+        _ip("-n", bridge, "link", "add", "br0", "type", "bridge")
+        _ip("-n", bridge, "link", "set", "br0", "up")
+        for k, ns in enumerate(roles.values(), start=1):
+            _ip("netns", "add", ns)
+            made.append(ns)
+            _ip("link", "add", f"w{k}", "netns", bridge, "type", "veth", "peer", "name", "eth0", "netns", ns)
+            _ip("-n", bridge, "link", "set", f"w{k}", "master", "br0", "up")
+            _ip("-n", ns, "addr", "add", f"{CHAIN_SUBNET}.{k}/24", "dev", "eth0")
+            _ip("-n", ns, "link", "set", "eth0", "up")
+            _ip("-n", ns, "link", "set", "lo", "up")
+        yield roles
+    finally:
+        for ns in reversed(made):
+            with contextlib.suppress(subprocess.CalledProcessError, subprocess.TimeoutExpired):
+                _ip("netns", "del", ns)
+
+
+CHAIN_SUBNET = "10.213.78"  # only inside the namespaces the chain fixture makes
+# agents 1 and 2 reach the swarm through r2, agents 3 to 5 through r3; r3 -> r2 -> r1
+HOME_ROUTER = {"1": "r2", "2": "r2", "3": "r3", "4": "r3", "5": "r3"}
+
+
+@pytest.mark.parametrize("clock", ["virtual", "realtime"])
+def test_a_swarm_over_a_chain_of_three_routers(clock: str, chain: dict[str, str], tmp_path: Path) -> None:
+    """Routers on three hosts linked in a chain (etswarm router --connect), the coordinator and
+    recorder on r1's side, the agents on r2 and r3: the virtual run matches simulate bit for
+    bit, the real-time run verifies every count."""
+    address = {name: f"{CHAIN_SUBNET}.{k}" for k, name in enumerate(chain, start=1)}
+    endpoint = {r: f"tcp/{address[r]}:7447" for r in ("r1", "r2", "r3")}
+    run_id = f"chain-{clock}"
+    first = subprocess.Popen(_in(chain["r1"], "router", "--listen", endpoint["r1"]),
+                             stderr=subprocess.DEVNULL, process_group=0)  # fmt: skip
+    group = first.pid
+    procs: list[subprocess.Popen[bytes]] = []
+    try:
+        for r, upstream in (("r2", "r1"), ("r3", "r2")):
+            argv = _in(chain[r], "router", "--listen", endpoint[r], "--connect", endpoint[upstream])
+            procs.append(subprocess.Popen(argv, stderr=subprocess.DEVNULL, process_group=group))
+        (tmp_path / "out").mkdir()
+        coordinator = subprocess.Popen(
+            _in(chain["control"], "run", "paper-g1", "--x0-seed", "0", "--clock", clock, "--run-id", run_id,
+                "--connect", endpoint["r1"], "--external", "--json", "--out", str(tmp_path / "out")),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, process_group=group,
+        )  # fmt: skip
+        procs.append(coordinator)
+        record = _in(chain["control"], "record", "--run-id", run_id, "--connect", endpoint["r1"],
+                     "--out", str(tmp_path / "out" / "recording.mcap"), "--timeout", "60")  # fmt: skip
+        procs.append(subprocess.Popen(record, stderr=subprocess.DEVNULL, process_group=group))
+        for a in AGENTS:
+            argv = _in(chain[f"agent-{a}"], "agent", "--run-id", run_id, "--id", a,
+                       "--connect", endpoint[HOME_ROUTER[a]], "--timeout", "60")  # fmt: skip
+            procs.append(subprocess.Popen(argv, stderr=subprocess.DEVNULL, process_group=group))
+        out, err = coordinator.communicate(timeout=180)
+        assert coordinator.returncode == 0, err
+        for p in procs[3:]:
+            assert p.wait(timeout=60) == 0
+    finally:
+        end_group(group, [first, *procs])
+    summary = json.loads(out)
+    assert summary["verification"]["ok"]
+    assert summary["recorded_broadcasts"] == summary["total_broadcasts"]
+    if clock == "virtual":
+        assert summary["trigger_times"] == exact_trigger_times("paper-g1")
+    else:
+        assert summary["consensus_error"] < 1e-2
