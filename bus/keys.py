@@ -28,10 +28,15 @@ _CHUNK = re.compile(r"^[A-Za-z0-9_.\-+=:@%~]+$")
 
 def check_chunk(kind: str, value: str) -> str:
     """``value`` if it can stand as one key-expression chunk, else ValueError naming it."""
-    if not _CHUNK.match(value) or value.startswith("@"):  # '@' starts a zenoh verbatim chunk
+    if value.startswith("@"):
+        raise ValueError(
+            f"{kind} '{value[:64]}' starts with '@', which zenoh reads as a verbatim chunk that no "
+            "wildcard matches"
+        )
+    if not _CHUNK.match(value):
         raise ValueError(
             f"{kind} '{value}' cannot be used in a key expression "
-            "(allowed: letters, digits and _ . - + = : @ % ~, not starting with @)"
+            "(allowed: letters, digits and _ . - + = : @ % ~)"
         )
     return value
 
