@@ -261,7 +261,7 @@ def first_crossing(iv: Interval, horizon: float) -> float | None:
     (F touching zero from below) is not a crossing. ``F(tau) > 0`` at the returned tau.
     """
     tau = _crossing(iv, horizon)
-    if tau is None or tau == 0.0:
+    if tau is None or (tau == 0.0 and iv.at_zero()[0] > 0.0):
         return tau
     tau = _settle(iv, 0.0, tau, horizon)
     return tau if tau <= horizon else None
@@ -276,8 +276,9 @@ def trigger_time(iv: Interval, t_ref: float, t_end: float) -> float | None:
     tau = _crossing(iv, t_end - t_ref)
     if tau is None:
         return None
-    if tau == 0.0:
+    if tau == 0.0 and iv.at_zero()[0] > 0.0:
         return t_ref
+    # tau 0.0 with F(0) = 0 exactly (a concave start): the event is the first float after t_ref
     t = _settle(iv, t_ref, t_ref + tau, t_end)
     return t if t <= t_end else None
 

@@ -67,7 +67,9 @@ def build_summary(
     by_agent = {r.agent: r for r in reports}
     ordered = [by_agent[a] for a in agents]
     alive = [k for k, r in enumerate(ordered) if r.crashed is None]
-    states = np.array([ordered[k].final_state for k in alive], dtype=np.float64).reshape(len(alive), -1)
+    states = np.array([ordered[k].final_state for k in alive], dtype=np.float64).reshape(
+        len(alive), topology.dimension
+    )
     t_sf = max((r.saturated_until for r in ordered), default=0.0)
     summary: Summary = {
         "topology": topology.name,
