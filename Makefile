@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint typecheck bench clean
+.PHONY: demo test test-fast lint typecheck bench mutation clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 # The paper's leaderless swarm as OS processes over zenoh: counts, verification, recording.
 demo: $(STAMP)
 	$(BIN)/etswarm check paper-g1
-	$(BIN)/etswarm run paper-g1 --x0-seed 0 --out out/demo
+	$(BIN)/etswarm run paper-g1 --x0-seed 0 --out out/demo --force
 	$(BIN)/etswarm inspect out/demo/recording.mcap
 
 lint: $(STAMP)
@@ -34,10 +34,19 @@ test: lint typecheck
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -m "not processes and not slow"
 
+# Mutation testing of the pure cores with the fast tests (mutmut 3; not part of `make test`), then
+# the score per module (tools/mutation.py; it fails below 90% in a module). mutmut keeps its verdicts
+# in mutants/: a second run tests only what changed. MUTATION_JOBS=2 runs two mutants at once.
+MUTATION_MODULES := agents.law agents.core agents.acceptance coordinator.sequencer coordinator.simulate \
+	coordinator.summary faults.plan faults.inbox bus.messages topology.checks recorder.verify
+MUTATION_JOBS ?= 1
+mutation: $(STAMP)
+	$(BIN)/python tools/mutation.py --jobs $(MUTATION_JOBS) $(MUTATION_MODULES)
+
 bench: $(STAMP)
 	$(BIN)/python bench/simulate.py
 	$(BIN)/python bench/runtime.py
 	$(BIN)/python bench/faults.py
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) out mutants .pytest_cache .mypy_cache .ruff_cache

@@ -32,10 +32,15 @@ from typing import Any
 
 import pytest
 import zenoh
+from hypothesis import settings
 
 from tests.procs import fresh_endpoint
 
 LAYERS = ("pure", "threads", "processes")
+
+# `make mutation` runs the fast tests with --hypothesis-profile=mutation: the same draws for every
+# mutant and no example database, so no mutant's verdict depends on the mutants tried before it.
+settings.register_profile("mutation", derandomize=True, database=None)
 
 
 def layers_of(item: pytest.Item) -> set[str]:

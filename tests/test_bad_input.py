@@ -8,6 +8,7 @@ in a subprocess under an address-space limit and a timeout.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from cli.main import main
@@ -477,9 +479,23 @@ def test_bad_input_is_one_line_and_exit_2(
     assert _files(tmp_path) == before  # nothing half-written, no temp file left behind
 
 
-def test_the_table_covers_sixty_cases() -> None:
-    """The corpus holds at least sixty distinct bad inputs."""
-    assert len({c.name for c in CASES}) == len(CASES) >= 60
+def test_the_table_covers_sixty_distinct_bad_inputs(tmp_path: Path) -> None:
+    """The corpus holds at least sixty distinct bad inputs: no two cases make the same input (the
+    argv, the bytes of every file it writes, its environment), each names what it expects."""
+    seen: dict[tuple[object, ...], str] = {}
+    for k, case in enumerate(CASES):
+        tmp = tmp_path / str(k)
+        tmp.mkdir()
+        argv = tuple(a.replace(str(tmp), "{tmp}") for a in case.make(tmp))
+        files = tuple(
+            sorted((str(p.relative_to(tmp)), hashlib.sha256(p.read_bytes()).hexdigest())
+                   for p in tmp.rglob("*") if p.is_file())
+        )  # fmt: skip
+        key = (argv, files, tuple(sorted(case.env.items())))
+        assert key not in seen, f"{case.name} makes the same input as {seen[key]}"
+        seen[key] = case.name
+        assert case.expect.strip(), case.name
+    assert len(seen) == len({c.name for c in CASES}) == len(CASES) >= 60
 
 
 def _full_recording(path: Path) -> None:
@@ -564,7 +580,12 @@ def test_values_at_the_magnitude_limit_give_a_finite_summary(tmp_path: Path) -> 
         raise AssertionError(f"{constant} in the summary")
 
     summary = json.loads(proc.stdout, parse_constant=refuse)
-    assert summary["consensus_error"] > 0
+    # The error by hand from the final states: max_i ||sigma_i x_i - mean_j sigma_j x_j||.
+    sign, final = summary["bipartition"], summary["final_state"]
+    gauged = np.array([[sign[a] * v for v in final[a]] for a in summary["agents"]])
+    expected = float(np.max(np.linalg.norm(gauged - gauged.mean(axis=0), axis=1)))
+    assert np.isfinite(gauged).all() and summary["consensus_error"] == pytest.approx(expected, rel=1e-12)
+    assert summary["consensus_error"] > 1e30  # states of 1e40 move by at most D t = 0.5: far from consensus
 
 
 def test_a_raised_limit_is_honoured(

@@ -162,7 +162,11 @@ def test_keepalives_bound_the_silence_and_are_counted(tmp_path: Path) -> None:
         times = summary["trigger_times"][a]
         gaps = [b - a_ for a_, b in itertools.pairwise(times)]
         assert max(gaps) <= 0.2 + 1e-12 and 3.0 - times[-1] <= 0.2 + 1e-12
-    assert sum(summary["keepalives"].values()) > 0
+    # A keepalive fires exactly max_silence after the broadcast before it (a law trigger landing on
+    # that very float would count as a trigger; none does here).
+    by_gap = {a: sum(b == a_ + 0.2 for a_, b in itertools.pairwise(summary["trigger_times"][a]))
+              for a in PAPER.agents}  # fmt: skip
+    assert summary["keepalives"] == by_gap and sum(by_gap.values()) > 0
     _same_run(_virtual(PAPER, plan, 3.0, tmp_path, max_silence=0.2), summary)
 
 

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from agents.law import Interval, _settle, first_crossing, sat, trigger_time
-from tests.strategies import humped_intervals, intervals
+from tests.strategies import crossing_intervals, humped_intervals, intervals
 
 pytestmark = pytest.mark.pure
 
@@ -140,8 +140,7 @@ def test_tangency_is_not_a_crossing_but_a_nudge_makes_one(iv: Interval) -> None:
     horizon = 20.0
     psi_star, t_star = _tangent_psi0(iv, horizon)
     below = Interval(iv.a, iv.b, iv.c, iv.g, psi_star * (1 + 1e-7), iv.gain, iv.theta, iv.beta, iv.delta)
-    if below.trigger(0.0) > 0:
-        return  # the hump is not interior for this draw
+    assert below.trigger(0.0) < 0.0 and 0.0 < t_star < horizon  # the hump is interior (humped_intervals)
     tau = first_crossing(below, horizon)
     assert tau is None or tau > t_star + 1e-3
     above = Interval(iv.a, iv.b, iv.c, iv.g, psi_star * (1 - 1e-6), iv.gain, iv.theta, iv.beta, iv.delta)
@@ -150,27 +149,27 @@ def test_tangency_is_not_a_crossing_but_a_nudge_makes_one(iv: Interval) -> None:
 
 
 @settings(max_examples=100, deadline=None)
-@given(intervals(), st.floats(0.0, 10.0))
+@given(crossing_intervals(), st.floats(0.0, 10.0))
 def test_trigger_time_is_exact_to_the_float(iv: Interval, t_ref: float) -> None:
-    """The absolute event time t has F > 0 at t and F <= 0 at the float just below it."""
+    """The absolute event time t has F > 0 at t and F <= 0 at the float just below it (every draw
+    crosses inside the window: crossing_intervals; F(0) > 0 and no crossing have tests of their own)."""
     t = trigger_time(iv, t_ref, t_ref + 3.0)
-    if t is None or t == t_ref:
-        return
+    assert t is not None and t_ref < t <= t_ref + 3.0
     assert iv.trigger(t - t_ref) > 0.0
     assert iv.trigger(math.nextafter(t, -math.inf) - t_ref) <= 0.0
 
 
 @settings(max_examples=60, deadline=None)
-@given(intervals(), st.floats(0.0, 5.0), st.sampled_from([-1e-6, -1e-12, 1e-12, 1e-6]))
+@given(crossing_intervals(), st.floats(0.0, 5.0), st.sampled_from([-1e-6, -1e-12, 1e-12, 1e-6]))
 def test_settling_finds_the_same_float_from_a_rough_estimate(iv: Interval, t_ref: float, off: float) -> None:
-    """From an estimate many ulps off, settling still lands on the float where F turns positive."""
+    """From an estimate many ulps off, settling still lands on a float where F turns positive (not
+    always trigger_time's: rounding can make F change sign more than once within a few ulps)."""
     t = trigger_time(iv, t_ref, t_ref + 3.0)
-    if t is None or t == t_ref:
-        return
-    rough = t + off * max(t - t_ref, 1e-300)
-    if rough <= t_ref:
-        return
+    assert t is not None and t > t_ref
+    rough = t + off * (t - t_ref)
+    assert rough > t_ref
     settled = _settle(iv, t_ref, rough, t_ref + 3.0)
+    assert abs(settled - t) <= 1e-9 * max(t, 1.0)
     assert iv.trigger(settled - t_ref) > 0.0
     below = math.nextafter(settled, -math.inf)
     assert below <= t_ref or iv.trigger(below - t_ref) <= 0.0

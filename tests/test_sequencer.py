@@ -50,15 +50,22 @@ def test_ties_go_crashes_then_deliveries_then_firings() -> None:
     assert seq.awaiting == {0: (STATE, 0, 2), 1: (STATE, 0, 2)}  # the crashed agent answers nothing
 
 
+TRIANGLE = [(1, 2), (0, 2), (0, 1)]
+
+
 def test_deliveries_at_one_time_go_by_receiver_then_sender_then_seq() -> None:
-    """Two receivers with a delivery due at the same instant: the lower receiver first."""
-    seq = Sequencer(LINE, 10.0)
-    _started(seq, {2: (0.5, DELIVER, 1, 4), 0: (0.5, DELIVER, 1, 9)})
-    first, second = seq.next_event(), None
-    assert first is not None and first.agent == 0
-    assert seq.answer(0, (DELIVER, 1, 9), None)
-    second = seq.next_event()
-    assert second is not None and second.agent == 2
+    """Three receivers, each with a delivery from a different sender due at the same instant:
+    receiver 0 (from 2), receiver 1 (from 0), receiver 2 (from 1). By receiver the order is 0, 1, 2;
+    by sender it would be 1, 2, 0. (An agent holds one plan at a time, so two deliveries to one
+    receiver never tie: the sender and the seq order only a receiver's own plans over time.)"""
+    seq = Sequencer(TRIANGLE, 10.0)
+    plans: dict[int, Any] = {1: (0.5, DELIVER, 0, 4), 2: (0.5, DELIVER, 1, 1), 0: (0.5, DELIVER, 2, 9)}
+    _started(seq, plans)
+    order = []
+    while (ev := seq.next_event()) is not None:
+        order.append((ev.agent, ev.sender, ev.seq))
+        assert seq.answer(ev.agent, (DELIVER, ev.sender, ev.seq), None)
+    assert order == [(0, 2, 9), (1, 0, 4), (2, 1, 1)]
 
 
 def test_an_answer_with_another_tag_is_refused() -> None:

@@ -32,10 +32,16 @@ def _state_at(result: SimulationResult, i: int, t: float) -> np.ndarray:
 @pytest.mark.parametrize("name", ["paper-g1", "paper-g1-leader"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_paper_examples_reach_bipartite_consensus(name: str, seed: int) -> None:
-    """Both examples reach bipartite consensus: error below 1e-2 at t = 6."""
+    """Both examples reach bipartite consensus: error below 1e-2 at t = 6, the error being the
+    gauged spread about the mean (leaderless) or about w0 = [0.2, 0.4, 0.6] (leader-follower),
+    computed here from the final states."""
     t, r = _run(name, seed)
     summary = build_summary(t, "exact", r.t_end, r.reports)
-    assert summary["consensus_error"] < 1e-2
+    gauged = t.sigma[:, None] * np.array([rep.final_state for rep in r.reports])
+    ref = gauged.mean(axis=0) if name == "paper-g1" else np.array([0.2, 0.4, 0.6])
+    expected = max(float(np.sqrt(np.sum((row - ref) ** 2))) for row in gauged)
+    assert summary["consensus_error"] == pytest.approx(expected, rel=1e-12)
+    assert expected < 1e-2
     assert r.t_end == 6.0
 
 

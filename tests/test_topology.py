@@ -112,10 +112,16 @@ def test_asymmetric_weight_names_the_edge() -> None:
 
 
 def test_tiny_asymmetry_within_tolerance_is_accepted() -> None:
-    """Asymmetry below the relative tolerance 1e-9 is rounding, not an error."""
+    """Asymmetry below the relative tolerance 1e-9 is rounding, not an error: the weight is taken,
+    stored as its symmetric part, with the sign and gains of the symmetric file."""
     doc = paper_doc()
+    assert _edge(doc, 2)["weight"][0][1] == _edge(doc, 2)["weight"][1][0] == -1.51
     _edge(doc, 2)["weight"][0][1] = -1.51 + 1e-12
-    topology_from_document(doc, "ok.yaml")
+    t = topology_from_document(doc, "ok.yaml")
+    w = t.edges[2].weight
+    assert w[0, 1] == w[1, 0] == 0.5 * ((-1.51 + 1e-12) + -1.51)
+    assert np.array_equal(w, w.T) and t.edges[2].sign == 1
+    np.testing.assert_allclose(t.gains, load_topology("paper-g1").gains, rtol=1e-9)
 
 
 def test_indefinite_weight_gives_its_eigenvalues() -> None:

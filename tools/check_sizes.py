@@ -8,7 +8,7 @@ from pathlib import Path
 
 LIMIT = 400
 ROOT = Path(__file__).resolve().parent.parent
-SKIP = {"tests", ".venv", ".git", "out", "build"}
+SKIP = {"tests", ".venv", ".git", "out", "build", "mutants"}  # mutants/: mutmut's copy (make mutation)
 
 
 def main() -> int:

@@ -1,0 +1,54 @@
+"""Intervals that the root finder's piecewise search must get exactly right, found by sampling
+(each pinned with the dense-sampling or float-by-float evidence that makes it the right answer)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents.law import Interval, first_crossing, trigger_time
+
+pytestmark = pytest.mark.pure
+
+# F concave from 0 to its inflection at 0.927 and rising there: the crossing at 0.0557 lies on the
+# concave piece, which only exists because the search splits at the inflection.
+SPLIT = Interval(0.6263185549260417, -3.2659057691493683, 4.260287591836423, 0.1725240915562666,
+                 2.119770766163952, 0.4095310223536026, 1.0552537020074577, 4.894134047278282,
+                 0.4396894348356166)  # fmt: skip
+# F changes sign three times within three ulps of 0.9716 (rounding): the event is the first of them.
+NOISY = Interval(0.5324847332770822, -0.7884205216635586, 0.2959172643217937, 0.2104067905131109,
+                 3.1846333449540256, 18.270797677721806, 0.4074479721219476, 2.7821515287811427,
+                 0.37821254053491393)  # fmt: skip
+
+
+def _first_positive_sample(iv: Interval, horizon: float, n: int = 200_001) -> float:
+    grid = np.linspace(0.0, horizon, n)
+    values = np.array([iv.trigger(float(t)) for t in grid])
+    return float(grid[int(np.argmax(values > 0.0))])
+
+
+def test_a_crossing_on_the_concave_piece_before_the_inflection() -> None:
+    """F''(0) < 0 < F'(0), inflection at 0.927, crossing at 0.0557 (dense sampling agrees)."""
+    f, d1, d2 = SPLIT.at_zero()
+    assert f < 0.0 < d1 and d2 < 0.0
+    tc = SPLIT.inflection()
+    assert tc is not None and 0.9 < tc < 0.95
+    tau = first_crossing(SPLIT, 3.0)
+    assert tau is not None and abs(tau - _first_positive_sample(SPLIT, 3.0)) < 2e-5
+    assert tau == 0.055674094902483
+    assert SPLIT.trigger(tau) > 0.0 >= SPLIT.trigger(math.nextafter(tau, 0.0))
+    assert trigger_time(SPLIT, 1.5, 4.5) == 1.5556740949024832
+    assert first_crossing(SPLIT, 0.05) is None
+
+
+def test_among_float_boundaries_within_rounding_the_first_is_the_event() -> None:
+    """Around 0.9716 F is positive at ...6292, not at the float before it, negative again at ...6292 + 1
+    ulp: the first crossing is ...6292, not a later boundary."""
+    tau = first_crossing(NOISY, 10.0)
+    assert tau == 0.97159381416292
+    below, above = math.nextafter(tau, 0.0), math.nextafter(tau, 1.0)
+    assert NOISY.trigger(below) <= 0.0 < NOISY.trigger(tau) and NOISY.trigger(above) <= 0.0
+    assert abs(tau - _first_positive_sample(NOISY, 10.0)) < 1e-4
+    assert trigger_time(NOISY, 1.5, 11.5) == 2.4715938141629206
