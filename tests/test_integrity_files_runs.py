@@ -48,14 +48,14 @@ def test_a_full_disk_under_a_run_fails_in_one_line_and_leaves_no_summary(tmp_pat
     """A run onto a 64 KiB tmpfs: exit 1 in one line, and no summary.json or figures beside the
     partial recording (a folder never holds a summary of a run that did not finish).
 
-    The line is the recorder's "No space left on device" when its report wins the race with its
-    token's loss at the coordinator, else "the recorder left the run before its verification"
-    (coordinator/lifecycle.py and recorder/node.py, not this module's: see the issue)."""
+    The line names the real cause, the recorder's "No space left on device" and its file: the
+    recorder stays until the coordinator has heard its report, and the coordinator gives a
+    vanished recorder's report a second to arrive (it used to lose that race one run in three)."""
     with tmpfs(tmp_path / "full", "size=64k") as full:
         argv = ["run", "paper-g1", "--x0-seed", "0", "--t-end", "6", "--out", str(full / "o")]
         proc = run_cli(argv, timeout=180)
         line = assert_one_line_error(proc, status=1)
-        assert "No space left on device" in line or "the recorder left the run" in line, line
+        assert "No space left on device" in line and "recording.mcap" in line, line
         left = {p.name for p in (full / "o").iterdir()}
         assert not left & {"summary.json", "trajectories.png", "inputs.png", "triggers.png"}, left
         assert not [n for n in left if n.startswith(".etswarm-staging")]
