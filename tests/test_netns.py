@@ -33,14 +33,13 @@ def _ip(*args: str) -> None:
     subprocess.run(["ip", *args], check=True, capture_output=True, text=True, timeout=10)
 
 
-@pytest.fixture
-def hosts() -> Iterator[dict[str, str]]:
-    """Namespaces {role: name}: router, control (coordinator and recorder), agent-<id>."""
+@contextlib.contextmanager
+def _namespaces(tag: str, subnet: str, roles: dict[str, str]) -> Iterator[dict[str, str]]:
+    """The namespaces ``roles`` {role: name}, each with eth0 at ``subnet``.k on one bridge (itself
+    in a namespace of its own), removed on the way out; skip where they cannot be made."""
     if os.geteuid() != 0 or shutil.which("ip") is None:
         pytest.skip("network namespaces need root and iproute2's `ip`")
-    tag = f"ets{os.getpid() % 100000}"
     bridge = f"{tag}-br"
-    roles = {"router": f"{tag}-r", "control": f"{tag}-c", **{f"agent-{a}": f"{tag}-a{a}" for a in AGENTS}}
     made: list[str] = []
     try:
         try:
@@ -55,7 +54,7 @@ def hosts() -> Iterator[dict[str, str]]:
             made.append(ns)
             _ip("link", "add", f"v{k}", "netns", bridge, "type", "veth", "peer", "name", "eth0", "netns", ns)
             _ip("-n", bridge, "link", "set", f"v{k}", "master", "br0", "up")
-            _ip("-n", ns, "addr", "add", f"{SUBNET}.{k}/24", "dev", "eth0")
+            _ip("-n", ns, "addr", "add", f"{subnet}.{k}/24", "dev", "eth0")
             _ip("-n", ns, "link", "set", "eth0", "up")
             _ip("-n", ns, "link", "set", "lo", "up")
         yield roles
@@ -63,6 +62,15 @@ def hosts() -> Iterator[dict[str, str]]:
         for ns in reversed(made):
             with contextlib.suppress(subprocess.CalledProcessError, subprocess.TimeoutExpired):
                 _ip("netns", "del", ns)
+
+
+@pytest.fixture
+def hosts() -> Iterator[dict[str, str]]:
+    """Namespaces {role: name}: router, control (coordinator and recorder), agent-<id>."""
+    tag = f"ets{os.getpid() % 100000}"
+    roles = {"router": f"{tag}-r", "control": f"{tag}-c", **{f"agent-{a}": f"{tag}-a{a}" for a in AGENTS}}
+    with _namespaces(tag, SUBNET, roles) as made:
+        yield made
 
 
 def _in(ns: str, *argv: str) -> list[str]:
@@ -116,31 +124,11 @@ def test_a_swarm_across_namespaces_runs_through_the_router(
 def chain() -> Iterator[dict[str, str]]:
     """Namespaces for three routers in a chain: r1 (with the coordinator and recorder host
     `control`), r2 and r3, and an agent host per agent; one bridge joins them all."""
-    if os.geteuid() != 0 or shutil.which("ip") is None:
-        pytest.skip("network namespaces need root and iproute2's `ip`")
     tag = f"etc{os.getpid() % 100000}"
-    bridge = f"{tag}-br"
     roles = {"r1": f"{tag}-r1", "r2": f"{tag}-r2", "r3": f"{tag}-r3", "control": f"{tag}-c",
              **{f"agent-{a}": f"{tag}-a{a}" for a in AGENTS}}  # fmt: skip
-    made: list[str] = []
-    try:
-        _ip("netns", "add", bridge)
-        made.append(bridge)
-        _ip("-n", bridge, "link", "add", "br0", "type", "bridge")
-        _ip("-n", bridge, "link", "set", "br0", "up")
-        for k, ns in enumerate(roles.values(), start=1):
-            _ip("netns", "add", ns)
-            made.append(ns)
-            _ip("link", "add", f"w{k}", "netns", bridge, "type", "veth", "peer", "name", "eth0", "netns", ns)
-            _ip("-n", bridge, "link", "set", f"w{k}", "master", "br0", "up")
-            _ip("-n", ns, "addr", "add", f"{CHAIN_SUBNET}.{k}/24", "dev", "eth0")
-            _ip("-n", ns, "link", "set", "eth0", "up")
-            _ip("-n", ns, "link", "set", "lo", "up")
-        yield roles
-    finally:
-        for ns in reversed(made):
-            with contextlib.suppress(subprocess.CalledProcessError, subprocess.TimeoutExpired):
-                _ip("netns", "del", ns)
+    with _namespaces(tag, CHAIN_SUBNET, roles) as made:
+        yield made
 
 
 CHAIN_SUBNET = "10.213.78"  # only inside the namespaces the chain fixture makes
