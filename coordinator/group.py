@@ -22,8 +22,6 @@ Rules:
 from __future__ import annotations
 
 import argparse
-import contextlib
-import os
 import signal
 import subprocess
 import sys
@@ -31,7 +29,8 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+
+from coordinator.processes import ProcessGroup
 
 
 class SelectionError(ValueError):
@@ -83,23 +82,22 @@ def select_ids(spec: str, agents: Sequence[str]) -> list[str]:
 
 @dataclass
 class AgentGroup:
-    """One process per agent in one process group (rules 2 to 4)."""
+    """One process per agent in one process group (rules 2 to 4), on the launcher's
+    :class:`coordinator.processes.ProcessGroup` (logs ``agent-<id>.log``)."""
 
     logs: Path
     say: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True)
-    procs: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)
-    pgid: int | None = None
-    _files: list[IO[bytes]] = field(default_factory=list)
+    procs: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)  # by agent id
+
+    def __post_init__(self) -> None:
+        self._group = ProcessGroup(self.logs)
+
+    @property
+    def pgid(self) -> int | None:
+        return self._group.pgid
 
     def start(self, agent: str, argv: list[str]) -> None:
-        self.logs.mkdir(parents=True, exist_ok=True)
-        log = (self.logs / f"agent-{agent}.log").open("wb")
-        self._files.append(log)
-        group = 0 if self.pgid is None else self.pgid
-        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log, process_group=group)
-        if self.pgid is None:
-            self.pgid = proc.pid
-        self.procs[agent] = proc
+        self.procs[agent] = self._group.start(f"agent-{agent}", argv)
 
     def start_all(self, argvs: dict[str, list[str]], rate: float) -> None:
         """Rule 2: at most ``rate`` starts per second."""
@@ -112,11 +110,7 @@ class AgentGroup:
         self.say(f"started {len(argvs)} agent processes (process group {self.pgid})")
 
     def last_line(self, agent: str) -> str:
-        try:
-            lines = (self.logs / f"agent-{agent}.log").read_text(errors="replace").strip().splitlines()
-        except OSError:
-            return "(no log)"
-        return lines[-1] if lines else "(empty log)"
+        return self._group.last_line(f"agent-{agent}")
 
     def supervise(self, poll: float = 0.2) -> int:
         """Rule 3: wait for every process, reporting each exit; the group's status."""
@@ -139,21 +133,9 @@ class AgentGroup:
         self.say(f"{len(self.procs) - failed} of {len(self.procs)} agents exited 0")
         return status
 
-    def end(self, grace: float = 3.0) -> None:
+    def end(self) -> None:
         """Rule 4: SIGTERM the group, then SIGKILL what is left; reap everything."""
-        if self.pgid is not None:
-            for sig in (signal.SIGTERM, signal.SIGKILL):
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(self.pgid, sig)
-                deadline = time.monotonic() + grace
-                while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
-                    time.sleep(0.05)
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.kill()
-            proc.wait()
-        for f in self._files:
-            f.close()
+        self._group.end()
 
 
 class _Terminated(Exception):
