@@ -23,7 +23,8 @@ x-etswarm: &etswarm
 services:
   router:
     image: eclipse/zenoh:1.10.2
-    command: ["--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting"]
+    command: ["--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting",
+              "--cfg=transport/shared_memory/enabled:false"]  # past ~350 sessions SHM refuses joins
     ports: ["7447:7447"]
 
   coordinator:

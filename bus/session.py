@@ -40,6 +40,11 @@ def session_config(
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "true" if mode == "router" else "false")
+    # Shared memory off: every sample here is small, and zenoh's SHM handshake takes counters from
+    # the router's one auth segment (762 of them): past about 350 sessions the router closes every
+    # new session at its OpenSyn (reason GENERIC) and the client retries forever. Measured on
+    # 1.10.2 with bare clients: 355 of 400 join with it, 1000 of 1000 (in 36 s) without.
+    cfg.insert_json5("transport/shared_memory/enabled", "false")
     cfg.insert_json5("listen/endpoints", json.dumps(listen or []))
     cfg.insert_json5("connect/endpoints", json.dumps(connect or []))
     if mode == "router":
