@@ -22,8 +22,8 @@ from agents.core import AgentReport, Broadcast
 from agents.runtime import AgentRuntime, CopyOutcome
 from bus.clock import Clock, ClockKind
 from bus.keys import RunKeys
-from bus.messages import ControlMsg, FaultMsg, GrantMsg, StateMsg, encode, encode_state
 from bus.transport import Bus
+from bus.wire import Control, Grant, State, encode_fault, encode_state
 
 Reject = Callable[[str], None]
 
@@ -78,15 +78,15 @@ class Driver:
         self._crash_report: AgentReport | None = None
 
     # -- the interface -------------------------------------------------------------------
-    def start(self, x0: list[float], ctl: ControlMsg) -> None:
+    def start(self, x0: list[float], ctl: Control) -> None:
         """``control`` start: broadcast x(0)."""
         raise NotImplementedError
 
-    def on_state(self, sender: str, msg: StateMsg) -> None:
+    def on_state(self, sender: str, msg: State) -> None:
         """A neighbour's decoded state message."""
         raise NotImplementedError
 
-    def on_grant(self, grant: GrantMsg) -> None:
+    def on_grant(self, grant: Grant) -> None:
         """A decoded message on this agent's ``clock`` key."""
         raise NotImplementedError
 
@@ -102,7 +102,7 @@ class Driver:
         return Timing([], [], [])
 
     # -- shared parts --------------------------------------------------------------------
-    def accept(self, sender: str, msg: StateMsg, not_before: float) -> bool:
+    def accept(self, sender: str, msg: State, not_before: float) -> bool:
         """The acceptance rule at the wire (:mod:`agents.acceptance`); a refusal is counted."""
         config = self.core.config
         why = refuse_state(
@@ -132,8 +132,7 @@ class Driver:
     def publish_fault(
         self, kind: str, sender: str | None, seq: int, t: float, t_apply: float | None = None
     ) -> None:
-        msg = FaultMsg(kind=kind, sender=sender, seq=seq, t=t, t_apply=t_apply, wall=self.clock.wall())  # type: ignore[arg-type]
-        self.bus.publish(self._fault_key, encode(msg))
+        self.bus.publish(self._fault_key, encode_fault(kind, sender, seq, t, t_apply, self.clock.wall()))
 
     def crash(self, t: float) -> None:
         """Finish at the crash time, put the crash on the record and report at once."""

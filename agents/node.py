@@ -40,12 +40,12 @@ from agents.core import AgentCore, AgentReport
 from agents.driver import AgentSetupError, Driver, DriverContext
 from agents.realtime import RealtimeAgent
 from agents.runtime import AgentRuntime
-from agents.summary import summary_message
+from agents.summary import summary_fields
 from agents.virtual import VirtualAgent
 from bus.clock import Clock, ClockKind, SystemClock
 from bus.keys import RunKeys, check_chunk
-from bus.messages import BadMessage, ControlMsg, GrantMsg, StateMsg, decode, decode_obj, encode
 from bus.transport import Bus, ask
+from bus.wire import BadMessage, decode_control, decode_grant, decode_obj, decode_state, encode_obj
 
 if TYPE_CHECKING:
     from faults.plan import FaultPlan
@@ -278,7 +278,7 @@ class AgentNode:
 
     def _on_control(self, key: str, payload: bytes) -> None:
         try:
-            ctl = decode(ControlMsg, payload)
+            ctl = decode_control(payload)
         except BadMessage as exc:
             self._reject(f"control: {exc}")
             return
@@ -302,7 +302,7 @@ class AgentNode:
             self._reject(f"state on unexpected key {key}")
             return
         try:
-            msg = decode(StateMsg, payload)
+            msg = decode_state(payload)
         except BadMessage as exc:
             self._reject(f"state from {where.agent}: {exc}")
             return
@@ -312,7 +312,7 @@ class AgentNode:
         if not self._started:
             return
         try:
-            grant = decode(GrantMsg, payload)
+            grant = decode_grant(payload)
         except BadMessage as exc:
             self._reject(f"clock: {exc}")
             return
@@ -329,12 +329,12 @@ class AgentNode:
         timing = self._driver.timing()
         peak_kb, anon_kb = process_memory_kb()
         total_rejected = self.rejected + report.rejected
-        msg = summary_message(
+        fields = summary_fields(
             report, rejected=total_rejected, pid=os.getpid(),
             received_from={s: c["delivered"] for s, c in links.items()}, links=links,
             lateness=timing.lateness, delivery_delay=timing.delivery_delay, applied=timing.applied,
             handled=self.handled, handler_cpu_s=self.handler_cpu_s, max_rss_kb=peak_kb,
             rss_anon_kb=anon_kb, wall=self.clock.wall(),
         )  # fmt: skip
-        self.bus.publish(self.keys.summary(self.agent), encode(msg))
-        return AgentOutcome(report, total_rejected, msg.received_from, list(self.reasons))
+        self.bus.publish(self.keys.summary(self.agent), encode_obj(fields))
+        return AgentOutcome(report, total_rejected, fields["received_from"], list(self.reasons))

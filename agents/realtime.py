@@ -31,8 +31,8 @@ import threading
 from agents.driver import AgentSetupError, Driver, DriverContext, Timing
 from agents.runtime import CopyOutcome
 from bus.clock import ClockKind
-from bus.messages import ControlMsg, GrantMsg, StateMsg
 from bus.plan import EventKind
+from bus.wire import Control, Grant, State
 
 KILL_WAIT_S = 5.0  # how long a crashed agent waits for the coordinator to hold its report
 
@@ -84,7 +84,7 @@ class RealtimeAgent(Driver):
         return self._mono0 + (self._t0 + t / self._speed - self._wall_at_start)
 
     # -- the interface (under the lock) --------------------------------------------------
-    def start(self, x0: list[float], ctl: ControlMsg) -> None:
+    def start(self, x0: list[float], ctl: Control) -> None:
         """Rule 2: broadcast x(0) and start the driver thread."""
         if ctl.t0 is None:
             raise AgentSetupError("the real-time start message carries no t0")
@@ -102,7 +102,7 @@ class RealtimeAgent(Driver):
     def timing(self) -> Timing:
         return Timing(self.lateness, self.delivery_delay, self.applied)
 
-    def on_state(self, sender: str, msg: StateMsg) -> None:
+    def on_state(self, sender: str, msg: State) -> None:
         """Rule 2."""
         core = self.core
         if self._done or self.runtime.crashed is not None:
@@ -126,7 +126,7 @@ class RealtimeAgent(Driver):
             self.record_outcome(outcome, sender, msg.seq, msg.t, t_apply)
         self._wake.set()
 
-    def on_grant(self, grant: GrantMsg) -> None:
+    def on_grant(self, grant: Grant) -> None:
         """The coordinator holds the crash report: die (rule 4)."""
         if grant.kind == "kill" and self._crash_report is not None:
             self._killed.set()

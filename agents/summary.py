@@ -1,24 +1,36 @@
 """The one mapping between an agent's report (:class:`agents.core.AgentReport`) and its summary
-message on the wire (:class:`bus.messages.SummaryMsg`): the report's fields travel by name."""
+message on the wire (:class:`bus.messages.SummaryMsg`): the report's fields travel by name.
+
+The agent builds the message's fields without the model (an agent process imports no pydantic,
+:mod:`bus.wire`); the coordinator validates them as a ``SummaryMsg`` (a test holds
+:data:`bus.wire.SUMMARY_FIELDS` to the model's fields and defaults).
+"""
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from agents.core import AgentReport
-from bus.messages import SummaryMsg
+from bus.wire import REQUIRED, SUMMARY_FIELDS
+
+if TYPE_CHECKING:
+    from bus.messages import SummaryMsg
 
 # Every field of the report but the agent, whose id is the summary's key, never a payload field.
 REPORT_FIELDS = tuple(f.name for f in dataclasses.fields(AgentReport) if f.name != "agent")
 
 
-def summary_message(report: AgentReport, **shell: Any) -> SummaryMsg:
-    """The summary of ``report``, with what the shell adds (pid, timing, memory, links, wall)."""
+def summary_fields(report: AgentReport, **shell: Any) -> dict[str, Any]:
+    """The summary of ``report``, with what the shell adds (pid, timing, memory, links, wall):
+    every field of a ``SummaryMsg``, in its order, the defaults filled in."""
     fields = {name: getattr(report, name) for name in REPORT_FIELDS}
     fields["since_saturation"] = [[t, *x, *s] for t, x, s in report.since_saturation]
     fields.update(shell)  # the shell's counts win (its rejections include the wire's)
-    return SummaryMsg(**fields)
+    wrong = (set(fields) ^ set(SUMMARY_FIELDS)) - {n for n, d in SUMMARY_FIELDS.items() if d is not REQUIRED}
+    if wrong:  # a bug of this module's callers: a field the summary has not, or one missing
+        raise TypeError(f"summary fields wrong: {', '.join(sorted(wrong))}")
+    return {name: fields.get(name, default) for name, default in SUMMARY_FIELDS.items()}
 
 
 def report_of(agent: str, msg: SummaryMsg) -> AgentReport:

@@ -25,8 +25,8 @@ import math
 from agents.driver import Driver, DriverContext
 from agents.runtime import CopyOutcome
 from bus.clock import ClockKind
-from bus.messages import ControlMsg, GrantMsg, StateMsg, encode_answer
 from bus.plan import Cause, EventKind
+from bus.wire import Control, Grant, State, encode_answer
 
 
 class VirtualAgent(Driver):
@@ -39,11 +39,11 @@ class VirtualAgent(Driver):
         self._sender_of = ctx.runtime.sender_of_rank
         self._plan_key = ctx.keys.plan(ctx.runtime.agent)
 
-    def start(self, x0: list[float], ctl: ControlMsg) -> None:
+    def start(self, x0: list[float], ctl: Control) -> None:
         """Rule 1: the initial broadcast."""
         self.publish_state(self.core.start(x0))
 
-    def on_state(self, sender: str, msg: StateMsg) -> None:
+    def on_state(self, sender: str, msg: State) -> None:
         """Rule 2."""
         core = self.core
         if self.runtime.crashed is not None:
@@ -61,7 +61,7 @@ class VirtualAgent(Driver):
             self._publish_plan(Cause.START, None, 0)
         self.record_outcome(outcome, sender, msg.seq, msg.t, t_apply)
 
-    def on_grant(self, grant: GrantMsg) -> None:
+    def on_grant(self, grant: Grant) -> None:
         """Rules 3 and 5."""
         core = self.core
         if grant.kind == "kill":

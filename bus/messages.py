@@ -10,35 +10,39 @@ not before the receiver's) are the receiver's; they raise or count the same way.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Annotated, Any, Literal, TypeVar
+from typing import Annotated, Literal, TypeVar
 
-import msgpack
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from bus.plan import Cause, EventKind, Plan, Tag
+from bus.wire import (
+    MAX_COUNT,
+    MAX_ID,
+    MAX_PAYLOAD,
+    MAX_SEQ,
+    MAX_VECTOR,
+    MAX_WALL,
+    BadMessage,
+    decode_answer,
+    decode_obj,
+    encode_answer,
+    encode_grant,
+    encode_obj,
+    encode_plan,
+    encode_state,
+    unpack_map,
+)
 
-# Bounds at the edge. A seq fits the MCAP record's 32-bit sequence field; an x_hat has at most
-# the largest dimension a topology may have (topology.limits.MAX_DIMENSION).
-MAX_SEQ = 2**32 - 1
-MAX_VECTOR = 64
-MAX_ID = 256
-# A wall time (seconds since the epoch) becomes an MCAP time, unsigned 64-bit nanoseconds: every
-# ``wall`` is bounded at the edge to [0, 1e10] s (the year 2286), so that 1e9 wall < 2^64 always.
-MAX_WALL = 1e10
-# Payload sizes, in bytes, before unpacking. A summary grows with the run (trigger times and
-# the states since the last saturation): 64 MiB holds millions of events.
-MAX_PAYLOAD = {"StateMsg": 4096, "PlanMsg": 2048, "GrantMsg": 2048, "ControlMsg": 1024,
-               "FaultMsg": 2048, "ReportMsg": 1 << 20, "SummaryMsg": 64 << 20}  # fmt: skip
+__all__ = [  # the models, and what the rest of the project takes from bus.wire through here
+    "MAX_ID", "MAX_PAYLOAD", "MAX_SEQ", "MAX_VECTOR", "MAX_WALL", "AgentCheck", "BadMessage",
+    "ControlMsg", "FaultMsg", "GrantMsg", "PlanMsg", "ReportMsg", "StateMsg", "SummaryMsg",
+    "WireMessage", "decode", "decode_answer", "decode_obj", "encode", "encode_answer",
+    "encode_grant", "encode_obj", "encode_plan", "encode_state",
+]  # fmt: skip
 
 Seq = Annotated[int, Field(ge=0, le=MAX_SEQ)]
 Id = Annotated[str, Field(min_length=1, max_length=MAX_ID)]
-Count = Annotated[int, Field(ge=0, le=2**63 - 1)]
+Count = Annotated[int, Field(ge=0, le=MAX_COUNT)]
 Wall = Annotated[float, Field(ge=0.0, le=MAX_WALL)]
-
-
-class BadMessage(ValueError):
-    """A message on the bus that cannot be accepted; the text says why, in one line."""
 
 
 class WireMessage(BaseModel):
@@ -47,7 +51,13 @@ class WireMessage(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False)
 
 
-class StateMsg(WireMessage):
+class _Hot(WireMessage):
+    # The hot messages are strict (an int is never a bool, a float or a string): the lean codec
+    # (bus.wire) decodes them to the same verdict without pydantic.
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+
+class StateMsg(_Hot):
     """A broadcast: seq (1, 2, ...), sim time of the trigger, x_hat, the sender's wall time."""
 
     seq: int = Field(ge=1, le=MAX_SEQ)
@@ -56,7 +66,7 @@ class StateMsg(WireMessage):
     wall: Wall
 
 
-class PlanMsg(WireMessage):
+class PlanMsg(_Hot):
     """Virtual clock: the agent's next event after it handled ``cause`` (``t_next`` None: none).
 
     ``cause``: ``start`` (the initial plan, after all initial broadcasts), ``state`` (the
@@ -75,7 +85,7 @@ class PlanMsg(WireMessage):
     wall: Wall
 
 
-class GrantMsg(WireMessage):
+class GrantMsg(_Hot):
     """Virtual clock: what agent ``agent`` does at sim time ``t``.
 
     ``fire``: broadcast as number ``seq``; ``deliver``: apply the held copy (``sender``,
@@ -103,7 +113,7 @@ class FaultMsg(WireMessage):
     wall: Wall
 
 
-class ControlMsg(WireMessage):
+class ControlMsg(_Hot):
     """Start or stop a run (``t_end``: the horizon every agent flows to at stop); ``done``
     releases agents and recorder once the coordinator holds every summary and the report."""
 
@@ -183,107 +193,15 @@ M = TypeVar("M", bound=WireMessage)
 
 def encode(msg: WireMessage) -> bytes:
     """msgpack of the model's fields (floats travel as IEEE doubles: exact)."""
-    out: bytes = msgpack.packb(msg.model_dump(), use_bin_type=True)
-    return out
-
-
-def encode_state(seq: int, t: float, x_hat: list[float], wall: float) -> bytes:
-    """msgpack of a :class:`StateMsg` from its fields, without building the model: the hot path
-    of every broadcast (the receivers validate it; a test checks it decodes as a StateMsg)."""
-    out: bytes = msgpack.packb({"seq": seq, "t": t, "x_hat": x_hat, "wall": wall})
-    return out
-
-
-def encode_plan(
-    cause: str, cause_agent: str | None, cause_seq: int, t_next: float | None, next_kind: str | None,
-    next_sender: str | None, next_seq: int, wall: float,
-) -> bytes:  # fmt: skip
-    """msgpack of a :class:`PlanMsg` from its fields (the hot path of every step, as above)."""
-    out: bytes = msgpack.packb(
-        {"cause": cause, "cause_agent": cause_agent, "cause_seq": cause_seq, "t_next": t_next,
-         "next_kind": next_kind, "next_sender": next_sender, "next_seq": next_seq, "wall": wall}
-    )  # fmt: skip
-    return out
-
-
-def encode_grant(
-    step: int, agent: str, kind: str, t: float, seq: int, sender: str | None, wall: float
-) -> bytes:
-    """msgpack of a :class:`GrantMsg` from its fields (the coordinator's hot path, as above)."""
-    out: bytes = msgpack.packb(
-        {"step": step, "agent": agent, "kind": kind, "t": t, "seq": seq, "sender": sender, "wall": wall}
-    )
-    return out
-
-
-def encode_obj(obj: Any) -> bytes:
-    """msgpack of plain data (configs and run descriptions)."""
-    out: bytes = msgpack.packb(obj, use_bin_type=True)
-    return out
-
-
-def decode_obj(payload: bytes) -> Any:
-    """Plain data from msgpack, or BadMessage."""
-    try:
-        return msgpack.unpackb(payload, raw=False, strict_map_key=True)
-    except Exception as exc:  # msgpack raises several unrelated types on garbage
-        raise BadMessage(f"not msgpack ({exc.__class__.__name__})") from None
+    return encode_obj(msg.model_dump())
 
 
 def decode(model: type[M], payload: bytes) -> M:
     """Decode and validate ``payload`` as ``model``, or raise BadMessage."""
-    limit = MAX_PAYLOAD.get(model.__name__, 1 << 20)
-    if len(payload) > limit:
-        raise BadMessage(f"{model.__name__}: {len(payload)} bytes, more than the limit of {limit}")
-    data = decode_obj(payload)
-    if not isinstance(data, dict):
-        raise BadMessage(f"expected a map for {model.__name__}, got {type(data).__name__}")
+    data = unpack_map(model.__name__, payload)
     try:
         return model.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
         where = ".".join(str(p) for p in err["loc"]) or model.__name__
         raise BadMessage(f"{model.__name__}.{where}: {err['msg']}") from None
-
-
-# -- the plan's codec: bus.plan's vocabulary on the wire (ids, not ranks) -----------------------
-_CAUSE_NAMES = {Cause.START: "start", Cause.STATE: "state", Cause.DELIVER: "deliver"}
-_CAUSES = {name: cause for cause, name in _CAUSE_NAMES.items()}
-
-
-def encode_answer(
-    cause: Cause, cause_agent: str | None, cause_seq: int, plan: Plan | None,
-    sender_of: Mapping[int, str], wall: float,
-) -> bytes:  # fmt: skip
-    """An agent's answer on its ``plan`` key: ``plan`` tagged with what it answers, by id.
-
-    ``sender_of`` gives the id of a delivery's sender from its rank.
-    """
-    name = _CAUSE_NAMES[cause]
-    if plan is None:
-        return encode_plan(name, cause_agent, cause_seq, None, None, None, 0, wall)
-    if plan.kind == EventKind.DELIVER:
-        sender = sender_of[plan.sender]
-        return encode_plan(name, cause_agent, cause_seq, plan.t, "deliver", sender, plan.seq, wall)
-    return encode_plan(name, cause_agent, cause_seq, plan.t, "fire", None, 0, wall)
-
-
-def decode_answer(msg: PlanMsg, index: Mapping[str, int]) -> tuple[Tag, Plan | None] | None:
-    """The tag and plan of a decoded answer, by rank (``index``: id -> rank); None if it names
-    an agent the run does not have."""
-    if msg.cause_agent is None:
-        who = -1
-    else:
-        known = index.get(msg.cause_agent)
-        if known is None:
-            return None
-        who = known
-    tag = Tag(_CAUSES[msg.cause], who, msg.cause_seq)
-    if msg.t_next is None:
-        return tag, None
-    if msg.next_kind == "deliver":
-        sender = index.get(msg.next_sender or "")
-        if sender is None:
-            return None
-        return tag, Plan(msg.t_next, EventKind.DELIVER, sender, msg.next_seq)
-    return tag, Plan(msg.t_next, EventKind.FIRE, -1, 0)

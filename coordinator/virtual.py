@@ -18,9 +18,9 @@ import time
 from typing import Any
 
 from bus.data import JSONObject
-from bus.messages import BadMessage, PlanMsg, decode, decode_answer, encode_grant
 from bus.plan import Cause, EventKind, Tag
 from bus.transport import Bus
+from bus.wire import BadMessage, decode_answer, decode_plan, encode_grant
 from coordinator.lifecycle import Phase, RunCoordinator
 from coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
 from coordinator.spec import RunFailed, RunSpec, crashes_of
@@ -93,7 +93,7 @@ class VirtualClock:
             return
         self.plans += 1
         try:
-            answer = decode_answer(decode(PlanMsg, payload), self.index)
+            answer = decode_answer(decode_plan(payload), self.index)
         except BadMessage:
             return  # counted as a plan; the recorder counts it as rejected
         if answer is None or not self.sequencer.answer(self.index[parts.agent], *answer):

@@ -139,3 +139,37 @@ def crossing_intervals(draw: st.DrawFn) -> Interval:
     c = float(e0 @ e0)
     return Interval(a=a, b=-2.0 * float(e0 @ s), c=c, g=g, psi0=theta * max(gain * c - g, 0.0) + u,
                     gain=gain, theta=theta, beta=beta, delta=delta)  # fmt: skip
+
+
+# Values at and around every bound and type of the hot messages (bus.wire, bus.messages).
+WIRE_EDGES: tuple[object, ...] = (
+    None, True, False, 0, 1, -1, 2, 2**32 - 1, 2**32, 2**63 - 1, 2**63, 2**64 - 1, -(2**63),
+    0.0, -0.0, 1.0, 2.5, -1.0, 5e-324, -5e-324, 1e10, 1.0000000000000002e10, 1e300,
+    math.inf, -math.inf, math.nan, "", "1", "a" * 256, "a" * 257, "fire", "deliver", "crash", "kill",
+    "start", "stop", "done", "state", "é", b"fire", b"", [], [0.0], [1], [True], ["1"], [math.inf],
+    [0.5] * 64, [0.5] * 65, [math.nan] * 65, [[0.0]], {}, {"a": 1}, (0.0,),
+)  # fmt: skip
+WIRE_KEYS = ("seq", "t", "x_hat", "wall", "step", "agent", "kind", "sender", "t_end", "t0", "speed",
+             "cause", "cause_agent", "cause_seq", "t_next", "next_kind", "next_sender", "next_seq",
+             "extra", "")  # fmt: skip
+
+
+@st.composite
+def wire_maps(draw: st.DrawFn, valid: dict[str, object]) -> dict[str, object]:
+    """A message map near ``valid``: fields kept, dropped, or set to an edge value or a drawn
+    number, and keys added, in a drawn order."""
+    out: dict[str, object] = {}
+    values = st.one_of(
+        st.sampled_from(WIRE_EDGES), st.integers(-(2**63), 2**64 - 1), st.floats(),
+        st.text(max_size=3), st.lists(st.floats(), max_size=3),
+    )
+    for key, value in valid.items():
+        action = draw(st.sampled_from(("keep", "keep", "drop", "set")))
+        if action == "keep":
+            out[key] = value
+        elif action == "set":
+            out[key] = draw(values)
+    for key in draw(st.lists(st.sampled_from(WIRE_KEYS), max_size=2)):
+        out[key] = draw(values)
+    keys = draw(st.permutations(list(out)))
+    return {k: out[k] for k in keys}
