@@ -20,7 +20,7 @@ from bus.data import JSONObject
 from bus.keys import RunKeys, check_chunk
 from bus.session import kind_of
 from bus.transport import Bus
-from coordinator.lifecycle import RunCoordinator
+from coordinator.lifecycle import Phase, RunCoordinator
 from coordinator.processes import Pauses, ProcessGroup
 from coordinator.realtime import RealtimeClock, RealtimeCoordinator
 from coordinator.sequencer import MAX_EVENTS
@@ -102,6 +102,19 @@ class RunOptions:
     tls: bool = False
     credentials_checked: bool = False  # check_credentials already ran
     live: int | None = None  # serve the live view on this port (0: any free one)
+    # phase_progress(phase, done, total) while the swarm starts: "spawning" (processes started),
+    # "joining" (agents joined), from the launcher's thread and the coordinator's watchdog
+    phase_progress: Callable[[str, int, int], None] | None = None
+
+
+def check_run_id_free(bus: Bus, keys: RunKeys, timeout: float = 1.0) -> None:
+    """ValueError if another coordinator already runs this run id on this router."""
+    taken = bus.live_tokens(keys.alive("coordinator", "*"), timeout)
+    if taken:
+        raise ValueError(
+            f"run id '{keys.run_id}' is already in use on this router "
+            f"(another coordinator holds {taken[0]}); choose another --run-id"
+        )
 
 
 def links_of(topology: Topology, outcome: CoordinatorOutcome) -> list[LinkRow]:
@@ -201,7 +214,7 @@ def run_swarm(
         )  # fmt: skip
     if opts.connect is not None:  # an embedded router is new: no other run can be on it
         try:
-            coordinator.check_run_id_free()
+            check_run_id_free(bus, coordinator.keys)
         except ValueError:
             bus.close()
             raise
@@ -222,16 +235,20 @@ def run_swarm(
             record += ["--out", str(recording), "--timeout", f"{join_timeout:g}"]
             record += _member(folder, "recorder")
             group.start("recorder", record)
-            for a in topology.agents:
+            shown = opts.phase_progress or (lambda _phase, _done, _total: None)
+            for k, a in enumerate(topology.agents, 1):
                 # agents.process is the lean entry point: no YAML, schema or plotting imported.
                 argv = [sys.executable, "-m", "agents.process", "--run-id", run_id, "--id", a]
                 argv += ["--connect", connect_to, "--timeout", f"{join_timeout:g}"]
                 argv += _member(folder, f"agent-{a}")
                 proc = group.start(f"agent-{a}", argv)
                 coordinator.pids[a] = proc.pid
+                shown("spawning", k, topology.n)
             driver = coordinator.driver
 
             def watch() -> None:
+                if coordinator.phase == Phase.JOIN:
+                    shown("joining", coordinator.joined, topology.n)
                 if isinstance(driver, RealtimeClock) and driver.t0 is not None and not pauses.started:
                     pauses.start(driver.t0, driver.speed)
                 group.check_alive([f"agent-{a}" for a in coordinator.crashed])

@@ -158,15 +158,6 @@ class RunCoordinator:
         self.joined_at = self.stepped_at = 0.0
 
     # -- set-up --------------------------------------------------------------------------
-    def check_run_id_free(self, timeout: float = 1.0) -> None:
-        """ValueError if another coordinator already runs this run id on this router."""
-        taken = self.bus.live_tokens(self.keys.alive("coordinator", "*"), timeout)
-        if taken:
-            raise ValueError(
-                f"run id '{self.keys.run_id}' is already in use on this router "
-                f"(another coordinator holds {taken[0]}); choose another --run-id"
-            )
-
     def serve(self) -> None:
         """Declare the queryables and subscriptions; call before any agent starts."""
         keys = self.keys
@@ -238,6 +229,11 @@ class RunCoordinator:
                 steps_cpu_seconds=self.steps_cpu_seconds,
                 crashed=dict(self.crashed),
             )
+
+    @property
+    def joined(self) -> int:
+        """How many of the topology's agents have joined so far."""
+        return len(self._alive)
 
     def fail(self, exc: RunFailed) -> None:
         """End the run with ``exc`` (the first failure wins)."""

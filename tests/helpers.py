@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import subprocess
 import time
 from collections.abc import Callable, Sequence
@@ -35,6 +36,9 @@ def dump(doc: dict[str, Any]) -> str:
     return yaml.safe_dump(doc, sort_keys=False)
 
 
+PROGRESS_LINE = re.compile(r"^etswarm: \[\d+ s\] ")
+
+
 def assert_one_line_error(
     result: str | tuple[str, str] | subprocess.CompletedProcess[str],
     needle: str | None = None,
@@ -57,6 +61,8 @@ def assert_one_line_error(
         out, err = None, result
     assert "Traceback" not in err, err
     assert out is None or out == "", f"stdout is not empty: {out!r}"
+    # a long run's plain progress lines (cli.progress, "etswarm: [12 s] ...") may come before it
+    err = "".join(line for line in err.splitlines(keepends=True) if not PROGRESS_LINE.match(line))
     assert err.endswith("\n") and err.count("\n") == 1, f"stderr is not one line: {err!r}"
     line = err[:-1]
     assert line.startswith(ERROR_PREFIX), line
