@@ -17,7 +17,8 @@ x-member: &member
 services:
   router:
     command: ["-c", "/run/secrets/router.json5", "--listen", "tls/0.0.0.0:7447", "--no-multicast-scouting",
-              "--cfg=transport/shared_memory/enabled:false"]
+              "--cfg=transport/shared_memory/enabled:false",
+              "--cfg=transport/unicast/max_sessions:1000100"]
     secrets: [router.json5, router.pem, router.key, ca.pem]
 
   coordinator:

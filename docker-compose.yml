@@ -23,8 +23,11 @@ x-etswarm: &etswarm
 services:
   router:
     image: eclipse/zenoh:1.10.2
+    # No shared memory (past ~350 sessions its handshake refuses joins) and room for more than
+    # zenoh's default of 1000 sessions: bus/session.py sets the same for etswarm's own routers.
     command: ["--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting",
-              "--cfg=transport/shared_memory/enabled:false"]  # past ~350 sessions SHM refuses joins
+              "--cfg=transport/shared_memory/enabled:false",
+              "--cfg=transport/unicast/max_sessions:1000100"]
     ports: ["7447:7447"]
 
   coordinator:

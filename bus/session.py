@@ -20,6 +20,10 @@ Credentials = dict[str, Any]  # a credentials document as zenoh reads it (securi
 
 Mode = Literal["router", "peer", "client"]
 
+# As many sessions as the largest swarm a topology may have (the ceiling of ETSWARM_MAX_AGENTS,
+# 10^6) and the run's other members; a limit only, it costs nothing.
+ROUTER_MAX_SESSIONS = 1_000_100
+
 
 def session_config(
     mode: Mode,
@@ -50,6 +54,9 @@ def session_config(
     if mode == "router":
         # The router stamps every sample with its HLC time: the recorder's receive times.
         cfg.insert_json5("timestamping/enabled", "true")
+        # zenoh's default of 1000 sessions refuses the 1001st member (reason INVALID, at its
+        # OpenSyn) and the client retries until its timeout: 1000 agents and a recorder need more.
+        cfg.insert_json5("transport/unicast/max_sessions", str(ROUTER_MAX_SESSIONS))
     if connect and mode == "router":
         # A router linked to others keeps trying its links in the background (a router of the
         # chain may start after this one, or restart); measured here: -1 opens in 0.5 s and links
@@ -71,9 +78,14 @@ def open_session(
     connect_timeout_ms: int = 10_000,
     credentials: Credentials | None = None,
 ) -> zenoh.Session:
-    """Open a zenoh session (close it, or use it as a context manager)."""
+    """Open a zenoh session (close it, or use it as a context manager). With RUST_LOG set (for
+    example ``RUST_LOG=zenoh_transport=debug``) zenoh's own log goes to stderr, into the logs."""
+    import os
+
     import zenoh
 
+    if os.environ.get("RUST_LOG"):
+        zenoh.init_log_from_env_or("error")
     return zenoh.open(
         session_config(
             mode, listen=listen, connect=connect, connect_timeout_ms=connect_timeout_ms,

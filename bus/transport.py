@@ -58,17 +58,25 @@ class Bus(Protocol):
         """Release everything (for zenoh: close the session)."""
 
 
+ASK_FIRST_S = 1.0  # how long the first try of ask() waits for a reply; each next one twice as long
+ASK_LONGEST_S = 8.0
+
+
 def ask(bus: Bus, key: str, timeout: float) -> tuple[bool, bytes] | None:
     """Query ``key`` until somebody answers or ``timeout`` passes: (ok, payload), or None.
 
     A queryable that is not declared yet (its process still starting) answers nothing, so an
-    empty answer is retried; an error reply is an answer.
+    empty answer is retried; an error reply is an answer. Each try waits twice as long as the
+    last (1 s, 2 s, ... up to 8 s): a coordinator slow to answer a thousand agents joining at
+    once is not asked again before it could answer (a reply after its query's timeout is lost).
     """
     deadline = time.monotonic() + timeout
+    wait = ASK_FIRST_S
     while (left := deadline - time.monotonic()) > 0:
-        reply = bus.query(key, timeout=min(1.0, max(left, 0.05)))
+        reply = bus.query(key, timeout=min(wait, max(left, 0.05)))
         if reply is not None:
             return reply
+        wait = min(2 * wait, ASK_LONGEST_S)
         time.sleep(min(0.1, max(deadline - time.monotonic(), 0.0)))
     return None
 

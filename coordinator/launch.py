@@ -8,6 +8,7 @@ ended by that group's id on any exit path: success, failure, Ctrl-C or SIGTERM.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 import uuid
@@ -105,6 +106,29 @@ class RunOptions:
     # phase_progress(phase, done, total) while the swarm starts: "spawning" (processes started),
     # "joining" (agents joined), from the launcher's thread and the coordinator's watchdog
     phase_progress: Callable[[str, int, int], None] | None = None
+
+
+def spawn_window() -> int:
+    """How many agent processes may be starting (spawned, not joined yet) at once: enough to keep
+    every core busy, few enough that a thousand interpreters never start together (their imports
+    would starve the router's and the early agents' zenoh threads; measured in
+    docs/architecture.md)."""
+    return 8 * (os.cpu_count() or 1)
+
+
+def wait_for_joins(coordinator: RunCoordinator, group: ProcessGroup, joined: int, timeout: float) -> None:
+    """Pace the spawning: wait until at least ``joined`` agents have joined; RunFailed if a
+    process exits with an error meanwhile, or nobody joins for ``timeout`` seconds."""
+    last, since = coordinator.joined, time.monotonic()
+    while coordinator.joined < joined:
+        group.check_alive()
+        now = coordinator.joined
+        if now != last:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since > timeout:
+            raise RunFailed(f"agents did not join within {timeout:g} s ({now} joined, {joined} needed "
+                            "before more start)")  # fmt: skip
+        time.sleep(0.01)
 
 
 def check_run_id_free(bus: Bus, keys: RunKeys, timeout: float = 1.0) -> None:
@@ -236,7 +260,9 @@ def run_swarm(
             record += _member(folder, "recorder")
             group.start("recorder", record)
             shown = opts.phase_progress or (lambda _phase, _done, _total: None)
+            window = spawn_window()
             for k, a in enumerate(topology.agents, 1):
+                wait_for_joins(coordinator, group, k - 1 - window, join_timeout)
                 # agents.process is the lean entry point: no YAML, schema or plotting imported.
                 argv = [sys.executable, "-m", "agents.process", "--run-id", run_id, "--id", a]
                 argv += ["--connect", connect_to, "--timeout", f"{join_timeout:g}"]

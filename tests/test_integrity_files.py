@@ -287,8 +287,8 @@ CASES = [
     Case("inspect-summary-applied-not-triples",
          _inspect(states=INITIAL, summaries=_summary_with(applied=[["2", 1]])),
          "not a SummaryMsg: applied"),
-    Case("inspect-crash-at-x", _inspect(states=INITIAL, faults=[CRASH_AT_X]), "faults is not a FaultMsg: t"),
-    Case("report-crash-at-x", _report(states=INITIAL, faults=[CRASH_AT_X]), "faults is not a FaultMsg: t"),
+    Case("inspect-crash-at-x", _inspect(states=INITIAL, faults=[CRASH_AT_X]), "records is not a FaultMsg: t"),
+    Case("report-crash-at-x", _report(states=INITIAL, faults=[CRASH_AT_X]), "records is not a FaultMsg: t"),
     Case("report-fault-without-receiver", _report(states=INITIAL, faults=[NO_RECEIVER]), "names no receiver"),
     Case("report-delay-applied-before-sent", _report(states=INITIAL, faults=[DELAY_BACK]),
          "applied before it was sent"),
@@ -421,7 +421,8 @@ def test_a_read_only_output_folder_is_one_line_and_nothing_starts(tmp_path: Path
 
 def test_a_full_disk_leaves_no_output_at_all(tmp_path: Path) -> None:
     """simulate and report onto a 64 KiB tmpfs: "No space left on device", exit 2, and the file
-    system as empty as it was (no summary.json, no events.jsonl, no partial PNG, no folder)."""
+    system as empty as it was (no summary.json, no events.jsonl, no partial PNG, no folder).
+    simulate prints its summary before it draws (issue 16): that, and only that, may be on stdout."""
     rec = recording(tmp_path / "rec.mcap", states=INITIAL)
     with tmpfs(tmp_path / "full", "size=64k") as full:
         for argv in (["simulate", "paper-g1", "--out", str(full / "x")],
@@ -429,6 +430,10 @@ def test_a_full_disk_leaves_no_output_at_all(tmp_path: Path) -> None:
                      ["report", str(rec), "--out", str(full / "fig")],
                      ["generate", "--agents", "400", "--out", str(full / "g.yaml")]):  # fmt: skip
             proc, _ = run_bounded(argv, tmp_path)
+            if argv[0] == "simulate" and proc.stdout:
+                assert proc.stdout.startswith("paper-g1 on the exact clock to t = 6\n"), proc.stdout
+                assert "wrote" not in proc.stdout, proc.stdout
+                proc.stdout = ""
             line = assert_one_line_error(proc, "No space left on device")
             assert list(full.iterdir()) == [], (argv, line, list(full.iterdir()))
 
