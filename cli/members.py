@@ -9,7 +9,7 @@ from typing import Any
 
 from agents.process import add_agent_options
 from bus.options import member_of
-from cli.options import UsageError
+from cli.options import UsageError, add_verbose
 from recorder.process import add_record_options
 
 
@@ -40,6 +40,7 @@ def add_parsers(sub: Any) -> None:
 
     p = sub.add_parser("agents", help="a group of agent processes on this host, started and ended together")
     add_group_options(p)
+    add_verbose(p, "every agent's exit that was not 0 (else the first 10, then a tally)")
     p.set_defaults(handler=cmd_agents)
 
     p = sub.add_parser("live", help="serve a running swarm to Foxglove (WebSocket) as it runs")
@@ -69,6 +70,9 @@ def cmd_agent(args: argparse.Namespace) -> int:
 
 
 def cmd_agents(args: argparse.Namespace) -> int:
+    import inspect
+
+    from cli.printing import GroupReport
     from coordinator.group import group_main
 
     if not args.rate > 0:
@@ -76,9 +80,12 @@ def cmd_agents(args: argparse.Namespace) -> int:
     if args.count is not None and args.count < 1:
         raise UsageError(f"--count {args.count}: must be at least 1")
     spec = args.ids if args.count is None else args.count
+    # The report lines, short at any size, once the group takes them (its `say`).
+    report = {"say": GroupReport(args.verbose)} if "say" in inspect.signature(group_main).parameters else {}
     return group_main(
-        args.run_id, args.connect, args.timeout, spec, args.logs, credentials=args.credentials, rate=args.rate
-    )
+        args.run_id, args.connect, args.timeout, spec, args.logs, credentials=args.credentials,
+        rate=args.rate, **report,
+    )  # fmt: skip
 
 
 def cmd_live(args: argparse.Namespace) -> int:

@@ -188,3 +188,7 @@ def add_force(p: argparse.ArgumentParser) -> None:
 
 def add_json(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--json", action="store_true", help=f"print {what} as JSON, alone on stdout")
+
+
+def add_verbose(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--verbose", action="store_true", help=f"also print {what}")

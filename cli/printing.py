@@ -3,15 +3,24 @@ summary reads the same after ``simulate``, ``run`` and ``inspect``."""
 
 from __future__ import annotations
 
+import re
+import statistics
 import sys
-import time
+from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from bus.data import JSONObject
 
 if TYPE_CHECKING:
+    from rich.console import Console
+
     from coordinator.summary import Summary
+
+SMALL = 10  # up to this many agents, a summary names each one
+BUSIEST = 5  # beyond, it names the busiest few
+LINE = 100  # a summary line stays shorter than this, at any size (ids cut to 12 characters)
 
 
 def print_check(rep: JSONObject) -> None:
@@ -36,38 +45,84 @@ def print_check(rep: JSONObject) -> None:
         print(f"  agent {a:>4}: {g:.6g}")
 
 
-def print_run(summary: Summary, out: Path | None) -> None:
-    counts = ", ".join(f"{a}: {c}" for a, c in summary["broadcasts"].items())
+def print_run(summary: Summary, verbose: bool = False) -> None:
+    """The run's summary; past :data:`SMALL` agents, the broadcasts as statistics (``verbose``:
+    a table of every agent first)."""
     print(f"{summary['topology']} on the {summary['clock']} clock to t = {summary['t_end']:g}")
-    print(f"broadcasts per agent: {counts} (total {summary['total_broadcasts']})")
+    if verbose:
+        print_agents(summary)
+    for line in broadcast_lines(summary, verbose):
+        print(line)
     mins = [v for v in summary["min_inter_event"].values() if v is not None]
     if mins:
         print(f"shortest inter-event time: {min(mins):.6g} s (Zeno-free)")
     print(f"T_sf = {summary['t_sf']:.6g}; consensus error at t_end = {summary['consensus_error']:.3g}")
-    if out is not None:
-        print(f"wrote {out}/summary.json, {out}/events.jsonl and figures in {out}/")
+
+
+def broadcast_stats(counts: dict[str, int]) -> tuple[int, float, int, list[tuple[str, int]]]:
+    """Min, median and max broadcasts per agent, and the :data:`BUSIEST` busiest agents with
+    their counts (most first; ties in file order)."""
+    values = sorted(counts.values())
+    busiest = sorted(counts.items(), key=lambda item: -item[1])[:BUSIEST]  # stable: file order
+    return values[0], statistics.median(values), values[-1], busiest
+
+
+def broadcast_lines(summary: Summary, verbose: bool = False) -> list[str]:
+    """Up to :data:`SMALL` agents each agent's count; beyond, min / median / max and the busiest."""
+    counts: dict[str, int] = summary["broadcasts"]
+    total = summary["total_broadcasts"]
+    if len(counts) <= SMALL:
+        each = ", ".join(f"{a}: {c}" for a, c in counts.items())
+        return [f"broadcasts per agent: {each} (total {total})"]
+    lo, median, hi, busiest = broadcast_stats(counts)
+    named = "busiest: " + ", ".join(f"{short_id(a)} ({c})" for a, c in busiest)
+    hint = "; --verbose lists all"
+    return [
+        f"broadcasts: {total} from {len(counts)} agents; per agent min {lo}, median {median:g}, max {hi}",
+        named + hint if not verbose and len(named + hint) < LINE else named,
+    ]
+
+
+def short_id(agent: str, width: int = 12) -> str:
+    """An agent id cut to ``width`` characters (ids may be long; a line stays short)."""
+    return agent if len(agent) <= width else agent[: width - 3] + "..."
+
+
+def wrote_line(out: Path, names: list[str]) -> str:
+    """``wrote ...`` naming exactly ``names`` (files and ``folder/``s in ``out``), figures counted."""
+    figures = sorted(Path(n).stem for n in names if n.endswith(".png"))
+    rest = [n for n in names if not n.endswith(".png")]
+    if figures:
+        rest.append(f"{len(figures)} figure{'s' * (len(figures) != 1)} ({', '.join(figures)})")
+    listed = rest[0] if len(rest) == 1 else ", ".join(rest[:-1]) + " and " + rest[-1]
+    return f"wrote {listed} in {out}/"
 
 
 def print_faults(summary: Summary) -> None:
-    """One line of what the fault layer did (when a plan or a keepalive was active)."""
+    """What the fault layer did (when a plan or a keepalive was active): one line; past
+    :data:`SMALL` agents the crashes on a line of their own, the first few named."""
     links = summary["links"]
     total = {k: sum(row[k] for row in links) for k in ("dropped", "delayed", "stale")}
-    crashed = ", ".join(f"{a} at t = {t:g}" for a, t in summary["crashed"].items()) or "none"
+    crashed = [f"{short_id(a)} at t = {t:g}" for a, t in summary["crashed"].items()]
     keepalives = sum(summary["keepalives"].values())
-    print(
-        f"faults: {total['dropped']} copies dropped, {total['delayed']} delayed, {total['stale']} stale; "
-        f"crashed: {crashed}; keepalives: {keepalives}; gauge drift {summary['gauge_drift']:.3g}"
-    )
+    copies = f"faults: {total['dropped']} copies dropped, {total['delayed']} delayed, {total['stale']} stale"
+    rest = f"keepalives: {keepalives}; gauge drift {summary['gauge_drift']:.3g}"
+    if len(summary["agents"]) <= SMALL:
+        print(f"{copies}; crashed: {', '.join(crashed) or 'none'}; {rest}")
+        return
+    if len(crashed) > 3:
+        crashed = [f"{len(crashed)} agents ({', '.join(crashed[:2])} and {len(crashed) - 2} more)"]
+    print(f"{copies}; {rest}")
+    print(f"crashed: {', '.join(crashed) or 'none'}")
 
 
 def print_realtime(summary: Summary, speed: float) -> None:
     late, delay = summary["lateness_ms"], summary["delivery_delay_ms"]
     if late["p50"] is not None and delay["p50"] is not None:
-        print(
-            f"real time at speed {speed:g}: lateness p50 {late['p50']:.2f} ms, p99 "
-            f"{late['p99']:.2f} ms, max {late['max']:.2f} ms; delivery delay p50 "
-            f"{delay['p50']:.2f} ms, p99 {delay['p99']:.2f} ms, max {delay['max']:.2f} ms (sim time)"
-        )
+        print(f"real time at speed {speed:g}: lateness p50 {late['p50']:.2f} ms, p99 {late['p99']:.2f} ms, "
+              f"max {late['max']:.2f} ms")  # fmt: skip
+        print(f"delivery delay (sim time): p50 {delay['p50']:.2f} ms, p99 {delay['p99']:.2f} ms, "
+              f"max {delay['max']:.2f} ms")  # fmt: skip
 
 
 def print_verification(summary: Summary) -> None:
@@ -76,59 +131,104 @@ def print_verification(summary: Summary) -> None:
         f"recorder: {summary['recorded_broadcasts']} broadcasts recorded, "
         f"{summary['total_broadcasts']} sent by the agents: {'verified' if ok else 'MISMATCH'}"
     )
-    pids = ", ".join(str(p) for p in summary["processes"].values())
-    print(f"{len(summary['processes'])} agent processes (pids {pids})")
+    print(processes_line(summary["processes"]))
     print(f"control messages (grants, plans, start/stop/done): {summary['control_messages']}")
 
 
-def print_inspect(info: JSONObject) -> None:
-    """``etswarm inspect`` without ``--json``."""
-    print(f"recording:  {info['recording']}")
-    print(f"run:        {info['run_id']} ({info['topology']}, {info['clock']} clock, t_end {info['t_end']})")
-    print(f"duration:   {info['duration_s']:.3f} s wall, {info['messages']} messages")
-    print("topics:")
-    for topic, n in info["topics"].items():
-        print(f"  {n:7d}  {topic}")
-    per_agent = ", ".join(f"{a}: {n}" for a, n in info["broadcasts"].items())
-    print(f"broadcasts: {info['total_broadcasts']} ({per_agent})")
-    print(f"control messages: {info['control_messages']}; rejected on the wire: {info['rejected']}; "
-          f"security: {info['security']}")  # fmt: skip
-    f = info["faults"]
-    print(f"faults (each receiver's claim about its own inbox): {f['drop']} dropped, {f['delay']} delayed, "
-          f"{f['stale']} stale, {f['crash']} crashed")  # fmt: skip
-    for key, what in (("lateness_ms", "lateness (ms)"), ("delivery_delay_ms", "delivery delay (ms)")):
-        if info.get(key) and info[key]["p50"] is not None:
-            q = info[key]
-            print(f"{what}: p50 {q['p50']:.3f}, p99 {q['p99']:.3f}, max {q['max']:.3f}")
-    if info["links"] is not None:
-        print("links:   from     to    sent  delivered  dropped  delayed  stale")
-        for row in info["links"]:
-            print(f"       {row['from']:>6} {row['to']:>6} {row['sent']:7d} {row['delivered']:10d} "
-                  f"{row['dropped']:8d} {row['delayed']:8d} {row['stale']:6d}")  # fmt: skip
-    if info["verification"] is None:
-        cut = "the file was cut short (no footer)" if info["truncated"] else "the recorder did not finish"
-        print(f"verification: none ({cut})")
-    else:  # the metadata's word, and whether the recorded messages bear it out
-        print(f"verification: {info['verification_line']}")
+def processes_line(processes: dict[str, int]) -> str:
+    """Up to :data:`SMALL` processes each pid; beyond, their count and the range of their pids."""
+    pids = list(processes.values())
+    if len(pids) <= SMALL:
+        return f"{len(pids)} agent processes (pids {', '.join(str(p) for p in pids)})"
+    return f"{len(pids)} agent processes (pids {min(pids)} to {max(pids)})"
 
 
-class Progress:
-    """Live progress on a terminal (stderr), at most ten lines a second."""
+def agent_rows(summary: Summary) -> tuple[list[str], list[list[str]]]:
+    """The ``--verbose`` table of a summary: its header and one row per agent, in file order."""
+    header = ["agent", "sigma", "broadcasts", "shortest gap (s)", "gain"]
+    run = "processes" in summary
+    keep, crashed = any(summary["keepalives"].values()), bool(summary["crashed"])
+    late = (summary.get("lateness_ms") or {}).get("per_agent")
+    header += ["keepalives"] * keep + ["crashed at"] * crashed
+    header += ["pid", "rejected", "peak RSS (kB)"] * run + ["lateness p99 (ms)"] * bool(late)
+    rows = []
+    for a in summary["agents"]:
+        gap = summary["min_inter_event"][a]
+        row = [a, f"{summary['bipartition'][a]:+d}", str(summary["broadcasts"][a]),
+               "-" if gap is None else f"{gap:.4g}", f"{summary['gains'][a]:.6g}"]  # fmt: skip
+        row += [str(summary["keepalives"][a])] * keep
+        row += [f"{summary['crashed'][a]:g}" if a in summary["crashed"] else "-"] * crashed
+        if run:
+            rss = summary.get("max_rss_kb", {}).get(a)
+            row += [str(summary["processes"].get(a, "-")), str(summary["rejected"].get(a, "-")),
+                    "-" if rss is None else str(rss)]  # fmt: skip
+        if late:
+            p99 = (late.get(a) or {}).get("p99")
+            row.append("-" if p99 is None else f"{p99:.3g}")
+        rows.append(row)
+    return header, rows
 
-    def __init__(self, t_end: float) -> None:
-        self.t_end = t_end
-        self.last = 0.0
-        self.shown = False
 
-    def __call__(self, t: float, broadcasts: int) -> None:
-        now = time.monotonic()
-        if now - self.last >= 0.1:
-            self.last = now
-            self.shown = True
-            print(
-                f"\r  sim t = {t:8.4f} / {self.t_end:g}   broadcasts {broadcasts:7d}", end="", file=sys.stderr
-            )
+def print_agents(summary: Summary, console: Console | None = None) -> None:
+    header, rows = agent_rows(summary)
+    print_table(header, rows, console)
 
-    def done(self) -> None:
-        if self.shown:
-            print(file=sys.stderr)
+
+def print_table(header: list[str], rows: list[list[str]], console: Console | None = None) -> None:
+    """A table on stdout (``console``): rich's on a terminal, else plain text in aligned columns
+    (the first column left, the others right)."""
+    from rich.console import Console
+
+    console = console if console is not None else Console()
+    if console.is_terminal:
+        from rich import box
+        from rich.table import Table
+
+        table = Table(*header, box=box.SIMPLE_HEAD, pad_edge=False)
+        for col in table.columns[1:]:
+            col.justify = "right"
+        for row in rows:
+            table.add_row(*row)
+        console.print(table)
+        return
+    widths = [max(len(r[k]) for r in [header, *rows]) for k in range(len(header))]
+    for row in [header, *rows]:
+        cells = [row[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(row[1:], widths[1:], strict=True)]
+        console.file.write("  ".join(cells).rstrip() + "\n")
+
+
+_EXIT = re.compile(
+    r"agent (?P<agent>.+?) \(pid \d+\) (?P<how>exited with status -?\d+|was killed by signal \d+): "
+)
+_TALLY = re.compile(r"\d+ of \d+ agents exited 0$")
+
+
+class GroupReport:
+    """The ``etswarm agents`` group's report lines (its ``say``): each agent's exit that was not
+    0, as it happens, up to :data:`SMALL` of them (``verbose``: all); the rest are tallied by
+    how they ended, in one line before the group's last ("K of N agents exited 0")."""
+
+    def __init__(self, verbose: bool = False, write: Callable[[str], None] | None = None) -> None:
+        self.verbose = verbose
+        self.write = write if write is not None else lambda line: print(line, file=sys.stderr, flush=True)
+        self.shown = 0
+        self.held: Counter[str] = Counter()  # how the agents not shown ended: how many
+        self.held_ids: list[str] = []
+
+    def __call__(self, line: str) -> None:
+        exit_ = _EXIT.match(line)
+        if exit_ is not None and not self.verbose and self.shown >= SMALL:
+            self.held[exit_["how"]] += 1
+            self.held_ids.append(exit_["agent"])
+            return
+        self.shown += exit_ is not None
+        if _TALLY.match(line) and self.held:
+            self.write(self.tally())
+        self.write(line)
+
+    def tally(self) -> str:
+        """One line for the exits not shown."""
+        n = sum(self.held.values())
+        hows = ", ".join(f"{k} {how.replace('was killed', 'killed')}" for how, k in self.held.most_common())
+        first = ", ".join(short_id(a) for a in self.held_ids[:3]) + ", ..." * (n > 3)
+        return f"and {n} more agents did not exit 0 ({first}): {hows} (--verbose shows each)"

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import signal
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from bus.clock import ClockKind
 from bus.options import error_line, in_range, wait_seconds
@@ -22,12 +23,16 @@ from cli.options import (
     add_json,
     add_out,
     add_topology,
+    add_verbose,
     faults_of,
     initial_state_of,
     topology_and_document,
 )
-from cli.printing import Progress, print_faults, print_realtime, print_run, print_verification
+from cli.printing import print_faults, print_realtime, print_run, print_verification, wrote_line
 from cli.recordings import draw_from_recording
+
+if TYPE_CHECKING:
+    from cli.progress import RunProgress
 
 speed = in_range(
     float, lambda v: 0 < v <= 1000 and math.isfinite(v), "a number in (0, 1000]"
@@ -48,6 +53,7 @@ def add_parsers(sub: Any) -> None:
     add_out(p, "summary, recording, figures and logs (default out/RUN)")
     add_force(p)
     add_json(p, "the run summary")
+    add_verbose(p, "a table of every agent")
     p.add_argument(
         "--live", nargs="?", type=int, const=8765, default=None, metavar="PORT",
         help="serve the running swarm to Foxglove on ws://127.0.0.1:PORT (default 8765; 0: any free port)",
@@ -115,12 +121,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     listen = None if args.listen is None else listen_endpoint("--listen", args.listen)
     out = args.out if args.out is not None else Path("out") / run_id
     check_out_dir(out, runs=True, force=args.force, keep=args.credentials)
-    progress = Progress(topology.horizon) if sys.stderr.isatty() and not args.json else None
+    progress = None if args.json else _progress(topology.horizon, topology.n, clock, args.speed)
     opts = RunOptions(
         out=out, run_id=run_id, connect=args.connect, listen=listen, external=args.external,
         step_timeout=args.step_timeout, progress=progress, faults=faults.plan,
         max_silence=faults.max_silence, clock=clock, speed=args.speed, max_events=faults.max_events,
         secure=args.secure or args.tls, credentials=args.credentials, tls=args.tls, live=args.live,
+        **_phase_progress(RunOptions, progress),
     )  # fmt: skip
     try:
         check_credentials(opts, run_id, topology)  # before anything is written
@@ -128,6 +135,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     made = _prepare(out, args.force, args.credentials)
     signal.signal(signal.SIGTERM, _on_term)
+    if progress is not None:
+        progress.start()
     try:
         summary = run_swarm(topology, x0, topology.horizon, document, opts)
     except RunFailed as exc:
@@ -142,31 +151,37 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"etswarm: interrupted: stopped every process of run {run_id}", file=sys.stderr)
         return 130
     except ValueError as exc:  # found while setting up, before any process started
+        _end(progress)
         _undo(out, made, generated=opts.secure and args.credentials is None)
         raise UsageError(str(exc)) from None
-    _end(progress)
-    recording = Path(summary["recording"])
-    try:
-        with Staging(out) as stage:  # the summary and the figures appear together, or not at all
-            stage_run_outputs(stage, summary, None)
-            try:
-                mismatches = draw_from_recording(recording, stage.folder) if recording.is_file() else None
-            except UsageError as exc:  # the run itself is over and summarised: say so, and go on
-                print(f"etswarm: warning: no figures: {exc}", file=sys.stderr)
-                mismatches = None
-            stage.commit()
-    except UsageError as exc:
-        raise Failed(f"run {run_id}: {exc}") from None
-    if args.json:
-        print(json.dumps(summary))
+    finally:
+        _end(progress)
+    if args.json:  # the summary first: drawing the figures of a large swarm takes seconds
+        print(json.dumps(summary), flush=True)
     else:
-        print_run(summary, None)
+        print_run(summary, args.verbose)
         if faults.shown:
             print_faults(summary)
         if clock == ClockKind.REALTIME:
             print_realtime(summary, args.speed)
         print_verification(summary)
-        print(f"wrote {out}/summary.json, recording {recording} and figures in {out}/")
+        sys.stdout.flush()
+    recording = Path(summary["recording"])
+    drawing = None if args.json else _progress(topology.horizon, topology.n, clock, args.speed)
+    try:
+        with Staging(out) as stage:  # the summary and the figures appear together, or not at all
+            stage_run_outputs(stage, summary, None)
+            try:
+                mismatches = _draw(recording, stage.folder, drawing) if recording.is_file() else None
+            except UsageError as exc:  # the run itself is over and summarised: say so, and go on
+                print(f"etswarm: warning: no figures: {exc}", file=sys.stderr)
+                mismatches = None
+            names = sorted(p.name for p in stage.folder.iterdir())
+            stage.commit()
+    except UsageError as exc:
+        raise Failed(f"run {run_id}: {exc}") from None
+    if not args.json:
+        print(wrote_line(out, _written(out, names, recording, opts.secure and args.credentials is None)))
         if mismatches:
             print(f"warning: replaying the recording disagreed with {mismatches} broadcast(s)")
     if not summary["verification"]["ok"]:
@@ -197,6 +212,45 @@ def _undo(out: Path, made: list[Path], generated: bool) -> None:
     remove_dirs(made)
 
 
-def _end(progress: Progress | None) -> None:
+def _progress(t_end: float, n: int, clock: ClockKind, speed: float) -> RunProgress:
+    """The run's progress display on stderr (cli.progress)."""
+    from cli.progress import RunProgress
+
+    if clock != ClockKind.REALTIME:
+        return RunProgress(t_end)
+    from coordinator.realtime import start_lead
+
+    return RunProgress(t_end, speed=speed, lead=start_lead(n))
+
+
+def _phase_progress(options: type, progress: RunProgress | None) -> dict[str, Any]:
+    """``phase_progress=progress.phase`` for the launcher's options, if they take it."""
+    if progress is None or "phase_progress" not in {f.name for f in dataclasses.fields(options)}:
+        return {}
+    return {"phase_progress": progress.phase}
+
+
+def _draw(recording: Path, folder: Path, progress: RunProgress | None) -> int:
+    """The figures from the recording, with their progress display."""
+    if progress is None:
+        return draw_from_recording(recording, folder)
+    with progress.drawing(), progress:  # the phase first: the display opens on it
+        return draw_from_recording(recording, folder)
+
+
+def _written(out: Path, staged: list[str], recording: Path, credentials: bool) -> list[str]:
+    """What this run wrote in ``out``: the staged files, and the recording, logs and generated
+    credentials if there are any."""
+    names = [n for n in staged if not n.endswith(".png")]
+    if recording.is_file():
+        names.append(recording.name if recording.parent == out else str(recording))
+    if (out / "logs").is_dir() and any((out / "logs").iterdir()):
+        names.append("logs/")
+    if credentials and (out / "credentials").is_dir():
+        names.append("credentials/")
+    return names + [n for n in staged if n.endswith(".png")]
+
+
+def _end(progress: RunProgress | None) -> None:
     if progress is not None:
-        progress.done()
+        progress.stop()

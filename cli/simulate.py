@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from typing import Any
 
 from bus.clock import ClockKind
@@ -16,6 +17,7 @@ from cli.options import (
     add_json,
     add_out,
     add_topology,
+    add_verbose,
     faults_of,
     initial_state_of,
     topology_of,
@@ -30,6 +32,7 @@ def add_parsers(sub: Any) -> None:
     add_out(p, "write summary.json, events.jsonl and the figures here")
     add_force(p)
     add_json(p, "the run summary")
+    add_verbose(p, "a table of every agent")
     add_faults(p)
     p.set_defaults(handler=cmd_simulate)
 
@@ -53,24 +56,33 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     except EventBudgetExceeded as exc:
         raise UsageError(f"{topology.name}: {exc}") from None
     summary = build_summary(topology, ClockKind.EXACT, result.t_end, result.reports, links=result.links)
+    if args.json:  # the summary first: drawing the figures of a large swarm takes seconds
+        print(json.dumps(summary), flush=True)
+    else:
+        print_run(summary, args.verbose)
+        if faults.shown:
+            print_faults(summary)
+        sys.stdout.flush()
     if args.out is not None:
+        from cli.recordings import wrote_line
+        from recorder.figure_data import figure_data
         from recorder.plots import draw_figures
 
         events = [
             {"t": b.t, "agent": b.agent, "seq": b.seq, "x_hat": list(b.x_hat)} for b in result.broadcasts
         ]
+        crashed = {r.agent: r.crashed for r in result.reports if r.crashed is not None}
+        data = figure_data(
+            topology, result.traces, summary["trigger_times"], result.t_end, summary["t_sf"],
+            crashes=crashed, faults=plan,
+        )  # fmt: skip
         with Staging(args.out) as stage:  # all of them, or none
             stage_run_outputs(stage, summary, events)
-            draw_figures(
-                topology, result.traces, summary["trigger_times"], result.t_end, summary["t_sf"], stage.folder
-            )
+            draw_figures(data, stage.folder)
+            line = wrote_line(stage, args.out)
             if args.force:
                 clear_run(args.out)
             stage.commit()
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print_run(summary, args.out)
-        if faults.shown:
-            print_faults(summary)
+        if not args.json:
+            print(line)
     return 0
