@@ -105,11 +105,6 @@ class RunKeys:
         return f"{self.root}/alive/{role}/{ident}"
 
     @property
-    def faults(self) -> str:
-        """The recording's one channel of fault records (never published on the bus)."""
-        return f"{self.root}/faults"
-
-    @property
     def everything(self) -> str:
         return f"{self.root}/**"
 

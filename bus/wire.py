@@ -24,7 +24,7 @@ Rules of a decode (pydantic's strict mode, in its order):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
 import msgpack
@@ -153,19 +153,16 @@ def _number(v: Any, where: str) -> float:
     raise _Refused(where, "Input should be a valid number")
 
 
-def _at_least(v: float, lo: float, text: str, where: str) -> float:
-    if v < lo:
-        raise _Refused(where, f"Input should be greater than or equal to {text}")
-    return v
-
-
 def _time(v: Any, where: str) -> float:
     """A sim time: a number >= 0."""
-    return _at_least(_number(v, where), 0.0, "0", where)
+    x = _number(v, where)
+    if x < 0.0:
+        raise _Refused(where, "Input should be greater than or equal to 0")
+    return x
 
 
 def _wall(v: Any, where: str) -> float:
-    x = _at_least(_number(v, where), 0.0, "0", where)
+    x = _time(v, where)
     if x > MAX_WALL:
         raise _Refused(where, "Input should be less than or equal to 10000000000")
     return x
@@ -249,10 +246,6 @@ def decode_state(payload: bytes) -> State:
     return msg
 
 
-def _optional_ident(v: Any, where: str) -> str | None:
-    return None if v is None else _ident(v, where)
-
-
 def decode_grant(payload: bytes) -> Grant:
     """A grant on this agent's ``clock`` key, checked, or BadMessage."""
     data = unpack_map("GrantMsg", payload)
@@ -263,7 +256,7 @@ def decode_grant(payload: bytes) -> Grant:
             _choice(_field(data, "kind", "fire"), _GRANT_KINDS, "kind"),
             _time(_field(data, "t"), "t"),
             _int(_field(data, "seq"), 0, MAX_SEQ, "seq"),
-            _optional_ident(_field(data, "sender", None), "sender"),
+            _optional(_ident, _field(data, "sender", None), "sender"),
             _wall(_field(data, "wall"), "wall"),
         )
         _no_extra(data, _GRANT)
@@ -272,16 +265,8 @@ def decode_grant(payload: bytes) -> Grant:
     return msg
 
 
-def _optional_wall(v: Any, where: str) -> float | None:
-    return None if v is None else _wall(v, where)
-
-
-def _optional_number(v: Any, where: str) -> float | None:
-    return None if v is None else _number(v, where)
-
-
-def _optional_choice(v: Any, choices: tuple[str, ...], where: str) -> str | None:
-    return None if v is None else _choice(v, choices, where)
+def _optional(check: Callable[..., Any], v: Any, *args: Any) -> Any:
+    return None if v is None else check(v, *args)
 
 
 def decode_control(payload: bytes) -> Control:
@@ -292,7 +277,7 @@ def decode_control(payload: bytes) -> Control:
             _choice(_field(data, "kind"), _CONTROL_KINDS, "kind"),
             _positive(_field(data, "t_end"), "t_end"),
             _wall(_field(data, "wall"), "wall"),
-            _optional_wall(_field(data, "t0", None), "t0"),
+            _optional(_wall, _field(data, "t0", None), "t0"),
             _positive(_field(data, "speed", 1.0), "speed"),
         )
         _no_extra(data, _CONTROL)
@@ -307,11 +292,11 @@ def decode_plan(payload: bytes) -> Answer:
     try:
         msg = Answer(
             _choice(_field(data, "cause"), _CAUSE_KINDS, "cause"),
-            _optional_ident(_field(data, "cause_agent"), "cause_agent"),
+            _optional(_ident, _field(data, "cause_agent"), "cause_agent"),
             _int(_field(data, "cause_seq"), 0, MAX_SEQ, "cause_seq"),
-            _optional_number(_field(data, "t_next"), "t_next"),
-            _optional_choice(_field(data, "next_kind", None), _NEXT_KINDS, "next_kind"),
-            _optional_ident(_field(data, "next_sender", None), "next_sender"),
+            _optional(_number, _field(data, "t_next"), "t_next"),
+            _optional(_choice, _field(data, "next_kind", None), _NEXT_KINDS, "next_kind"),
+            _optional(_ident, _field(data, "next_sender", None), "next_sender"),
             _int(_field(data, "next_seq", 0), 0, MAX_SEQ, "next_seq"),
             _wall(_field(data, "wall"), "wall"),
         )

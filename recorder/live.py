@@ -4,14 +4,16 @@ Sans-io (the shell is :mod:`recorder.live_server`): fed the decoded messages the
 it answers with :class:`Frame` s, each a message for one Foxglove channel at a sim time. Rules:
 
 1. Every accepted broadcast of agent i gives a frame on ``/agent/<i>/state`` (its seq, stamp,
-   x_hat and the gauge-transformed sigma_i x_hat, the quantity that reaches consensus) and one on
+   x_hat, wall and the gauge-transformed sigma_i x_hat, the quantity that reaches consensus: the
+   recording's message on that topic, :mod:`recorder.topics`) and one on
    ``/swarm`` (broadcasts so far, and the consensus error of the last broadcasts:
    max_i ||sigma_i x_hat_i - mean_j sigma_j x_hat_j||, or - w0 with a leader; docs/design.md).
 2. A broadcast is accepted by the receivers' own rule (:func:`agents.acceptance.refuse_state`):
    a seq not above the agent's last, a wrong dimension, a stamp before its last or past the
    horizon is counted in ``/swarm``'s ``rejected`` and shown nowhere else.
 3. Every fault record (a receiver's claim about its own inbox) adds to ``/faults``: copies
-   dropped, delayed, stale per receiver and in all, and the crashes.
+   dropped, delayed, stale in all, and the crashes, at the time it happened (a stale copy's
+   apply time, else the stamp).
 4. A summary (an agent's end of run) gives ``/agent/<i>/timing``: its broadcasts, and on the
    real-time clock its lateness and delivery delay (p50, p99, max, in ms).
 5. Frames carry sim time in ns: the player's timeline is the run's, on every clock.
@@ -28,51 +30,8 @@ import numpy as np
 from agents.acceptance import refuse_state
 from bus.data import JSONObject
 from bus.messages import FaultMsg, StateMsg, SummaryMsg
+from recorder.schemas import SCHEMAS
 from topology.model import Topology
-
-STATE_SCHEMA: JSONObject = {
-    "type": "object",
-    "title": "etswarm.AgentState",
-    "properties": {
-        "t": {"type": "number", "description": "sim time of the broadcast (s)"},
-        "seq": {"type": "integer"},
-        "x_hat": {"type": "array", "items": {"type": "number"}},
-        "sigma_x_hat": {"type": "array", "items": {"type": "number"}},
-    },
-}
-SWARM_SCHEMA: JSONObject = {
-    "type": "object",
-    "title": "etswarm.Swarm",
-    "properties": {
-        "t": {"type": "number"},
-        "broadcasts": {"type": "integer"},
-        "consensus_error": {"type": "number"},
-        "rejected": {"type": "integer"},
-        "agent": {"type": "string", "description": "the agent that broadcast"},
-    },
-}
-FAULTS_SCHEMA: JSONObject = {
-    "type": "object",
-    "title": "etswarm.Faults",
-    "properties": {
-        "t": {"type": "number"},
-        "dropped": {"type": "integer"},
-        "delayed": {"type": "integer"},
-        "stale": {"type": "integer"},
-        "crashed": {"type": "integer"},
-        "receiver": {"type": "string", "description": "whose inbox the record is about"},
-    },
-}
-TIMING_SCHEMA: JSONObject = {
-    "type": "object",
-    "title": "etswarm.AgentTiming",
-    "properties": {
-        "broadcasts": {"type": "integer"},
-        "lateness_ms": {"type": "object"},
-        "delivery_delay_ms": {"type": "object"},
-        "crashed": {"type": ["number", "null"]},
-    },
-}
 
 _FAULT_FIELD = {"drop": "dropped", "delay": "delayed", "stale": "stale", "crash": "crashed"}
 
@@ -91,12 +50,24 @@ class Frame:
 
 
 def schema_of(topic: str) -> JSONObject:
-    """The JSON schema of a live channel (Foxglove plots its numbers without configuration)."""
+    """The JSON schema of a live channel: the recording's channel of the same topic has it too
+    (Foxglove plots its numbers without configuration)."""
+    return SCHEMAS[kind_of(topic)][1]
+
+
+def kind_of(topic: str) -> str:
+    """The kind of a live channel (its schema's key in :data:`recorder.schemas.SCHEMAS`)."""
     if topic == "/swarm":
-        return SWARM_SCHEMA
+        return "swarm"
     if topic == "/faults":
-        return FAULTS_SCHEMA
-    return TIMING_SCHEMA if topic.endswith("/timing") else STATE_SCHEMA
+        return "faults"
+    return "timing" if topic.endswith("/timing") else "state"
+
+
+def fault_time(kind: str, t: float, t_apply: float | None) -> float:
+    """When a fault record's event happened: a stale copy was discarded at its apply time; a
+    drop, a delay and a crash happened at the stamp."""
+    return t_apply if kind == "stale" and t_apply is not None else t
 
 
 def _quantiles(values: list[float]) -> JSONObject:
@@ -155,7 +126,8 @@ class LiveView:
         gauged = self.sigma[i] * np.asarray(msg.x_hat, dtype=np.float64)
         self.gauged[i] = gauged
         self.heard[i] = True
-        state = {"t": msg.t, "seq": msg.seq, "x_hat": list(msg.x_hat), "sigma_x_hat": gauged.tolist()}
+        state = {"seq": msg.seq, "t": msg.t, "x_hat": list(msg.x_hat), "wall": msg.wall,
+                 "sigma_x_hat": gauged.tolist()}  # fmt: skip
         swarm = {
             "t": msg.t, "broadcasts": self.broadcasts, "consensus_error": self.consensus_error(),
             "rejected": self.rejected, "agent": agent,
@@ -164,11 +136,16 @@ class LiveView:
 
     def on_fault(self, receiver: str, msg: FaultMsg) -> list[Frame]:
         """Rule 3."""
-        if receiver not in self.index or not math.isfinite(msg.t) or not 0.0 <= msg.t <= self.t_end:
+        t = fault_time(msg.kind, msg.t, msg.t_apply)
+        if receiver not in self.index or not math.isfinite(t) or not 0.0 <= t <= self.t_end:
             self.rejected += 1
             return []
-        self.faults[_FAULT_FIELD[msg.kind]] += 1
-        return [Frame("/faults", {"t": msg.t, **self.faults, "receiver": receiver}, msg.t)]
+        return [self.count_fault(receiver, msg.kind, t)]
+
+    def count_fault(self, receiver: str, kind: str, t: float) -> Frame:
+        """A fault record taken (``t``: when it happened): the running totals on ``/faults``."""
+        self.faults[_FAULT_FIELD[kind]] += 1
+        return Frame("/faults", {"t": t, **self.faults, "receiver": receiver}, t)
 
     def on_summary(self, agent: str, msg: SummaryMsg) -> list[Frame]:
         """Rule 4 (at the agent's end: its crash time or the horizon)."""

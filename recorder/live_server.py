@@ -3,7 +3,8 @@
 The shell around :class:`recorder.live.LiveView`. It joins the run like the recorder (the run
 description from the coordinator's ``run`` queryable), listens to every agent's state, fault and
 summary keys, and logs each frame to a Foxglove channel of the same topic, at sim time, with a
-JSON schema (foxglove-sdk's server; subprotocol ``foxglove.sdk.v1``). A player connects to
+JSON schema (foxglove-sdk's server; subprotocol ``foxglove.sdk.v1``): the recording's topics and
+schemas (:mod:`recorder.topics`, :mod:`recorder.schemas`), so one layout serves both. A player connects to
 ``ws://HOST:PORT`` (Foxglove: "Open connection", Foxglove WebSocket). It serves until the run is
 done or its coordinator has gone, then ``linger`` seconds more (so a player can still look),
 and stops; every wait is bounded. ``python -m recorder.live_server`` is its entry point.

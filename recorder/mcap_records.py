@@ -54,6 +54,15 @@ class Msg(NamedTuple):
     channel_id: int
     log_time: int
     data: bytes
+    publish_time: int = 0
+
+
+class ChunkInfo(NamedTuple):
+    """A chunk, told before its records: its compression and sizes (as its chunk index has them)."""
+
+    compression: str
+    compressed_size: int
+    uncompressed_size: int
 
 
 class _Damaged(Exception):
@@ -106,8 +115,9 @@ class _Budget:
             )
 
 
-def records(path: Path) -> Iterator[McapRecord | Msg]:
-    """Every complete record in file order, chunks opened (module docstring for the bounds)."""
+def records(path: Path) -> Iterator[McapRecord | Msg | ChunkInfo]:
+    """Every complete record in file order, chunks opened, each chunk told first by a
+    :class:`ChunkInfo` (module docstring for the bounds)."""
     budget = _Budget()
     with path.open("rb") as f:
         if f.read(len(MAGIC)) != MAGIC:
@@ -147,8 +157,8 @@ def _parse(opcode: int, body: bytes | memoryview, top: bool) -> McapRecord | Msg
     """One record from its body; None for a kind this reader skips (indexes, statistics)."""
     try:
         if opcode == Opcode.MESSAGE:
-            channel, _seq, log_time, _publish = _MESSAGE.unpack_from(body)
-            return Msg(channel, log_time, bytes(body[_MESSAGE.size :]))
+            channel, _seq, log_time, publish = _MESSAGE.unpack_from(body)
+            return Msg(channel, log_time, bytes(body[_MESSAGE.size :]), publish)
         stream = _ExactStream(_Bytes(body))  # type: ignore[arg-type]  # it reads, like a file
         record: McapRecord
         if opcode == Opcode.CHANNEL:
@@ -173,7 +183,7 @@ def _parse(opcode: int, body: bytes | memoryview, top: bool) -> McapRecord | Msg
     return None  # header, indexes, statistics, attachments, data end: nothing this reader needs
 
 
-def _chunk(body: bytes, budget: _Budget) -> Iterator[McapRecord | Msg]:
+def _chunk(body: bytes, budget: _Budget) -> Iterator[McapRecord | Msg | ChunkInfo]:
     """The records inside a chunk, decompressed as they are read (memory: the largest record,
     not the chunk). Its declared size is checked before anything is decompressed, and no more
     than that size is ever decompressed, whatever the compressed frame claims. A chunk found
@@ -196,6 +206,7 @@ def _chunk(body: bytes, budget: _Budget) -> Iterator[McapRecord | Msg]:
         stream = _Bytes(compressed)
     else:
         raise _Damaged()
+    yield ChunkInfo(compression, data_len, size)
     got, check = 0, 0
     try:
         while got < size:

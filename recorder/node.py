@@ -5,23 +5,25 @@ Rules:
 1. Fetch the run description from ``run`` (retrying until a timeout), open the file, write
    the description as metadata, subscribe to ``etswarm/<run>/**``, declare
    ``alive/recorder/<run>``.
-2. Every message is written on its key's channel. A message refused is written to
-   ``<key>/rejected`` with the reason and counted, never as a broadcast: one that fails its
+2. Every message is written on its key's stable topic, at its sim time (:mod:`recorder.timeline`,
+   :mod:`recorder.topics`). A message refused is written to ``<topic>/rejected`` with the reason
+   and counted, never as a broadcast: one that fails its
    schema (a ``wall`` outside [0, 1e10] s, so every MCAP time fits its 64 bits), a state a
    receiver would refuse (:func:`agents.acceptance.refuse_state`, within the horizon and not
    before the sender's last), a summary the coordinator would refuse
    (:func:`agents.acceptance.refuse_summary`: before the stop, a second one, the wrong
    dimension), a fault record beyond what its receiver can claim
    (:class:`recorder.verify.FaultClaims`). Fault records (``agent/<id>/fault``) go on one
-   ``faults`` channel, each with the receiver named; one naming a broadcast not recorded yet
-   is held until it is (bounded), and refused if it never is.
+   ``/fault_records`` channel, each with the receiver named; one naming a broadcast not
+   recorded yet is held until it is (bounded), and refused if it never is.
 3. The file is flushed at least every ``flush_interval`` seconds: a crash loses at most the
-   chunk in progress.
+   messages held for the chunk in progress (:mod:`recorder.mcap_writer`).
 4. After ``control`` stop, once every agent's summary is in (or ``finish_timeout`` passed),
    verify per agent that the recorded broadcasts equal its sent count with seqs 1..N, write
    the verification as metadata and publish it on ``recorder/report``; then go on recording
    until ``control`` done (bounded), so that the file holds every message of the run and
-   closing the session cannot lose the report. Then close the file.
+   closing the session cannot lose the report. Then write the derived x(t) channels
+   (:mod:`recorder.derived`, bounded) and close the file.
 5. If the coordinator's token vanishes before ``done`` (its process was killed), close the
    file with what it holds and fail naming the cause: the recorder never waits forever.
 6. A write that fails (a full disk) ends the recording with the cause and the file named, in
@@ -31,7 +33,6 @@ Rules:
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import time
 from collections import Counter
@@ -40,7 +41,7 @@ from pathlib import Path
 
 from agents.acceptance import come, refuse_state, refuse_summary
 from bus.data import JSONObject
-from bus.keys import RunKeys
+from bus.keys import KeyParts, RunKeys
 from bus.messages import (
     BadMessage,
     ControlMsg,
@@ -56,7 +57,16 @@ from bus.messages import (
     encode,
 )
 from bus.transport import Bus, ask
-from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
+from recorder.mcap_writer import (
+    RECORDING_FORMAT,
+    RECORDING_METADATA,
+    RUN_METADATA,
+    VERIFICATION_METADATA,
+    RecordingWriter,
+    metadata_text,
+)
+from recorder.schemas import ERROR
+from recorder.timeline import Timeline, fault_data, topology_of
 from recorder.verify import FAULT_NOTE, FaultClaims, crashes_of, neighbours_of, verify_counts
 
 # The message model of each kind of key: agent/<id>/<kind>, and the run's own clock/control.
@@ -126,7 +136,7 @@ class RecorderNode:
 
     def run(self) -> JSONObject:
         keys = self.keys
-        run = fetch_run(self.bus, keys, self.run_timeout)
+        run = self.run_doc = fetch_run(self.bus, keys, self.run_timeout)
         agents = [str(a) for a in run["agents"]]
         self.dimension = int((run.get("topology") or {}).get("dimension", 0)) or None
         self.t_end = float(run["t_end"])
@@ -134,7 +144,7 @@ class RecorderNode:
         self.crashes = crashes_of(run.get("faults"))
         self.claims = FaultClaims(neighbours_of(agents, run.get("topology")), self.crashes, self.t_end)
         self._last: dict[str, tuple[int, float]] = {}
-        self._held: dict[str, list[tuple[int, JSONObject, int, int]]] = {}  # by sender
+        self._held: dict[str, list[tuple[int, JSONObject, int]]] = {}  # by sender: (seq, record, received)
         self._holding: dict[tuple[str, str], int] = {}  # held per (receiver, sender)
         self._stopped = False
         self._t0: float | None = None
@@ -147,7 +157,9 @@ class RecorderNode:
         except OSError as exc:
             raise RecorderSetupError(f"cannot write {self.out}: {exc.strerror}") from None
         try:
-            writer.metadata(RUN_METADATA, {k: json.dumps(v) for k, v in run.items()})
+            writer.metadata(RUN_METADATA, {k: metadata_text(v) for k, v in run.items()})
+            writer.metadata(RECORDING_METADATA, RECORDING_FORMAT)
+            self.timeline = Timeline(writer, run, *topology_of(run))
             return self._record_run(writer, agents)
         except OSError as exc:  # ENOSPC, EIO: say which, and which file
             why = f"cannot write {self.out}: {exc.strerror or exc}"
@@ -188,42 +200,45 @@ class RecorderNode:
             if stopped_at is not None and (len(sent) == len(agents) or waited > self.finish_timeout):
                 break
             if self._coordinator_lost:
+                why = f"the coordinator of run '{keys.run_id}' left before the run was done"
+                self.timeline.log(ERROR, why)
                 writer.flush()
-                raise RecorderFailed(
-                    f"the coordinator of run '{keys.run_id}' left before the run was done; "
-                    f"{self.out} holds what was recorded"
-                )
+                raise RecorderFailed(f"{why}; {self.out} holds what was recorded")
             # Work in batches: whatever arrived since the last look. Off the critical path,
             # a short sleep when idle costs less than a wake-up per message.
             batch = drain()
             if not batch:
                 time.sleep(self.poll_interval)
-            for key, payload, log_ns in batch:
-                control = self._record(writer, key, payload, log_ns, seqs, sent)
+            for key, payload, receive_ns in batch:
+                control = self._record(key, payload, receive_ns, seqs, sent)
                 if control == "stop" and stopped_at is None:
                     stopped_at = time.monotonic()
             if time.monotonic() - last_flush >= self.flush_interval:
-                writer.flush()
+                writer.flush(full=False)  # the newest sim time stays: a late message still fits
                 last_flush = time.monotonic()
-        self._refuse_held(writer)
+        self._refuse_held()
         verification = verify_counts(agents, seqs, sent)
         verification["rejected"] = self.rejected
         verification["complete"] = len(sent) == len(agents)
         stored = {k: v for k, v in verification.items() if k != "disagreement"}
-        writer.metadata(VERIFICATION_METADATA, {k: json.dumps(v) for k, v in stored.items()})
+        writer.metadata(VERIFICATION_METADATA, {k: metadata_text(v) for k, v in stored.items()})
+        unlike = self._unlike_summaries(sent)
         claims = {"recorded": self.faults, "refused": self.faults_refused, "note": FAULT_NOTE,
-                  "unlike_summaries": self._unlike_summaries(sent)}  # fmt: skip
-        writer.metadata(FAULTS_METADATA, {k: json.dumps(v) for k, v in claims.items()})
+                  "unlike_summaries": unlike}  # fmt: skip
+        writer.metadata(FAULTS_METADATA, {k: metadata_text(v) for k, v in claims.items()})
+        self.timeline.verified(verification, unlike)
         writer.flush()
         verification["recording"] = str(self.out)
         self.bus.publish(keys.recorder_report, encode(ReportMsg.model_validate(verification)))
         # Keep recording until ``done``: it is a message of the run like any other.
         deadline = time.monotonic() + self.finish_timeout
         while not self._done and not self._coordinator_lost and time.monotonic() < deadline:
-            for key, payload, log_ns in drain():
-                self._record(writer, key, payload, log_ns, seqs, sent)
+            for key, payload, receive_ns in drain():
+                self._record(key, payload, receive_ns, seqs, sent)
             time.sleep(self.poll_interval)
-        self._refuse_held(writer)
+        self._refuse_held()
+        silence = self.run_doc.get("max_silence")
+        self.timeline.derive(None if silence is None else float(silence))
         return verification
 
     def _check_state(self, agent: str, msg: StateMsg) -> None:
@@ -281,40 +296,33 @@ class RecorderNode:
                                    f"{claimed} {name}")  # fmt: skip
         return out
 
-    def _release(self, writer: RecordingWriter, sender: str, seq: int) -> None:
+    def _release(self, sender: str, seq: int) -> None:
         """Write the held fault records that name ``sender``'s broadcasts up to ``seq``."""
         held = self._held[sender]
         for item in [h for h in held if h[0] <= seq]:
             held.remove(item)
-            _, data, log_ns, wall_ns = item
+            _, data, wall_ns = item
             self._holding[(str(data["receiver"]), sender)] -= 1
-            writer.add(self.keys.faults, "fault", data, log_ns, wall_ns, 0)
+            self.timeline.fault(data, wall_ns)
             self.faults += 1
             self._fault_counts[(str(data["receiver"]), sender, str(data["kind"]))] += 1
         if not held:
             del self._held[sender]
 
-    def _refuse_held(self, writer: RecordingWriter) -> None:
+    def _refuse_held(self) -> None:
         """Fault records whose broadcast never came are refused, as claims beyond the record."""
         for sender, held in self._held.items():
-            for seq, data, log_ns, _ in held:
+            for seq, data, wall_ns in held:
                 self.rejected += 1
                 self.faults_refused += 1
                 why = f"{data['kind']} record of {sender}/{seq}, a broadcast not recorded"
-                key = self.keys.fault(str(data["receiver"]))
-                writer.add(f"{key}/rejected", "rejected", {"error": why, "size": 0, "head_hex": ""},
-                           log_ns, log_ns, 0)  # fmt: skip
+                who = str(data["receiver"])
+                self.timeline.rejected(KeyParts("fault", who), f"agent/{who}/fault", why, b"", wall_ns)
         self._held.clear()
         self._holding.clear()
 
     def _record(
-        self,
-        writer: RecordingWriter,
-        key: str,
-        payload: bytes,
-        log_ns: int,
-        seqs: dict[str, list[int]],
-        sent: dict[str, int],
+        self, key: str, payload: bytes, receive_ns: int, seqs: dict[str, list[int]], sent: dict[str, int]
     ) -> str | None:
         """Write one message; the kind of a control message (start, stop, done), else None."""
         where = self.keys.parse(key)
@@ -325,8 +333,8 @@ class RecorderNode:
         agent = where.agent or ""
         held = False
         try:
-            if not 0 <= log_ns <= MAX_NS:  # the router's stamp: refused, never clamped
-                log_ns = time.time_ns()
+            if not 0 <= receive_ns <= MAX_NS:  # the router's stamp: refused, never clamped
+                receive_ns = time.time_ns()
                 raise BadMessage("a receive time outside MCAP's 64-bit nanoseconds")
             msg = decode(model, payload)
             if isinstance(msg, StateMsg):
@@ -338,36 +346,38 @@ class RecorderNode:
         except BadMessage as exc:
             self.rejected += 1
             self.faults_refused += kind == "fault"
-            writer.add(f"{key}/rejected", "rejected",
-                       {"error": str(exc), "size": len(payload), "head_hex": payload[:32].hex()},
-                       log_ns, log_ns, 0)  # fmt: skip
+            self.timeline.rejected(where, key[len(self.keys.root) + 1 :], str(exc), payload, receive_ns)
             return None
-        data = msg.model_dump()
-        wall_ns = int(data["wall"] * 1e9)  # bounded by the schema: 0 <= wall <= MAX_WALL
-        seq = 0
+        timeline = self.timeline
         if isinstance(msg, StateMsg):
-            seq = msg.seq
             if agent in seqs:
-                seqs[agent].append(seq)
+                seqs[agent].append(msg.seq)
+            timeline.state(agent, msg, receive_ns, self.rejected)
+            if self._held and agent in self._held:
+                self._release(agent, msg.seq)
         elif isinstance(msg, SummaryMsg):
             sent[agent] = msg.broadcasts
             self._links[agent] = msg.links
+            timeline.summary(agent, msg, receive_ns)
         elif isinstance(msg, FaultMsg):
-            key, data = self.keys.faults, {"receiver": agent, **data}
+            data = fault_data(agent, msg)
             if held:
                 sender = msg.sender or ""
-                self._held.setdefault(sender, []).append((msg.seq, data, log_ns, wall_ns))
+                self._held.setdefault(sender, []).append((msg.seq, data, receive_ns))
                 self._holding[(agent, sender)] = self._holding.get((agent, sender), 0) + 1
                 return None
             self.faults += 1
             self._fault_counts[(agent, msg.sender or "", msg.kind)] += 1
-        elif isinstance(msg, GrantMsg) and msg.kind == "crash" and msg.agent == agent:
-            self._crash_granted.add(agent)
-        writer.add(key, kind, data, log_ns, wall_ns, seq)
-        if isinstance(msg, StateMsg) and self._held and agent in self._held:
-            self._release(writer, agent, msg.seq)
+            timeline.fault(data, receive_ns)
+        elif isinstance(msg, GrantMsg):
+            if msg.kind == "crash" and msg.agent == agent:
+                self._crash_granted.add(agent)
+            timeline.grant(agent, msg, receive_ns)
+        elif isinstance(msg, PlanMsg):
+            timeline.plan(agent, msg.model_dump(), receive_ns)
         if not isinstance(msg, ControlMsg):
             return None
+        timeline.control(msg, receive_ns)
         if msg.kind == "start" and self._t0 is None:
             self._t0, self._speed = msg.t0, msg.speed
         self._stopped = self._stopped or msg.kind == "stop"

@@ -188,7 +188,7 @@ def _recording(
         elif run is not None:
             writer.metadata(RUN_METADATA, {k: json.dumps(v) for k, v in run.items()})
         for k, (agent, msg) in enumerate(states or [], start=1):
-            writer.add(f"etswarm/r/agent/{agent}/state", "state", msg, k, k, k)
+            writer.add(f"/agent/{agent}/state", "state", msg, k, k, k)
         if raw_message is not None:
             topic, data = raw_message
             writer.add(topic, "state", _state(), 1, 1, 1)  # registers the channel
@@ -422,18 +422,19 @@ CASES = [
         _recording({k: v for k, v in RUN.items() if k != "t_end"}),
         "'t_end' is missing",
     ),
-    Case("inspect-run-not-json", _recording(raw_run={"run_id": "{nope"}), "'run_id' is not JSON"),
+    Case("inspect-run-not-json", _recording(raw_run={"t_end": "{nope"}), "'t_end' is not JSON"),
+    Case("inspect-run-id-not-a-key", _recording({**RUN, "run_id": "a/b"}), "'run_id' is not a run id"),
     Case("inspect-verification-a-list", _recording(RUN, verification={"ok": "[1]"}), "verification"),
     Case(
         "inspect-message-not-json",
-        _recording(RUN, raw_message=("etswarm/r/agent/1/state", b"{x")),
+        _recording(RUN, raw_message=("/agent/1/state", b"{x")),
         "not JSON",
     ),
     Case("inspect-state-missing-fields", _recording(RUN, states=[("1", {"seq": 1})]), "not a StateMsg"),
     Case(
         "inspect-state-topic-not-an-agent",
         _recording(RUN, raw_message=("etswarm/r/state", b"{}")),
-        "is not an agent's key",
+        "is not an agent's topic",
     ),
     Case(
         "report-x-hat-of-1-entry",
@@ -511,9 +512,10 @@ def _full_recording(path: Path) -> None:
     writer.metadata(RUN_METADATA, {k: json.dumps(v) for k, v in RUN.items()})
     for k, b in enumerate(result.broadcasts, start=1):
         msg = {"seq": b.seq, "t": b.t, "x_hat": list(b.x_hat), "wall": 0.0}
-        writer.add(f"etswarm/r/agent/{b.agent}/state", "state", msg, k, k, b.seq)
+        writer.add(f"/agent/{b.agent}/state", "state", msg, k, k, b.seq)
         if k % 7 == 0:
-            writer.add("etswarm/r/control", "control", {"kind": "start", "t_end": 1.0, "wall": 0.0}, k, k, 0)
+            start = {"kind": "start", "t_end": 1.0, "wall": 0.0}
+            writer.add("/coordinator/control", "control", start, k, k, 0)
         if k % 25 == 0:
             writer.flush()
     n = str(len(result.broadcasts))

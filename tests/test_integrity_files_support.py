@@ -53,24 +53,29 @@ def recording(
     verification: dict[str, Any] | None = None,
     many_topics: int = 0,
 ) -> Path:
-    """A recording written by the recorder's own writer, with the given parts (as they are)."""
-    from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
+    """A recording written by the recorder's own writer, on the recorder's topics, with the given
+    parts (as they are; log time k ns for the k-th state, 1 ms for the rest)."""
+    from recorder import mcap_io as io
+
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    writer = RecordingWriter(path)
-    writer.metadata(RUN_METADATA, {k: json.dumps(v) for k, v in (run or RUN).items()})
-    root = f"etswarm/{RUN_ID}"
+    writer = io.RecordingWriter(path)
+    # strings plain, the rest as JSON, as the recorder writes them (a string where a number
+    # belongs stays a string, so that the reader's type checks see it)
+    plain = ("run_id", "clock", "security")
+    writer.metadata(io.RUN_METADATA, {k: v if k in plain else json.dumps(v) for k, v in (run or RUN).items()})
+    writer.metadata(io.RECORDING_METADATA, io.RECORDING_FORMAT)
     for k, (agent, msg) in enumerate(states or [], start=1):
-        writer.add(f"{root}/agent/{agent}/state", "state", msg, k, k, int(msg.get("seq", 0)))
+        writer.add(f"/agent/{agent}/state", "state", msg, k, k, int(msg.get("seq", 0)))
     for agent, msg in (summaries or {}).items():
-        writer.add(f"{root}/agent/{agent}/summary", "summary", msg, 10**6, 10**6, 0)
+        writer.add(f"/agent/{agent}/summary", "summary", msg, 10**6, 10**6, 0)
     for msg in faults or []:
-        writer.add(f"{root}/faults", "fault", msg, 10**6, 10**6, 0)
+        writer.add("/fault_records", "fault", msg, 10**6, 10**6, 0)
     for k in range(many_topics):  # a long topics list: output larger than a pipe's buffer
         refused = {"error": "x", "size": 0, "head_hex": ""}
-        writer.add(f"{root}/agent/{k}/plan/rejected", "rejected", refused, 1, 1, 0)
+        writer.add(f"/agent/{k}/plan/rejected", "rejected", refused, 1, 1, 0)
     if verification is not None:
-        writer.metadata(VERIFICATION_METADATA, {k: json.dumps(v) for k, v in verification.items()})
+        writer.metadata(io.VERIFICATION_METADATA, {k: io.metadata_text(v) for k, v in verification.items()})
     writer.close()
     return path
 
@@ -99,7 +104,7 @@ def bomb(
     out = bytearray(b"\x89MCAP0\r\n")
     out += _record(Header(profile="", library="test"))
     out += _record(Metadata(name="etswarm.run", metadata={k: json.dumps(v) for k, v in RUN.items()}))
-    topic = f"etswarm/{RUN_ID}/agent/1/{kind}"
+    topic = f"/agent/1/{kind}"
     out += _record(Channel(id=1, schema_id=0, topic=topic, message_encoding="json", metadata={"kind": kind}))
     head = struct.pack("<QQQII", 0, 0, declared, 0, 4) + b"zstd" + struct.pack("<Q", len(compressed))
     body = head + compressed

@@ -31,6 +31,7 @@ from faults.plan import FaultPlan
 from recorder.mcap_io import Recording, read_recording
 from recorder.node import RecorderNode
 from recorder.replay import replay
+from recorder.topics import rejected_topic
 from topology import load_topology
 from topology.initial import initial_states
 from topology.load import effective_document, load_document
@@ -52,7 +53,10 @@ class Attacked:
     states_of_1: list[int] = field(default_factory=list)
 
     def rejected_on(self, key: str) -> int:
-        return self.recording.topic_counts[f"{key}/rejected"]
+        """Messages refused on ``key`` (on its topic's ``/rejected`` channel)."""
+        parts = KEYS.parse(key)
+        assert parts is not None, key
+        return self.recording.topic_counts[rejected_topic(parts)]
 
 
 def _summary(broadcasts: int, d: int = 3, **extra: Any) -> dict[str, Any]:
@@ -276,7 +280,7 @@ def test_twenty_thousand_forged_fault_records_claim_at_most_one_per_copy(tmp_pat
 def _faults_metadata(path: Path) -> dict[str, Any]:
     with path.open("rb") as f:
         meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
-    return {k: json.loads(v) for k, v in meta["etswarm.faults"].items()}
+    return {k: v if k == "note" else json.loads(v) for k, v in meta["etswarm.faults"].items()}  # note: plain
 
 
 def test_an_honest_run_with_faults_keeps_every_fault_record_and_they_agree_with_the_summaries(

@@ -108,7 +108,8 @@ def test_a_foxglove_client_sees_every_broadcast_of_a_live_run_as_the_recording_h
 ) -> None:
     """Every recorded broadcast reaches the client once on /agent/<id>/state at its sim time (ns),
     /swarm counts them and carries the consensus error of the last broadcasts, each agent's
-    timing arrives at its end, and nothing is rejected."""
+    timing arrives at its end, and nothing is rejected; the recording has the same messages on the
+    same topics (one layout for both)."""
     summary, lines = _live_run(clock, tmp_path, node_modules)
     rec = read_recording(Path(summary["recording"]))
     recorded = sorted((a, m["seq"], m["t"], tuple(m["x_hat"])) for a, m in rec.states)
@@ -134,6 +135,28 @@ def test_a_foxglove_client_sees_every_broadcast_of_a_live_run_as_the_recording_h
     assert {a: t["broadcasts"] for a, t in timing.items()} == summary["broadcasts"]
     if clock == "realtime":
         assert all(t["lateness_ms"]["p99"] is not None for t in timing.values())
+    # One layout for both: the recording has the live view's channels, with the same messages.
+    derived = ["/swarm", *(f"/agent/{a}/timing" for a in PAPER.agents)]
+    in_file = _recorded(Path(summary["recording"]), derived)
+    assert {topic for topic, _ in in_file} == set(derived)
+    assert {topic.split("/")[2]: m for topic, m in in_file if topic.endswith("/timing")} == timing
+    got = [m for topic, m in in_file if topic == "/swarm"]
+    if clock == "virtual":  # after the initial broadcasts (all at t = 0, in any order), one at a time
+        n = PAPER.n
+        assert got[n:] == swarm[n:] and sorted(m["agent"] for m in got[:n]) == sorted(PAPER.agents)
+    else:
+        assert sorted(m["broadcasts"] for m in got) == [m["broadcasts"] for m in swarm]
+    states_seen = {(ln["message"]["seq"], ln["topic"]): ln["message"] for ln in states}
+    for topic, m in _recorded(Path(summary["recording"]), [f"/agent/{a}/state" for a in PAPER.agents]):
+        assert states_seen[(m["seq"], topic)] == m  # sigma_x_hat and wall included
+
+
+def _recorded(path: Path, topics: list[str]) -> list[tuple[str, dict[str, Any]]]:
+    """The recording's messages on ``topics``, in log-time order, as (topic, message)."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as f:
+        return [(c.topic, json.loads(m.data)) for _, c, m in make_reader(f).iter_messages(topics=topics)]
 
 
 def test_run_live_serves_the_whole_run_and_says_where(tmp_path: Path) -> None:

@@ -78,10 +78,10 @@ def test_a_recording_cut_short_keeps_every_flushed_message(tmp_path: Path) -> No
     writer = RecordingWriter(path, chunk_size=1 << 20)
     for k in range(1, 51):
         msg = {"seq": k, "t": 0.01 * k, "x_hat": [0.0, 1.0, 2.0], "wall": 0.0}
-        writer.add("etswarm/r/agent/1/state", "state", msg, k, k, k)
+        writer.add("/agent/1/state", "state", msg, k, k, k)
     writer.flush()
     writer.add(
-        "etswarm/r/agent/1/state", "state", {"seq": 51, "t": 1.0, "x_hat": [0, 0, 0], "wall": 0}, 51, 51, 51
+        "/agent/1/state", "state", {"seq": 51, "t": 1.0, "x_hat": [0, 0, 0], "wall": 0}, 51, 51, 51
     )
     crashed = tmp_path / "copy.mcap"
     crashed.write_bytes(path.read_bytes())  # the file as a crash would leave it: no footer
@@ -119,7 +119,7 @@ def test_report_of_a_recording_without_every_initial_broadcast_is_a_one_line_err
     writer = RecordingWriter(path)
     writer.metadata(RUN_METADATA, {k: json.dumps(v) for k, v in run.items()})
     first = {"seq": 1, "t": 0.0, "x_hat": [0.0, 0.0, 0.0], "wall": 0.0}
-    writer.add("etswarm/r/agent/1/state", "state", first, 1, 1, 1)
+    writer.add("/agent/1/state", "state", first, 1, 1, 1)
     writer.close()
     line = main_error(
         capsys, ["report", str(path), "--out", str(tmp_path / "fig")], "initial broadcast of agent 2"
