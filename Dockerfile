@@ -2,9 +2,12 @@ FROM python:3.11-slim
 WORKDIR /app
 COPY pyproject.toml README.md ./
 COPY topology topology
-COPY agents agents
-COPY coordinator coordinator
-COPY recorder recorder
 COPY bus bus
+COPY faults faults
+COPY security security
+COPY agents agents
+COPY recorder recorder
+COPY coordinator coordinator
+COPY cli cli
 RUN pip install --no-cache-dir .
 ENTRYPOINT []

@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+PACKAGES := topology bus faults security agents recorder coordinator cli
 
 .PHONY: demo test test-fast lint typecheck bench mutation clean
 
@@ -10,6 +11,9 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	# An editable install leaves the sources uncompiled; with PYTHONDONTWRITEBYTECODE set every
+	# agent process would compile them again (0.2 s of CPU and 1 MiB each, times a thousand).
+	$(BIN)/python -m compileall -q $(PACKAGES) > /dev/null
 	touch $(STAMP)
 
 # The paper's leaderless swarm as OS processes over zenoh: counts, verification, recording.

@@ -169,13 +169,15 @@ def make_run_document(
     }
 
 
-def timing_of(outcome: CoordinatorOutcome) -> dict[str, float | None]:
-    """Wall-clock figures of a run: joining, stepping, and per broadcast event (grant)."""
+def timing_of(outcome: CoordinatorOutcome, spawn_seconds: float | None = None) -> dict[str, float | None]:
+    """Wall-clock figures of a run: spawning (paced by the joins), the rest of the joining,
+    stepping, and per broadcast event (grant)."""
     walls = sorted(outcome.step_walls)
     handled = sum(s.handled for s in outcome.summaries.values())
     cpu = sum(s.handler_cpu_s for s in outcome.summaries.values())
     swarm_cpu = outcome.steps_cpu_seconds
     return {
+        "spawn_s": spawn_seconds,
         "join_s": outcome.join_seconds,
         "steps_s": outcome.steps_seconds,
         "events": len(walls),
@@ -248,6 +250,7 @@ def run_swarm(
         bus.close()
         raise ValueError(f"--out {opts.out}: cannot write ({exc.strerror or exc})") from None
     group = ProcessGroup(opts.out / "logs")
+    spawn_seconds: float | None = None
     coordinator.describe_absence = lambda agent: group.stopped(f"agent-{agent}")
     pauses = Pauses(group, opts.faults.pauses if opts.faults is not None else ())
     try:
@@ -260,6 +263,7 @@ def run_swarm(
             record += _member(folder, "recorder")
             group.start("recorder", record)
             shown = opts.phase_progress or (lambda _phase, _done, _total: None)
+            spawn_started = time.monotonic()
             window = spawn_window()
             for k, a in enumerate(topology.agents, 1):
                 wait_for_joins(coordinator, group, k - 1 - window, join_timeout)
@@ -270,6 +274,7 @@ def run_swarm(
                 proc = group.start(f"agent-{a}", argv)
                 coordinator.pids[a] = proc.pid
                 shown("spawning", k, topology.n)
+            spawn_seconds = time.monotonic() - spawn_started
             driver = coordinator.driver
 
             def watch() -> None:
@@ -308,7 +313,7 @@ def run_swarm(
         },
         rejected={a: outcome.summaries[a].rejected for a in topology.agents},
         wall_seconds=outcome.wall_seconds,
-        timing=timing_of(outcome),
+        timing=timing_of(outcome, spawn_seconds),
         max_rss_kb={a: outcome.summaries[a].max_rss_kb for a in topology.agents},
         rss_anon_kb={a: outcome.summaries[a].rss_anon_kb for a in topology.agents},
         **(realtime_figures(outcome, opts.speed) if opts.clock == "realtime" else {}),

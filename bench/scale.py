@@ -1,0 +1,271 @@
+"""Benchmark of swarm size: `etswarm run random-N` from 10 to 1000 agent processes (prints its
+figures, plots them, exits 1 if a target is missed).
+
+For each N, on the virtual clock (horizon ~120/N sim seconds, so that every size takes about
+a thousand events):
+
+- join time: from the command's start until every agent has joined (spawning, paced by the
+  joins, plus the rest of the joining; the summary's timing.spawn_s + timing.join_s);
+- memory while the swarm is up (sampled from /proc/<pid>/smaps_rollup every 2 s, the largest
+  total kept): PSS of all the run's processes, and each agent's private memory (Private_Clean
+  + Private_Dirty: what is its own, shared library pages excluded);
+- the virtual clock's wall time and the swarm's CPU time per event;
+- the trigger times against `simulate`, bit for bit.
+
+Then an idle swarm (all agents joined, the run never started: one agent of the topology is
+missing), for the CPU an idle agent costs; and the real-time clock at the largest N (the run
+completes and the recorder verifies every broadcast).
+
+Targets (issue 15): 1000 agents joined in under 120 s, total PSS under 12 GiB, private memory
+per agent under 12 MiB.
+
+`python bench/scale.py [--ns 10,50,...] [--realtime-n N] [--plot PATH]`
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bus.session import free_tcp_endpoint  # noqa: E402
+from tests.helpers import exact_trigger_times  # noqa: E402
+
+CLI = [sys.executable, "-m", "cli.main"]
+TARGET_JOIN_S, TARGET_PSS_GIB, TARGET_PRIVATE_MIB = 120.0, 12.0, 12.0
+
+
+def descendants(pid: int) -> list[int]:
+    """``pid`` and every process below it (from /proc's children lists)."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        try:
+            for task in os.listdir(f"/proc/{p}/task"):
+                with open(f"/proc/{p}/task/{task}/children") as f:
+                    todo.extend(int(c) for c in f.read().split())
+        except OSError:
+            continue
+    return out
+
+
+def memory_kb(pid: int) -> tuple[int, int, bool] | None:
+    """(PSS, private, is an agent) of one process, in kB; None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            fields = {k: int(v.split()[0]) for k, v in (line.split(":", 1) for line in f if ":" in line)
+                      if v.strip().endswith("kB")}  # fmt: skip
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            agent = b"agents.process" in f.read()
+    except (OSError, ValueError):
+        return None
+    return fields.get("Pss", 0), fields.get("Private_Clean", 0) + fields.get("Private_Dirty", 0), agent
+
+
+class MemorySampler:
+    """Samples a process tree every ``every`` seconds on a thread; keeps the largest total PSS."""
+
+    def __init__(self, pid: int, every: float = 2.0) -> None:
+        self.pid, self.every = pid, every
+        self.peak_pss_kb = 0
+        self.private_kb: list[int] = []  # each agent's, at the peak
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.every):
+            got = [m for m in (memory_kb(p) for p in descendants(self.pid)) if m is not None]
+            total = sum(m[0] for m in got)
+            if total > self.peak_pss_kb:
+                self.peak_pss_kb = total
+                self.private_kb = [m[1] for m in got if m[2]]
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def run_swarm(n: int, t_end: float, out: Path, *extra: str) -> tuple[dict[str, Any], float, MemorySampler]:
+    """One `etswarm run random-N --json`: its summary, the wall time to all joined, memory."""
+    argv = [*CLI, "run", f"random-{n}", "--x0-seed", "0", "--t-end", f"{t_end:g}", "--out", str(out),
+            "--force", "--listen", free_tcp_endpoint(), "--json", *extra]  # fmt: skip
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sampler = MemorySampler(proc.pid)
+    try:
+        stdout, stderr = proc.communicate(timeout=1800)
+    finally:
+        sampler.stop()
+    if proc.returncode != 0:
+        raise SystemExit(f"random-{n}: exit {proc.returncode}: {stderr.strip().splitlines()[-1:]}")
+    summary = json.loads(stdout)
+    tm = summary["timing"]
+    return summary, (tm["spawn_s"] or 0.0) + tm["join_s"], sampler
+
+
+def idle_cpu(n: int, seconds: float = 20.0) -> float:
+    """CPU seconds per second an idle agent uses: N - 1 agents of random-N joined, waiting for
+    the missing one, measured over ``seconds``."""
+    endpoint = free_tcp_endpoint()
+    with tempfile.TemporaryDirectory() as tmp:
+        procs = [subprocess.Popen([*CLI, "router", "--listen", endpoint], cwd=ROOT, start_new_session=True,
+                                  stderr=subprocess.DEVNULL)]  # fmt: skip
+        try:
+            time.sleep(1.0)
+            coordinator = [*CLI, "run", f"random-{n}", "--external", "--connect", endpoint,
+                           "--run-id", "idle", "--out", f"{tmp}/c", "--json"]  # fmt: skip
+            procs.append(subprocess.Popen(coordinator, cwd=ROOT, start_new_session=True,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))  # fmt: skip
+            group = [*CLI, "agents", "--run-id", "idle", "--connect", endpoint, "--ids", f"1..{n - 1}"]
+            procs.append(subprocess.Popen(group, cwd=tmp, start_new_session=True,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))  # fmt: skip
+            agents = wait_for_agents(procs[-1].pid, n - 1, 300.0)
+            time.sleep(5.0)  # every agent joined and settled
+            before = sum(cpu_s(p) for p in agents)
+            time.sleep(seconds)
+            after = sum(cpu_s(p) for p in agents)
+        finally:
+            for p in procs:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+    return (after - before) / seconds / len(agents)
+
+
+def wait_for_agents(group_pid: int, count: int, timeout: float) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        agents = [p for p in descendants(group_pid) if (memory_kb(p) or (0, 0, False))[2]]
+        if len(agents) >= count:
+            return agents
+        time.sleep(1.0)
+    raise SystemExit(f"idle swarm: {count} agents did not start within {timeout:g} s")
+
+
+def cpu_s(pid: int) -> float:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def plot(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ns = [r["n"] for r in rows]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), constrained_layout=True)
+    panels = (
+        ("join time (s)", [r["join_s"] for r in rows], TARGET_JOIN_S),
+        ("total PSS (GiB)", [r["pss_gib"] for r in rows], TARGET_PSS_GIB),
+        ("virtual clock per event (ms)", [1e3 * r["per_event_s"] for r in rows], None),
+    )
+    for ax, (title, ys, target) in zip(axes, panels, strict=True):
+        ax.plot(ns, ys, "o-", color="tab:blue")
+        if target is not None:
+            ax.axhline(target, color="tab:red", ls="--", lw=1, label=f"target {target:g}")
+            ax.legend(fontsize=8)
+        ax.set_xscale("log")
+        ax.set_xlabel("agents (processes)")
+        ax.set_title(title, fontsize=10)
+    fig.suptitle("etswarm run random-N on one 2-core machine (bench/scale.py)", fontsize=10)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def compile_sources() -> None:
+    """Bytecode for every package, as an installed package has it: an editable checkout under
+    PYTHONDONTWRITEBYTECODE would compile the agents' modules again in each of N processes."""
+    import compileall
+
+    for package in ("topology", "bus", "faults", "security", "agents", "recorder", "coordinator", "cli"):
+        compileall.compile_dir(ROOT / package, quiet=1)
+
+
+def main() -> int:
+    raw = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
+    parser.add_argument("--ns", default="10,50,100,200,500,1000", help="swarm sizes, comma-separated")
+    parser.add_argument("--realtime-n", type=int, default=1000, help="the real-time run's size (0: none)")
+    parser.add_argument("--idle-n", type=int, default=100, help="the idle swarm's size (0: none)")
+    parser.add_argument("--plot", type=Path, default=ROOT / "docs" / "figures" / "scale.png")
+    args = parser.parse_args()
+    ns = [int(v) for v in args.ns.split(",")]
+    compile_sources()
+    rows, missed = [], []
+    print(f"{'agents':>6} {'events':>6} {'join s':>7} {'PSS GiB':>8} {'private MiB (median, max)':>26} "
+          f"{'ms/event':>8} {'CPU ms/event':>12}  exact")  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in ns:
+            t_end = min(2.0, 120.0 / n)
+            summary, join_s, mem = run_swarm(n, t_end, Path(tmp) / f"v{n}")
+            tm = summary["timing"]
+            same = summary["trigger_times"] == exact_trigger_times(f"random-{n}", t_end)
+            private = sorted(mem.private_kb) or [0]
+            row = {"n": n, "events": tm["events"], "join_s": join_s, "pss_gib": mem.peak_pss_kb / 2**20,
+                   "private_median_mib": statistics.median(private) / 1024,
+                   "private_max_mib": private[-1] / 1024, "per_event_s": tm["per_event_mean_s"] or 0.0,
+                   "cpu_per_event_s": tm["swarm_cpu_per_event_s"] or 0.0, "exact": same,
+                   "verified": summary["verification"]["ok"]}  # fmt: skip
+            rows.append(row)
+            print(f"{n:6d} {row['events']:6d} {join_s:7.1f} {row['pss_gib']:8.2f} "
+                  f"{row['private_median_mib']:17.1f}, {row['private_max_mib']:5.1f} "
+                  f"{1e3 * row['per_event_s']:8.2f} {1e3 * row['cpu_per_event_s']:12.2f}  "
+                  f"{'bit-identical' if same else 'DIFFERS'}{'' if row['verified'] else ', NOT VERIFIED'}",
+                  flush=True)  # fmt: skip
+            if not same or not row["verified"]:
+                missed.append(f"random-{n}: {'trigger times differ' if not same else 'not verified'}")
+        big = rows[-1]
+        if big["n"] >= 1000:
+            targets = (("joined in", big["join_s"], TARGET_JOIN_S),
+                       ("total PSS GiB", big["pss_gib"], TARGET_PSS_GIB),
+                       ("private MiB per agent", big["private_max_mib"], TARGET_PRIVATE_MIB))  # fmt: skip
+            for what, value, target in targets:
+                ok = value < target
+                verdict = "met" if ok else "MISSED"
+                print(f"target at n = {big['n']}: {what} {value:.2f} < {target:g}: {verdict}")
+                if not ok:
+                    missed.append(f"{what} {value:.2f} >= {target:g}")
+        if args.idle_n:
+            per = idle_cpu(args.idle_n)
+            print(f"idle agent ({args.idle_n - 1} joined, waiting): {1e3 * per:.2f} ms of CPU per second "
+                  f"({100 * per:.3f}% of a core)")  # fmt: skip
+        if args.realtime_n:
+            n = args.realtime_n
+            t0 = time.monotonic()
+            s, join_s, mem = run_swarm(n, 0.05, Path(tmp) / f"r{n}", "--clock", "realtime", "--speed", "0.1")
+            ok = s["verification"]["ok"] and s["recorded_broadcasts"] == s["total_broadcasts"]
+            late = s["lateness_ms"]
+            print(f"real time, random-{n} to t = 0.05 at speed 0.1: {s['total_broadcasts']} broadcasts, "
+                  f"{s['recorded_broadcasts']} recorded, {'verified' if ok else 'NOT VERIFIED'}; joined in "
+                  f"{join_s:.1f} s, {time.monotonic() - t0:.1f} s in all; lateness p50 {late['p50']} ms, "
+                  f"p99 {late['p99']} ms")  # fmt: skip
+            if not ok:
+                missed.append(f"real-time random-{n} not verified")
+    plot(rows, args.plot)
+    print(f"plot: {args.plot}")
+    for m in missed:
+        print(f"MISSED: {m}")
+    return 1 if missed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
