@@ -40,10 +40,10 @@ test-fast: $(STAMP)
 
 # Mutation testing of the pure cores with the fast tests (mutmut 3; not part of `make test`), then
 # the score per module (tools/mutation.py; it fails below 90% in a module). mutmut keeps its verdicts
-# in mutants/: a second run tests only what changed. MUTATION_JOBS=2 runs two mutants at once.
+# in mutants/: a second run tests only what changed. Two mutants at a time (MUTATION_JOBS, one per core).
 MUTATION_MODULES := agents.law agents.core agents.acceptance coordinator.sequencer coordinator.simulate \
-	coordinator.summary faults.plan faults.inbox bus.messages topology.checks recorder.verify
-MUTATION_JOBS ?= 1
+	coordinator.summary faults.plan faults.inbox bus.messages bus.wire topology.checks recorder.verify
+MUTATION_JOBS ?= 2
 mutation: $(STAMP)
 	$(BIN)/python tools/mutation.py --jobs $(MUTATION_JOBS) $(MUTATION_MODULES)
 
@@ -51,6 +51,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/simulate.py
 	$(BIN)/python bench/runtime.py
 	$(BIN)/python bench/faults.py
+	$(BIN)/python bench/figures.py
 
 clean:
 	rm -rf $(VENV) out mutants .pytest_cache .mypy_cache .ruff_cache

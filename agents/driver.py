@@ -101,6 +101,10 @@ class Driver:
     def timing(self) -> Timing:
         return Timing([], [], [])
 
+    def sim_time(self) -> float:
+        """The agent's sim time now, for its log lines: on the virtual clock, its last event's."""
+        return self.core.t_ref
+
     # -- shared parts --------------------------------------------------------------------
     def accept(self, sender: str, msg: State, not_before: float) -> bool:
         """The acceptance rule at the wire (:mod:`agents.acceptance`); a refusal is counted."""

@@ -20,6 +20,8 @@ Rules (what the lifecycle does; the steps are the driver's, the law the core's):
 4. After a crash report, on the coordinator's ``kill`` the driver says die
    (:attr:`AgentNode.kill`: SIGKILL).
 5. Time is injected (:class:`bus.clock.Clock`): a test drives a node without sleeping.
+6. Each line the agent logs during the run (each refusal, with its reason) is also published
+   on ``agent/<id>/log`` at its sim time, bounded (:mod:`agents.log`), for the recording.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from typing import TYPE_CHECKING, Any
 from agents.config import AgentConfig
 from agents.core import AgentCore, AgentReport
 from agents.driver import AgentSetupError, Driver, DriverContext
+from agents.log import AgentLog
 from agents.realtime import RealtimeAgent
 from agents.runtime import AgentRuntime
 from agents.summary import summary_fields
@@ -194,6 +197,7 @@ class AgentNode:
         self._coordinator_seen = self._coordinator_gone = False
         self._held: list[tuple[str, bytes]] = []
         self.reasons: list[str] = []
+        self.log = AgentLog(bus, self.keys.log(agent))  # its lines on agent/<id>/log (rule 6)
         self.handler_cpu_s = 0.0  # CPU time spent handling state and clock messages
         self.handled = 0
 
@@ -201,6 +205,11 @@ class AgentNode:
         self.rejected += 1
         if len(self.reasons) < 20:
             self.reasons.append(why)
+        self.log.line("warning", f"rejected: {why}", self._sim_time())
+
+    def _sim_time(self) -> float | None:
+        """The agent's sim time for a log line (None before the start)."""
+        return self._driver.sim_time() if self._started else None
 
     def run(self) -> AgentOutcome:
         """Join, run until stopped, publish the summary; raises AgentSetupError/CoordinatorLost.
@@ -336,5 +345,6 @@ class AgentNode:
             handled=self.handled, handler_cpu_s=self.handler_cpu_s, max_rss_kb=peak_kb,
             rss_anon_kb=anon_kb, wall=self.clock.wall(),
         )  # fmt: skip
+        self.log.close(self._sim_time())  # the lines it did not send, said before the summary
         self.bus.publish(self.keys.summary(self.agent), encode_obj(fields))
         return AgentOutcome(report, total_rejected, fields["received_from"], list(self.reasons))

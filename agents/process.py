@@ -28,10 +28,14 @@ def agent_main(
     if bus is None:
         return 2
     try:
+        claimed = agent is None
         if agent is None:
             agent = claim_id(bus, RunKeys(run_id), config_timeout)
             print(f"agent {agent}: claimed from the coordinator", file=sys.stderr, flush=True)
-        outcome = AgentNode(bus, run_id, agent, config_timeout=config_timeout).run()
+        node = AgentNode(bus, run_id, agent, config_timeout=config_timeout)
+        if claimed:  # its log lines also go to the recording (agents.log)
+            node.log.line("info", "claimed from the coordinator")
+        outcome = node.run()
     except AgentSetupError as exc:
         print(error_line(f"agent {agent}:", exc), file=sys.stderr)
         return 2

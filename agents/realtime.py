@@ -79,6 +79,10 @@ class RealtimeAgent(Driver):
         """Rule 1."""
         return max(0.0, self._speed * (self._wall_now() - self._t0))
 
+    def sim_time(self) -> float:
+        """For a log line: the sim time now, up to the horizon."""
+        return min(self.sim_now(), self.core.config.t_end)
+
     def _wall_of(self, t: float) -> float:
         """The monotonic instant of sim time ``t``."""
         return self._mono0 + (self._t0 + t / self._speed - self._wall_at_start)

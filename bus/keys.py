@@ -6,6 +6,7 @@
     agent/<id>/plan      virtual clock: the agent's next event time
     agent/<id>/summary   end-of-run report from each agent
     agent/<id>/fault     what the fault layer did at receiver <id> (drop, delay, stale, crash)
+    agent/<id>/log       a line of agent <id>'s log (for the recording's /log), bounded
     clock/<id>           virtual clock: the coordinator's grants to agent <id> (one key per
                          agent, so that a grant wakes only the agent it names)
     control              start and stop
@@ -42,7 +43,7 @@ def check_chunk(kind: str, value: str) -> str:
 
 
 class KeyParts(NamedTuple):
-    """A key of a run taken apart: its ``kind`` (state, plan, summary, fault, clock, control,
+    """A key of a run taken apart: its ``kind`` (state, plan, summary, fault, log, clock, control,
     config, run, claim, report, alive) and the agent (or token id) it names; ``role`` for tokens."""
 
     kind: str
@@ -50,7 +51,7 @@ class KeyParts(NamedTuple):
     role: str | None = None
 
 
-_AGENT_KINDS = frozenset({"state", "plan", "summary", "fault"})
+_AGENT_KINDS = frozenset({"state", "plan", "summary", "fault", "log"})
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,9 @@ class RunKeys:
 
     def fault(self, agent: str) -> str:
         return f"{self.root}/agent/{agent}/fault"
+
+    def log(self, agent: str) -> str:
+        return f"{self.root}/agent/{agent}/log"
 
     def clock(self, agent: str) -> str:
         return f"{self.root}/clock/{agent}"

@@ -17,6 +17,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from bus.wire import (
     MAX_COUNT,
     MAX_ID,
+    MAX_LOG_LINES,
+    MAX_LOG_TEXT,
     MAX_PAYLOAD,
     MAX_SEQ,
     MAX_VECTOR,
@@ -33,10 +35,10 @@ from bus.wire import (
 )
 
 __all__ = [  # the models, and what the rest of the project takes from bus.wire through here
-    "MAX_ID", "MAX_PAYLOAD", "MAX_SEQ", "MAX_VECTOR", "MAX_WALL", "AgentCheck", "BadMessage",
-    "ControlMsg", "FaultMsg", "GrantMsg", "PlanMsg", "ReportMsg", "StateMsg", "SummaryMsg",
-    "WireMessage", "decode", "decode_answer", "decode_obj", "encode", "encode_answer",
-    "encode_grant", "encode_obj", "encode_plan", "encode_state",
+    "MAX_ID", "MAX_LOG_LINES", "MAX_LOG_TEXT", "MAX_PAYLOAD", "MAX_SEQ", "MAX_VECTOR", "MAX_WALL",
+    "AgentCheck", "BadMessage", "ControlMsg", "FaultMsg", "GrantMsg", "LogMsg", "PlanMsg", "ReportMsg",
+    "StateMsg", "SummaryMsg", "WireMessage", "decode", "decode_answer", "decode_obj", "encode",
+    "encode_answer", "encode_grant", "encode_obj", "encode_plan", "encode_state",
 ]  # fmt: skip
 
 Seq = Annotated[int, Field(ge=0, le=MAX_SEQ)]
@@ -158,6 +160,15 @@ class SummaryMsg(WireMessage):
 class _Strict(WireMessage):
     # A verdict is never coerced: "yes" is not True.
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+
+class LogMsg(_Strict):
+    """A line of an agent's log on ``agent/<id>/log`` (the key names the agent): its sim time
+    (None: before the start), its level and its text (encoded by :func:`bus.wire.encode_log`)."""
+
+    t: float | None = Field(ge=0.0)
+    level: Literal["info", "warning", "error"]
+    text: str = Field(max_length=MAX_LOG_TEXT)
 
 
 class AgentCheck(_Strict):

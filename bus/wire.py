@@ -1,9 +1,9 @@
 """The hot messages' codec, lean: msgpack and the checks written out, no pydantic imported.
 
 Every agent process decodes a neighbour's state, a grant and a control message, and encodes its
-broadcasts, plans, fault records and summary, and the coordinator decodes every plan: this module
-is all they need of the wire, so that an agent process imports neither pydantic nor the models
-(about 11 MiB and 120 ms of start-up per process, measured in docs/architecture.md).
+broadcasts, plans, fault records, log lines and summary, and the coordinator decodes every plan:
+this module is all they need of the wire, so that an agent process imports neither pydantic nor
+the models (about 11 MiB and 120 ms of start-up per process, measured in docs/architecture.md).
 
 The contract stays :mod:`bus.messages`' models (they also give the recording's schemas): the
 decoders here accept exactly what ``decode(StateMsg | PlanMsg | GrantMsg | ControlMsg, ...)``
@@ -43,7 +43,8 @@ MAX_WALL = 1e10
 # Payload sizes, in bytes, before unpacking. A summary grows with the run (trigger times and
 # the states since the last saturation): 64 MiB holds millions of events.
 MAX_PAYLOAD = {"StateMsg": 4096, "PlanMsg": 2048, "GrantMsg": 2048, "ControlMsg": 1024,
-               "FaultMsg": 2048, "ReportMsg": 1 << 20, "SummaryMsg": 64 << 20}  # fmt: skip
+               "FaultMsg": 2048, "LogMsg": 4096, "ReportMsg": 1 << 20, "SummaryMsg": 64 << 20}  # fmt: skip
+MAX_LOG_TEXT, MAX_LOG_LINES = 1000, 200  # agent/<id>/log: characters a line; lines a run (then "N more")
 
 _MISSING = object()
 
@@ -219,14 +220,9 @@ def _no_extra(data: dict[Any, Any], fields: frozenset[str]) -> None:
 
 
 # -- the decoders ---------------------------------------------------------------------------------
-_STATE = frozenset(State._fields)
-_GRANT = frozenset(Grant._fields)
-_CONTROL = frozenset(Control._fields)
-_ANSWER = frozenset(Answer._fields)
-_GRANT_KINDS = ("fire", "deliver", "crash", "kill")
-_CONTROL_KINDS = ("start", "stop", "done")
-_CAUSE_KINDS = ("start", "state", "deliver")
-_NEXT_KINDS = ("fire", "deliver")
+_STATE, _GRANT, _CONTROL, _ANSWER = (frozenset(m._fields) for m in (State, Grant, Control, Answer))
+_GRANT_KINDS, _CONTROL_KINDS = ("fire", "deliver", "crash", "kill"), ("start", "stop", "done")
+_CAUSE_KINDS, _NEXT_KINDS = ("start", "state", "deliver"), ("fire", "deliver")
 
 
 def decode_state(payload: bytes) -> State:
@@ -339,8 +335,12 @@ def encode_fault(
     kind: str, sender: str | None, seq: int, t: float, t_apply: float | None, wall: float
 ) -> bytes:
     """msgpack of a :class:`bus.messages.FaultMsg` from its fields."""
-    fields = {"kind": kind, "sender": sender, "seq": seq, "t": t, "t_apply": t_apply, "wall": wall}
-    return encode_obj(fields)
+    return encode_obj({"kind": kind, "sender": sender, "seq": seq, "t": t, "t_apply": t_apply, "wall": wall})
+
+
+def encode_log(t: float | None, level: str, text: str) -> bytes:
+    """msgpack of a :class:`bus.messages.LogMsg` (a line of an agent's log), cut to MAX_LOG_TEXT."""
+    return encode_obj({"t": t, "level": level, "text": text[:MAX_LOG_TEXT]})
 
 
 # Every field of a summary (:class:`bus.messages.SummaryMsg`), in its order, with its default

@@ -70,8 +70,6 @@ def cmd_agent(args: argparse.Namespace) -> int:
 
 
 def cmd_agents(args: argparse.Namespace) -> int:
-    import inspect
-
     from cli.printing import GroupReport
     from coordinator.group import group_main
 
@@ -80,11 +78,9 @@ def cmd_agents(args: argparse.Namespace) -> int:
     if args.count is not None and args.count < 1:
         raise UsageError(f"--count {args.count}: must be at least 1")
     spec = args.ids if args.count is None else args.count
-    # The report lines, short at any size, once the group takes them (its `say`).
-    report = {"say": GroupReport(args.verbose)} if "say" in inspect.signature(group_main).parameters else {}
-    return group_main(
+    return group_main(  # the report lines short at any size (cli.printing.GroupReport)
         args.run_id, args.connect, args.timeout, spec, args.logs, credentials=args.credentials,
-        rate=args.rate, **report,
+        rate=args.rate, say=GroupReport(args.verbose),
     )  # fmt: skip
 
 

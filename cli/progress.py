@@ -2,8 +2,9 @@
 
 Phases, in order: ``spawning`` (agent processes started) and ``joining`` (agents joined), from
 the launcher's ``phase_progress(phase, done, total)``; ``steps``, from the coordinator's
-``progress(t, broadcasts)`` (the virtual clock steps; on the real-time clock, where nobody
-steps, the sim time is estimated from the wall clock once every agent has joined, marked ``~``);
+``progress(t, broadcasts)`` (the virtual clock's at each step; the real-time coordinator's from
+its watchdog, the sim time by its t0 and speed with the broadcasts unseen, and before its first
+word the sim time estimated from the wall clock once every agent has joined, marked ``~``);
 ``figures``, while they are drawn. The callbacks only note what they are told, so a million
 steps cost a million assignments; the display reads the notes when it draws.
 
@@ -72,10 +73,11 @@ class RunProgress:
                 self._sim0 = self.now() + self.lead
 
     def step(self, t: float, broadcasts: int) -> None:
-        """``progress(t, broadcasts)``: the sim time reached and the broadcasts so far."""
+        """``progress(t, broadcasts)``: the sim time reached and the broadcasts so far (negative:
+        not known, ``coordinator.spec.BROADCASTS_UNSEEN``)."""
         with self._lock:
             self._enter("steps")
-            self._t, self._broadcasts = t, broadcasts
+            self._t, self._broadcasts = t, (broadcasts if broadcasts >= 0 else None)
 
     __call__ = step
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import signal
@@ -127,7 +126,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         step_timeout=args.step_timeout, progress=progress, faults=faults.plan,
         max_silence=faults.max_silence, clock=clock, speed=args.speed, max_events=faults.max_events,
         secure=args.secure or args.tls, credentials=args.credentials, tls=args.tls, live=args.live,
-        **_phase_progress(RunOptions, progress),
+        phase_progress=None if progress is None else progress.phase,
     )  # fmt: skip
     try:
         check_credentials(opts, run_id, topology)  # before anything is written
@@ -166,7 +165,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             print_realtime(summary, args.speed)
         print_verification(summary)
         sys.stdout.flush()
-    recording = Path(summary["recording"])
+    # None with --external (the recorder is another command): then the figures are drawn from the
+    # file a recorder was told to write in DIR, if there is one, and the "wrote" line does not name it
+    own = None if summary["recording"] is None else Path(summary["recording"])
+    recording = own if own is not None else out / "recording.mcap"
     drawing = None if args.json else _progress(topology.horizon, topology.n, clock, args.speed)
     try:
         with Staging(out) as stage:  # the summary and the figures appear together, or not at all
@@ -181,7 +183,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     except UsageError as exc:
         raise Failed(f"run {run_id}: {exc}") from None
     if not args.json:
-        print(wrote_line(out, _written(out, names, recording, opts.secure and args.credentials is None)))
+        print(wrote_line(out, _written(out, names, own, opts.secure and args.credentials is None)))
         if mismatches:
             print(f"warning: replaying the recording disagreed with {mismatches} broadcast(s)")
     if not summary["verification"]["ok"]:
@@ -223,13 +225,6 @@ def _progress(t_end: float, n: int, clock: ClockKind, speed: float) -> RunProgre
     return RunProgress(t_end, speed=speed, lead=start_lead(n))
 
 
-def _phase_progress(options: type, progress: RunProgress | None) -> dict[str, Any]:
-    """``phase_progress=progress.phase`` for the launcher's options, if they take it."""
-    if progress is None or "phase_progress" not in {f.name for f in dataclasses.fields(options)}:
-        return {}
-    return {"phase_progress": progress.phase}
-
-
 def _draw(recording: Path, folder: Path, progress: RunProgress | None) -> int:
     """The figures from the recording, with their progress display."""
     if progress is None:
@@ -238,11 +233,11 @@ def _draw(recording: Path, folder: Path, progress: RunProgress | None) -> int:
         return draw_from_recording(recording, folder)
 
 
-def _written(out: Path, staged: list[str], recording: Path, credentials: bool) -> list[str]:
-    """What this run wrote in ``out``: the staged files, and the recording, logs and generated
-    credentials if there are any."""
+def _written(out: Path, staged: list[str], recording: Path | None, credentials: bool) -> list[str]:
+    """What this run wrote in ``out``: the staged files, and the recording (None: the run started
+    no recorder), logs and generated credentials if there are any."""
     names = [n for n in staged if not n.endswith(".png")]
-    if recording.is_file():
+    if recording is not None and recording.is_file():
         names.append(recording.name if recording.parent == out else str(recording))
     if (out / "logs").is_dir() and any((out / "logs").iterdir()):
         names.append("logs/")

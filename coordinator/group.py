@@ -148,10 +148,11 @@ def _raise_terminated(signum: int, frame: object) -> None:
 
 def group_main(
     run_id: str, connect: str, timeout: float, spec: str | int, logs: Path, *,
-    credentials: Path | None = None, rate: float = 50.0,
+    credentials: Path | None = None, rate: float = 50.0, say: Callable[[str], None] | None = None,
 ) -> int:  # fmt: skip
     """Start the agents ``spec`` selects of run ``run_id`` (an int: that many ids claimed from
-    the coordinator) and supervise them (rules 1 to 4)."""
+    the coordinator) and supervise them (rules 1 to 4). ``say`` takes the group's report lines
+    (:attr:`AgentGroup.say`; None: each on stderr)."""
     from agents.driver import AgentSetupError
     from agents.node import claim_id
     from bus.keys import RunKeys
@@ -168,7 +169,7 @@ def group_main(
                   file=sys.stderr)  # fmt: skip
             return 2
         listed = [s.strip() for s in spec.split(",")]
-        return _start_and_supervise(run_id, connect, timeout, listed, logs, credentials, rate)
+        return _start_and_supervise(run_id, connect, timeout, listed, logs, credentials, rate, say)
     bus = join_as("agents", connect, timeout, {"run id": run_id}, None)
     if bus is None:
         return 2
@@ -184,12 +185,12 @@ def group_main(
         return 2
     finally:
         bus.close()  # the children join on their own sessions
-    return _start_and_supervise(run_id, connect, timeout, ids, logs, credentials, rate)
+    return _start_and_supervise(run_id, connect, timeout, ids, logs, credentials, rate, say)
 
 
 def _start_and_supervise(
     run_id: str, connect: str, timeout: float, ids: list[str], logs: Path, credentials: Path | None,
-    rate: float,
+    rate: float, say: Callable[[str], None] | None = None,
 ) -> int:  # fmt: skip
     from bus.options import error_line
 
@@ -205,7 +206,7 @@ def _start_and_supervise(
         if credentials is not None:
             argv += ["--credentials", str(credentials / f"agent-{a}.json5")]
         argvs[a] = argv
-    group = AgentGroup(logs)
+    group = AgentGroup(logs) if say is None else AgentGroup(logs, say=say)
     signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         group.start_all(argvs, rate)

@@ -304,7 +304,7 @@ def run_swarm(
         recorded_broadcasts=report.get("recorded_broadcasts"),
         processes={a: outcome.summaries[a].pid for a in topology.agents},
         control_messages=outcome.grants + outcome.plans + outcome.control,
-        recording=str(recording),  # our own path: never one that came off the wire
+        recording=None if opts.external else str(recording),  # ours, never off the wire; None: no recorder
         security=security,
         run_id=run_id,
         verification={

@@ -9,6 +9,10 @@ The clock driver of :class:`coordinator.lifecycle.RunCoordinator`. Rules:
    absence from then on.
 4. At the horizon's wall time the steps are over: the lifecycle stops the run and collects
    the summaries, which the agents send by themselves at their horizon.
+5. The run's progress (``progress(t, broadcasts)``, the lifecycle's) is said from the
+   watchdog's tick, at most every PROGRESS_EVERY_S: the sim time by rule 1 on the
+   coordinator's clock, in [0, t_end], and BROADCASTS_UNSEEN for the broadcasts (the
+   coordinator subscribes to no state).
 """
 
 from __future__ import annotations
@@ -19,8 +23,10 @@ from bus.data import JSONObject
 from bus.messages import GrantMsg, encode
 from bus.transport import Bus
 from coordinator.lifecycle import RunCoordinator
-from coordinator.spec import RunSpec, crashes_of
+from coordinator.spec import BROADCASTS_UNSEEN, RunSpec, crashes_of
 from topology.model import Topology
+
+PROGRESS_EVERY_S = 0.1  # the progress is said at most ten times a second
 
 
 def start_lead(n: int) -> float:
@@ -45,6 +51,7 @@ class RealtimeClock:
         self.kills = 0
         self.step_walls: list[float] = []
         self.t0: float | None = None
+        self._said_at = -float("inf")  # when the progress was last said (monotonic)
 
     @property
     def grants(self) -> int:
@@ -63,11 +70,23 @@ class RealtimeClock:
         self._end_wall = (self.t0 or 0.0) + self.t_end / self.speed
 
     def tick(self) -> None:
-        """Rule 4; until then the run progresses by the clock alone."""
-        if self.run.clock.wall() >= self._end_wall:
+        """Rule 4; until then the run progresses by the clock alone, and says so (rule 5)."""
+        wall = self.run.clock.wall()
+        over = wall >= self._end_wall
+        self._say(wall, over)
+        if over:
             self.run.steps_over()
         else:
             self.run.progressed()
+
+    def _say(self, wall: float, last: bool) -> None:
+        """Rule 5 (``last``: the horizon's wall time has come, said whenever it was last)."""
+        progress, now = self.run.progress, self.run.clock.monotonic()
+        if progress is None or (not last and now - self._said_at < PROGRESS_EVERY_S):
+            return
+        self._said_at = now
+        t0 = self.t0 if self.t0 is not None else wall
+        progress(min(self.t_end, max(0.0, self.speed * (wall - t0))), BROADCASTS_UNSEEN)
 
     def on_crash_report(self, agent: int) -> bool:
         """Rule 3."""

@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from faults.plan import FaultPlan
 
 Progress = Callable[[float, int], None]  # (sim time, broadcasts so far), on the terminal
+BROADCASTS_UNSEEN = -1  # a Progress's broadcasts when they are not known (the real-time clock)
 
 
 def plan_document(faults: FaultPlan | None) -> JSONObject | None:

@@ -7,15 +7,15 @@ Rules:
    ``alive/recorder/<run>``.
 2. Every message is written on its key's stable topic, at its sim time (:mod:`recorder.timeline`,
    :mod:`recorder.topics`). A message refused is written to ``<topic>/rejected`` with the reason
-   and counted, never as a broadcast: one that fails its
-   schema (a ``wall`` outside [0, 1e10] s, so every MCAP time fits its 64 bits), a state a
-   receiver would refuse (:func:`agents.acceptance.refuse_state`, within the horizon and not
-   before the sender's last), a summary the coordinator would refuse
-   (:func:`agents.acceptance.refuse_summary`: before the stop, a second one, the wrong
-   dimension), a fault record beyond what its receiver can claim
-   (:class:`recorder.verify.FaultClaims`). Fault records (``agent/<id>/fault``) go on one
-   ``/fault_records`` channel, each with the receiver named; one naming a broadcast not
-   recorded yet is held until it is (bounded), and refused if it never is.
+   and counted, never as a broadcast: one that fails its schema (a ``wall`` outside [0, 1e10] s,
+   so every MCAP time fits its 64 bits), a state a receiver would refuse
+   (:func:`agents.acceptance.refuse_state`, within the horizon and not before the sender's last),
+   a summary the coordinator would refuse (:func:`agents.acceptance.refuse_summary`: before the
+   stop, a second one, the wrong dimension), a fault record beyond what its receiver can claim
+   (:class:`recorder.verify.FaultClaims`), an agent's log line past MAX_LOG_LINES + 1. Fault
+   records go on one ``/fault_records`` channel, each with the receiver named; one naming a
+   broadcast not recorded yet is held until it is (bounded), and refused if it never is. An
+   agent's log lines (``agent/<id>/log``) go on ``/log``, named ``agent/<id>``.
 3. The file is flushed at least every ``flush_interval`` seconds: a crash loses at most the
    messages held for the chunk in progress (:mod:`recorder.mcap_writer`).
 4. After ``control`` stop, once every agent's summary is in (or ``finish_timeout`` passed),
@@ -47,6 +47,7 @@ from bus.messages import (
     ControlMsg,
     FaultMsg,
     GrantMsg,
+    LogMsg,
     PlanMsg,
     ReportMsg,
     StateMsg,
@@ -57,6 +58,7 @@ from bus.messages import (
     encode,
 )
 from bus.transport import Bus, ask
+from bus.wire import MAX_LOG_LINES
 from recorder.mcap_writer import (
     RECORDING_FORMAT,
     RECORDING_METADATA,
@@ -72,7 +74,7 @@ from recorder.verify import FAULT_NOTE, FaultClaims, crashes_of, neighbours_of, 
 # The message model of each kind of key: agent/<id>/<kind>, and the run's own clock/control.
 _MODELS: dict[str, type[WireMessage]] = {
     "plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg, "fault": FaultMsg, "clock": GrantMsg,
-    "control": ControlMsg,
+    "control": ControlMsg, "log": LogMsg,
 }  # fmt: skip
 MAX_NS = 2**64 - 1  # MCAP's times are unsigned 64-bit nanoseconds
 MAX_HELD = 16  # fault records held per (receiver, sender) until the broadcast they name is recorded
@@ -152,6 +154,7 @@ class RecorderNode:
         self._crash_granted: set[str] = set()
         self._fault_counts: Counter[tuple[str, str, str]] = Counter()  # (receiver, sender, kind)
         self._links: dict[str, dict[str, dict[str, int]]] = {}  # each taken summary's links
+        self._log_lines: Counter[str] = Counter()  # agent/<id>/log lines taken, per agent
         try:
             writer = RecordingWriter(self.out)
         except OSError as exc:
@@ -281,6 +284,14 @@ class RecorderNode:
         self.claims.take(agent, msg.kind, msg.sender, msg.seq)
         return ahead
 
+    def _check_log(self, agent: str) -> None:
+        """An agent's log line: of an agent of the run, and within what an agent sends (agents.log)."""
+        if agent not in self.claims.neighbours:
+            raise BadMessage(f"a log line of '{agent}', not an agent of the run")
+        if self._log_lines[agent] > MAX_LOG_LINES:
+            raise BadMessage(f"more than {MAX_LOG_LINES + 1} log lines from agent {agent}")
+        self._log_lines[agent] += 1
+
     def _unlike_summaries(self, sent: dict[str, int]) -> list[str]:
         """Links whose fault records disagree with the link counts in the receiver's own summary
         (both are the receiver's claims; the first 20)."""
@@ -343,6 +354,8 @@ class RecorderNode:
                 self._check_summary(agent, msg, sent)
             elif isinstance(msg, FaultMsg):
                 held = self._check_fault(agent, msg)
+            elif isinstance(msg, LogMsg):
+                self._check_log(agent)
         except BadMessage as exc:
             self.rejected += 1
             self.faults_refused += kind == "fault"
@@ -375,6 +388,8 @@ class RecorderNode:
             timeline.grant(agent, msg, receive_ns)
         elif isinstance(msg, PlanMsg):
             timeline.plan(agent, msg.model_dump(), receive_ns)
+        elif isinstance(msg, LogMsg):
+            timeline.agent_log(agent, msg, receive_ns)
         if not isinstance(msg, ControlMsg):
             return None
         timeline.control(msg, receive_ns)

@@ -16,7 +16,9 @@
 - **/log** (``foxglove.Log``): the start, each refusal (the first ``MAX_LOGGED_REFUSALS``;
   every one is on its ``<topic>/rejected`` channel), each agent's end-of-run line from its
   summary (the facts the agent prints in its own log), the verification, the fault records
-  that disagree with the summaries, x(t), and why a recording broke off.
+  that disagree with the summaries, x(t), and why a recording broke off (name ``recorder``);
+  and each agent's own lines off ``agent/<id>/log`` (name ``agent/<id>``, at the line's sim
+  time, or the recording's so far for a line before the start; publish time: its receipt).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import time
 
 from bus.data import JSONObject
 from bus.keys import KeyParts
-from bus.messages import ControlMsg, FaultMsg, GrantMsg, StateMsg, SummaryMsg
+from bus.messages import ControlMsg, FaultMsg, GrantMsg, LogMsg, StateMsg, SummaryMsg
 from recorder.derived import XInputs
 from recorder.live import LiveView, fault_time
 from recorder.mcap_writer import RecordingWriter
@@ -36,6 +38,7 @@ from topology.model import Topology
 MAX_LOGGED_REFUSALS = 100
 _DERIVED = {"derived": "computed by the recorder from the recorded messages, as the live view shows them"}
 _REPLAYED = {"derived": "replayed from the recorded broadcasts through the law (recorder/derived.py)"}
+_LEVELS = {"info": INFO, "warning": WARNING, "error": ERROR}  # an agent's log line's level, as foxglove's
 
 
 class Timeline:
@@ -67,12 +70,18 @@ class Timeline:
         self.now = max(self.now, log_ns)
         self.writer.add(topic, kind, data, log_ns, wall_ns, seq)
 
-    def log(self, level: int, text: str, t: float | None = None, name: str = "recorder") -> None:
-        """One foxglove.Log line at sim time ``t`` (None: the recording's sim time so far)."""
+    def log(self, level: int, text: str, t: float | None = None, name: str = "recorder",
+            wall_ns: int | None = None) -> None:  # fmt: skip
+        """One foxglove.Log line at sim time ``t`` (None: the recording's sim time so far),
+        received at ``wall_ns`` (None: now)."""
         log_ns = self.now if t is None else sim_ns(t, self.t_end)
         line = {"timestamp": {"sec": log_ns // 10**9, "nsec": log_ns % 10**9}, "level": level,
                 "message": text, "name": name, "file": "", "line": 0}  # fmt: skip
-        self._add(LOG, "log", line, log_ns, time.time_ns())
+        self._add(LOG, "log", line, log_ns, time.time_ns() if wall_ns is None else wall_ns)
+
+    def agent_log(self, agent: str, msg: LogMsg, wall_ns: int) -> None:
+        """A line of an agent's own log (``agent/<id>/log``), taken by the node."""
+        self.log(_LEVELS[msg.level], msg.text, msg.t, f"agent/{agent}", wall_ns)
 
     # -- what the node took ----------------------------------------------------------------
     def state(self, agent: str, msg: StateMsg, wall_ns: int, rejected: int) -> None:

@@ -15,6 +15,7 @@ PlotJuggler layout made on one run opens the next; the live view uses the same n
     /fault_records         every fault record (agent/<id>/fault), with ``receiver``
     /swarm, /faults        derived: what the live view shows (consensus error, fault totals)
     /log                   foxglove.Log: what the recorder knows (refusals, verification, ...)
+                           and the agents' own lines (agent/<id>/log)
     <topic>/rejected       a message refused on that topic's key, with the key
 
 Recordings made before these names (``etswarm/<run-id>/agent/<id>/state``) are still read.
@@ -49,9 +50,10 @@ def topic_of(parts: KeyParts) -> str:
 
 
 def rejected_topic(parts: KeyParts) -> str:
-    """The channel of a refused message: ``<topic>/rejected`` (a fault record: its receiver's)."""
-    if parts.kind == "fault":
-        return agent_topic(parts.agent or "", "fault") + "/rejected"
+    """The channel of a refused message: ``<topic>/rejected`` (a fault record, an agent's log
+    line: its agent's, ``/agent/<id>/fault/rejected``, ``/agent/<id>/log/rejected``)."""
+    if parts.kind in ("fault", "log"):
+        return agent_topic(parts.agent or "", parts.kind) + "/rejected"
     return topic_of(parts) + "/rejected"
 
 

@@ -20,7 +20,7 @@ module derives from the run id and the topology (:func:`check_folder`).
 
 Rules per member, on the run's keys only (``etswarm/<run>/...``):
 
-* agent i: put its own ``agent/<i>/state|plan|summary|fault``, declare ``alive/agent/<i>``,
+* agent i: put its own ``agent/<i>/state|plan|summary|fault|log``, declare ``alive/agent/<i>``,
   query ``config/<i>``, subscribe to its neighbours' ``state``, its ``clock/<i>``, ``control``,
   and watch the coordinator's token;
 * coordinator: put ``clock/*`` and ``control``; serve and answer ``config/*`` and ``run``;
@@ -140,7 +140,7 @@ def access_control(
     ]
     for agent, nbrs in neighbours.items():
         m = f"agent-{agent}"
-        own = [k.state(agent), k.plan(agent), k.summary(agent), k.fault(agent)]
+        own = [k.state(agent), k.plan(agent), k.summary(agent), k.fault(agent), k.log(agent)]
         rules += [
             _rule(f"{m}-put", ["put"], own),
             _rule(f"{m}-token", ["liveliness_token"], [k.alive("agent", agent)]),

@@ -111,7 +111,9 @@ def test_a_foxglove_client_sees_every_broadcast_of_a_live_run_as_the_recording_h
     timing arrives at its end, and nothing is rejected; the recording has the same messages on the
     same topics (one layout for both)."""
     summary, lines = _live_run(clock, tmp_path, node_modules)
-    rec = read_recording(Path(summary["recording"]))
+    assert summary["recording"] is None  # --external: the run started no recorder of its own
+    path = tmp_path / "out" / "recording.mcap"  # where the recorder started by hand wrote
+    rec = read_recording(path)
     recorded = sorted((a, m["seq"], m["t"], tuple(m["x_hat"])) for a, m in rec.states)
     states = [ln for ln in lines if ln["topic"].endswith("/state")]
     seen = sorted(
@@ -137,7 +139,7 @@ def test_a_foxglove_client_sees_every_broadcast_of_a_live_run_as_the_recording_h
         assert all(t["lateness_ms"]["p99"] is not None for t in timing.values())
     # One layout for both: the recording has the live view's channels, with the same messages.
     derived = ["/swarm", *(f"/agent/{a}/timing" for a in PAPER.agents)]
-    in_file = _recorded(Path(summary["recording"]), derived)
+    in_file = _recorded(path, derived)
     assert {topic for topic, _ in in_file} == set(derived)
     assert {topic.split("/")[2]: m for topic, m in in_file if topic.endswith("/timing")} == timing
     got = [m for topic, m in in_file if topic == "/swarm"]
@@ -147,7 +149,7 @@ def test_a_foxglove_client_sees_every_broadcast_of_a_live_run_as_the_recording_h
     else:
         assert sorted(m["broadcasts"] for m in got) == [m["broadcasts"] for m in swarm]
     states_seen = {(ln["message"]["seq"], ln["topic"]): ln["message"] for ln in states}
-    for topic, m in _recorded(Path(summary["recording"]), [f"/agent/{a}/state" for a in PAPER.agents]):
+    for topic, m in _recorded(path, [f"/agent/{a}/state" for a in PAPER.agents]):
         assert states_seen[(m["seq"], topic)] == m  # sigma_x_hat and wall included
 
 

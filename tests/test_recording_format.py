@@ -142,3 +142,64 @@ def test_one_foxglove_layout_reads_the_live_view_and_the_recording(faulty: tuple
     live = set(LiveView(PAPER, 1.0).topics())
     assert _layout_topics(swarm) <= live & recorded and _layout_topics(x) <= recorded
     assert {"/swarm", "/faults", "/agent/1/state"} <= _layout_topics(swarm) and "/log" in _layout_topics(x)
+
+
+def _log(path: Path) -> list[tuple[Any, dict[str, Any]]]:
+    """Every /log message (the mcap record, its foxglove.Log fields), in file order."""
+    return [(m, json.loads(m.data)) for _, c, m in _messages(path)[1] if c.topic == "/log"]
+
+
+def _agents_own(path: Path, agent: str) -> list[tuple[Any, dict[str, Any]]]:
+    """Agent ``agent``'s own lines on /log: named agent/<id>, without the recorder's end-of-run
+    line made from its summary ("agent <id>: ...")."""
+    return [(m, d) for m, d in _log(path) if d["name"] == f"agent/{agent}"
+            and not d["message"].startswith(f"agent {agent}: ")]  # fmt: skip
+
+
+def test_an_agents_refusal_is_on_log_as_its_own_line_with_its_reason(tmp_path: Path) -> None:
+    """A state of the wrong dimension forged on agent 1's key mid-run: its neighbours 2 and 5
+    refuse it, and each one's reason is on /log as its own line (name agent/<id>, WARNING, at its
+    sim time, received then), as its log file has it; nobody else logs a line of its own."""
+    from recorder.schemas import WARNING
+    from tests.test_integrity_members import KEYS, run_attacked
+
+    forged = {"seq": 4, "t": 0.5, "x_hat": [9.0], "wall": 1.0}
+    run = run_attacked(tmp_path, mid=lambda publish: publish(KEYS.state("1"), forged))
+    assert run.verification["ok"]
+    path = tmp_path / "rec.mcap"
+    why = "rejected: state from 1: x_hat has 1 entries, the network has d = 3"
+    for agent in ("2", "5"):
+        (m, line), *more = _agents_own(path, agent)
+        assert not more and (line["message"], line["level"]) == (why, WARNING)
+        assert 0 < m.log_time <= 10**9 and line["timestamp"]["nsec"] == m.log_time % 10**9
+        assert run.recording.first_publish_ns <= m.publish_time <= run.recording.last_publish_ns
+    assert not [a for a in ("1", "3", "4") if _agents_own(path, a)]
+
+
+def test_an_agent_sends_at_most_its_bound_of_lines_and_then_how_many_it_did_not(tmp_path: Path) -> None:
+    """250 bad states forged on agent 1's key: agents 2 and 5 refuse each, and /log holds 200 of
+    each one's lines and one "50 more lines not sent"; a forger's own flood on agent 1's log key
+    is taken up to 201 lines, and a line of an agent not of the run, or out of its schema, is
+    refused: all counted, nothing crashes."""
+    from bus.wire import MAX_LOG_LINES
+    from tests.test_integrity_members import KEYS, run_attacked
+
+    def flood(publish: Any) -> None:
+        for k in range(250):
+            publish(KEYS.state("1"), {"seq": 4 + k, "t": 0.5, "x_hat": [9.0], "wall": 1.0})
+        for k in range(300):
+            publish(KEYS.log("1"), {"t": 0.25, "level": "info", "text": f"forged {k}"})
+        publish(KEYS.log("9"), {"t": 0.25, "level": "info", "text": "not an agent"})
+        publish(KEYS.log("3"), {"t": 0.25, "level": "debug", "text": "not a level"})
+
+    run = run_attacked(tmp_path, mid=flood)
+    assert MAX_LOG_LINES == 200 and run.verification["ok"]
+    path = tmp_path / "rec.mcap"
+    for agent in ("2", "5"):
+        lines = [d["message"] for _, d in _agents_own(path, agent)]
+        assert len(lines) == 201 and lines[-1] == "50 more lines not sent", lines[-3:]
+        assert all(line.startswith("rejected: state from 1: x_hat has 1 entries") for line in lines[:200])
+    assert [d["message"] for _, d in _agents_own(path, "1")] == [f"forged {k}" for k in range(201)]
+    assert run.rejected_on(KEYS.log("1")) == 99 and run.rejected_on(KEYS.log("3")) == 1
+    assert run.rejected_on(KEYS.log("9")) == 1
+    assert run.verification["rejected"] == 250 + 99 + 1 + 1

@@ -5,8 +5,8 @@ was written."""
 
 from __future__ import annotations
 
-import dataclasses
 import io
+import itertools
 import re
 import statistics
 from pathlib import Path
@@ -19,7 +19,7 @@ from rich.console import Console
 from cli.main import main
 from cli.printing import GroupReport, print_faults, print_realtime, print_run, print_verification, wrote_line
 from cli.progress import RunProgress
-from cli.run import _phase_progress, _written
+from cli.run import _written
 from tests.procs import run_cli
 
 LINE_LIMIT = 100
@@ -187,24 +187,6 @@ def test_on_a_terminal_the_progress_is_richs_transient_display() -> None:
 
 
 @pytest.mark.pure
-def test_the_join_hook_is_passed_only_where_the_launcher_takes_it() -> None:
-    """phase_progress=progress.phase goes to RunOptions only if it has such a field."""
-
-    @dataclasses.dataclass
-    class Old:
-        out: Path
-
-    @dataclasses.dataclass
-    class New:
-        out: Path
-        phase_progress: Any = None
-
-    p = RunProgress(1.0, console=Console(file=io.StringIO()))
-    assert _phase_progress(Old, p) == {} and _phase_progress(New, None) == {}
-    assert _phase_progress(New, p) == {"phase_progress": p.phase}
-
-
-@pytest.mark.pure
 def test_the_wrote_line_names_only_what_is_there(tmp_path: Path) -> None:
     """An --external run without a recording or logs says it wrote summary.json only; a full
     run names the recording, the logs and each figure."""
@@ -213,6 +195,8 @@ def test_the_wrote_line_names_only_what_is_there(tmp_path: Path) -> None:
     names = _written(tmp_path, ["summary.json"], recording, credentials=False)
     assert wrote_line(tmp_path, names) == f"wrote summary.json in {tmp_path}/"
     recording.write_bytes(b"x")
+    external = _written(tmp_path, ["summary.json"], None, credentials=False)  # a recorder of its own
+    assert wrote_line(tmp_path, external) == f"wrote summary.json in {tmp_path}/"
     (tmp_path / "logs" / "agent-1.log").write_text("")
     staged = ["inputs.png", "summary.json", "trajectories.png"]
     line = wrote_line(tmp_path, _written(tmp_path, staged, recording, credentials=False))
@@ -249,6 +233,59 @@ def test_the_agents_group_reports_ten_exits_then_a_tally() -> None:
     assert everything == [_exit_line(k, 1) for k in range(1, 21)] + ["0 of 20 agents exited 0"]
 
 
+class _Exited:
+    """A child process that has exited with ``returncode``."""
+
+    def __init__(self, pid: int, returncode: int) -> None:
+        self.pid, self.returncode = pid, returncode
+
+    def poll(self) -> int:
+        return self.returncode
+
+
+@pytest.mark.pure
+def test_the_group_says_its_exits_through_the_report_it_is_given(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """group_main(say=GroupReport) hands the report to the group it supervises: of 12 agents that
+    all exit 1, the first 10 exits, one tally line, then the group's own last line."""
+    import signal
+
+    from coordinator import group
+
+    credentials = tmp_path / "credentials"  # a secure run's list of ids: no router asked
+    credentials.mkdir()
+    ids = [str(k) for k in range(1, 13)]
+    for a in ids:
+        (credentials / f"agent-{a}.json5").write_text("{}")
+
+    def start_all(self: group.AgentGroup, argvs: dict[str, list[str]], rate: float) -> None:
+        self.procs = {a: _Exited(1000 + int(a), 1) for a in argvs}  # type: ignore[misc]
+
+    monkeypatch.setattr(group.AgentGroup, "start_all", start_all)
+    monkeypatch.setattr(signal, "signal", lambda *_: None)  # the test's own SIGTERM stays
+    said: list[str] = []
+    status = group.group_main("r", "tcp/127.0.0.1:1", 1.0, ",".join(ids), tmp_path / "logs",
+                              credentials=credentials, say=GroupReport(write=said.append))  # fmt: skip
+    assert status == 1
+    exits = [f"agent {k} (pid {1000 + k}) exited with status 1: (no log)" for k in range(1, 11)]
+    tally = "and 2 more agents did not exit 0 (11, 12): 2 exited with status 1 (--verbose shows each)"
+    assert said == [*exits, tally, "0 of 12 agents exited 0"]
+
+
+@pytest.mark.pure
+@pytest.mark.parametrize("verbose", [False, True])
+def test_etswarm_agents_gives_the_group_its_report(verbose: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`etswarm agents` calls group_main with a GroupReport as its ``say`` (--verbose: every exit)."""
+    from coordinator import group
+
+    seen: dict[str, Any] = {}
+    monkeypatch.setattr(group, "group_main", lambda *args, **kw: seen.update(kw) or 0)
+    argv = ["agents", "--run-id", "r", "--connect", "tcp/127.0.0.1:1", "--ids", "1", *["--verbose"] * verbose]
+    assert main(argv) == 0
+    assert isinstance(seen["say"], GroupReport) and seen["say"].verbose is verbose
+
+
 @pytest.mark.pure
 def test_simulate_verbose_prints_every_agent(capsys: pytest.CaptureFixture[str]) -> None:
     """`etswarm simulate random-30 --verbose` (in-process) has a row for each of the 30 agents."""
@@ -269,3 +306,45 @@ def test_simulate_random_200_prints_a_short_summary() -> None:
     stats = r"broadcasts: \d+ from 200 agents; per agent min \d+, median [\d.]+, max \d+"
     assert re.fullmatch(stats, lines[1]), lines[1]
     assert lines[2].startswith("busiest: ") and lines[2].count("(") == 5
+
+
+@pytest.mark.pure
+def test_the_real_time_coordinator_says_its_sim_time_at_most_ten_times_a_second() -> None:
+    """The real-time clock driver's tick (the watchdog's, here 40 a second) says progress(t,
+    BROADCASTS_UNSEEN) at most every 0.1 s, with t = speed (wall - t0) in [0, t_end], and once
+    more at the horizon's wall time; the display shows that sim time, exact, without broadcasts."""
+    from bus.clock import ManualClock
+    from coordinator.realtime import PROGRESS_EVERY_S, RealtimeClock
+    from coordinator.spec import BROADCASTS_UNSEEN
+    from topology import load_topology
+
+    clock = ManualClock(1000.0)
+    said: list[tuple[float, float, int]] = []
+    over: list[float] = []
+
+    class Run:  # what the driver uses of the lifecycle
+        def __init__(self) -> None:
+            self.clock = clock
+            self.progress = lambda t, broadcasts: said.append((clock.now, t, broadcasts))
+
+        def progressed(self) -> None:
+            pass
+
+        def steps_over(self) -> None:
+            over.append(clock.now)
+
+    driver = RealtimeClock(load_topology("paper-g1"), 3.0, 2.0, ())
+    driver.attach(Run())  # type: ignore[arg-type]
+    t0 = driver.start_fields()["t0"]
+    driver.begin()
+    while not over:
+        clock.now += 0.025
+        driver.tick()
+    walls = [w for w, _, _ in said]
+    assert all(b - a >= PROGRESS_EVERY_S - 1e-9 for a, b in itertools.pairwise(walls[:-1]))
+    assert 18 <= len(said) <= 22 and over == [walls[-1]]  # 0.55 s to t0, then 1.5 s of wall time
+    assert all(t == min(3.0, max(0.0, 2.0 * (w - t0))) and b == BROADCASTS_UNSEEN for w, t, b in said)
+    assert said[0][1] == 0.0 and said[-1][1] == 3.0
+    shown = RunProgress(3.0, speed=2.0, console=Console(file=io.StringIO()))
+    shown(1.5, BROADCASTS_UNSEEN)
+    assert shown.detail("steps") == "t = 1.5 / 3 s (real time, speed 2)"

@@ -11,6 +11,8 @@ import pytest
 
 from bus.messages import (
     MAX_ID,
+    MAX_LOG_LINES,
+    MAX_LOG_TEXT,
     MAX_PAYLOAD,
     MAX_SEQ,
     MAX_VECTOR,
@@ -18,6 +20,7 @@ from bus.messages import (
     BadMessage,
     ControlMsg,
     GrantMsg,
+    LogMsg,
     PlanMsg,
     StateMsg,
     SummaryMsg,
@@ -93,7 +96,9 @@ def test_control_times_and_speeds_are_positive() -> None:
     )
 
 
-@pytest.mark.parametrize("model", ["StateMsg", "PlanMsg", "GrantMsg", "ControlMsg", "FaultMsg", "ReportMsg"])
+@pytest.mark.parametrize(
+    "model", ["StateMsg", "PlanMsg", "GrantMsg", "ControlMsg", "FaultMsg", "LogMsg", "ReportMsg"]
+)
 def test_the_size_limit_is_checked_to_the_byte_before_unpacking(model: str) -> None:
     """A payload of exactly the limit is unpacked (and here refused as garbage); one byte more is
     refused by its size alone."""
@@ -168,6 +173,57 @@ def test_the_hot_path_encoders_are_the_models_exactly() -> None:
         step=5, agent="1", kind="deliver", t=0.75, seq=9, sender="4", wall=2.0
     )
     assert set(msgpack.unpackb(encode_grant(5, "1", "fire", 0.75, 9, None, 2.0))) == set(GRANT)
+
+
+@pytest.mark.parametrize(
+    ("field", "good", "bad", "why"),
+    [
+        ("text", "é" * MAX_LOG_TEXT, "a" * (MAX_LOG_TEXT + 1),
+         "LogMsg.text: String should have at most 1000 characters"),
+        ("t", 0.0, -5e-324, "LogMsg.t: Input should be greater than or equal to 0"),
+        ("t", None, math.nan, "LogMsg.t: Input should be a finite number"),
+        ("level", "error", "debug", "LogMsg.level: Input should be 'info', 'warning' or 'error'"),
+        ("text", "", 5, "LogMsg.text: Input should be a valid string"),
+    ],
+)  # fmt: skip
+def test_each_log_line_bound_at_its_value_and_one_past(field: str, good: Any, bad: Any, why: str) -> None:
+    """An agent's log line: 1000 characters of text (of any width: the limit is in characters),
+    a sim time from 0 or None, one of three levels; 1000 four-byte characters fit the payload limit."""
+    line = {"t": 0.5, "level": "info", "text": "x"}
+    assert getattr(decode(LogMsg, msgpack.packb({**line, field: good})), field) == good
+    assert _why(LogMsg, {**line, field: bad}) == why
+    widest = msgpack.packb({**line, "text": "\U0001f600" * MAX_LOG_TEXT})
+    assert len(widest) <= MAX_PAYLOAD["LogMsg"] and decode(LogMsg, widest).text[0] == "\U0001f600"
+
+
+class _Published(list[tuple[str, bytes]]):
+    def publish(self, key: str, payload: bytes) -> None:
+        self.append((key, payload))
+
+
+def test_an_agent_sends_at_most_its_bound_of_log_lines_then_how_many_more() -> None:
+    """agents.log: 250 lines give 200 messages, then at close one "50 more lines not sent" (once);
+    each is a LogMsg, its text cut to 1000 characters by the agent's codec (bus.wire)."""
+    from agents.log import AgentLog
+
+    bus = _Published()
+    log = AgentLog(bus, "etswarm/r/agent/3/log")  # type: ignore[arg-type]
+    log.line("info", "claimed from the coordinator")  # before the start: no sim time
+    log.line("warning", "y" * 5000, 0.25)
+    for k in range(248):
+        log.line("warning", f"rejected: {k}", 0.5)
+    assert len(bus) == MAX_LOG_LINES == 200 and log.unsent == 50
+    log.close(1.0)
+    log.close(1.0)
+    log.line("warning", "after the summary", 1.0)
+    lines = [decode(LogMsg, payload) for key, payload in bus if key == "etswarm/r/agent/3/log"]
+    assert len(lines) == len(bus) == MAX_LOG_LINES + 1
+    assert lines[0] == LogMsg(t=None, level="info", text="claimed from the coordinator")
+    assert lines[1].text == "y" * MAX_LOG_TEXT and lines[199].text == "rejected: 197"
+    assert lines[-1] == LogMsg(t=1.0, level="warning", text="50 more lines not sent")
+    quiet = _Published()
+    AgentLog(quiet, "k").close()  # type: ignore[arg-type]
+    assert quiet == []
 
 
 # --- the plan codec ------------------------------------------------------------------------------
