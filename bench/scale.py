@@ -88,7 +88,7 @@ class MemorySampler:
         self._thread.start()
 
     def _run(self) -> None:
-        while not self._stop.wait(self.every):
+        while not self._stop.wait(self.every):  # reading 1000 smaps_rollup costs about 0.2 s of CPU
             got = [m for m in (memory_kb(p) for p in descendants(self.pid)) if m is not None]
             total = sum(m[0] for m in got)
             if total > self.peak_pss_kb:
@@ -105,7 +105,7 @@ def run_swarm(n: int, t_end: float, out: Path, *extra: str) -> tuple[dict[str, A
     argv = [*CLI, "run", f"random-{n}", "--x0-seed", "0", "--t-end", f"{t_end:g}", "--out", str(out),
             "--force", "--listen", free_tcp_endpoint(), "--json", *extra]  # fmt: skip
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    sampler = MemorySampler(proc.pid)
+    sampler = MemorySampler(proc.pid, every=0.25 if n <= 200 else 2.0)  # a small run is over in seconds
     try:
         stdout, stderr = proc.communicate(timeout=1800)
     finally:
