@@ -7,12 +7,13 @@ PACKAGES := topology bus faults security agents recorder coordinator cli
 
 .PHONY: demo test test-fast lint typecheck bench mutation clean
 
+# The install compiles the sources too: an editable install leaves them uncompiled, and with
+# PYTHONDONTWRITEBYTECODE set every agent process would compile them again (0.2 s of CPU and 1 MiB
+# each, times a thousand).
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
-	# An editable install leaves the sources uncompiled; with PYTHONDONTWRITEBYTECODE set every
-	# agent process would compile them again (0.2 s of CPU and 1 MiB each, times a thousand).
 	$(BIN)/python -m compileall -q $(PACKAGES) > /dev/null
 	touch $(STAMP)
 

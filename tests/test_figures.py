@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import bisect
 import struct
+import time
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -201,12 +202,15 @@ def test_rates_and_inter_event_histogram_count_every_broadcast() -> None:
 
 def test_large_swarm_figures_stay_under_4_megapixels(tmp_path: Path) -> None:
     """At n = 1000 (synthetic traces, a crash and a partition) the three figures are the large
-    views, each under 4 million pixels."""
+    views, each under 4 million pixels, drawn within a generous bound (the issue's; the 10 s
+    target is bench/figures.py's: before, inputs.png alone ran for more than 16 minutes)."""
     top = load_topology("random-1000")
     traces, times = synthetic(top, 6, 1.0)
     plan = FaultPlan(links=(LinkRule(None, None, drop=1.0, window=(0.2, 0.4)),))
+    started = time.monotonic()
     data = figure_data(top, traces, times, 1.0, 0.3, crashes={"7": 0.5, "9": 0.6}, faults=plan)
     paths = plots.draw_figures(data, tmp_path)
+    assert time.monotonic() - started < 120.0
     assert [p.name for p in paths] == ["trajectories.png", "inputs.png", "triggers.png"]
     for p in paths:
         w, h = png_size(p)

@@ -348,3 +348,13 @@ def test_the_real_time_coordinator_says_its_sim_time_at_most_ten_times_a_second(
     shown = RunProgress(3.0, speed=2.0, console=Console(file=io.StringIO()))
     shown(1.5, BROADCASTS_UNSEEN)
     assert shown.detail("steps") == "t = 1.5 / 3 s (real time, speed 2)"
+
+
+@pytest.mark.processes
+@pytest.mark.slow
+def test_a_good_networked_run_writes_nothing_on_stderr(tmp_path: Path) -> None:
+    """`etswarm run paper-g1 --out DIR` (router, recorder, five agents, the figures drawn): exit 0,
+    the summary on stdout and not one line on stderr (no warning, no progress on a short run)."""
+    proc = run_cli(["run", "paper-g1", "--x0-seed", "0", "--out", str(tmp_path / "out")], timeout=300)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert "verified" in proc.stdout and (tmp_path / "out" / "trajectories.png").is_file()
