@@ -59,6 +59,10 @@ def add_parsers(sub: Any) -> None:
     p.add_argument(
         "--mount", type=Path, metavar="DIR", help="where the members find these files (e.g. /run/secrets)"
     )
+    p.add_argument(
+        "--compose", type=Path, metavar="FILE",
+        help="also write a compose file: one service per member, each with only its own files as secrets",
+    )  # fmt: skip
     p.set_defaults(handler=cmd_credentials)
 
 
@@ -116,12 +120,24 @@ def cmd_credentials(args: argparse.Namespace) -> int:
     if args.out.is_symlink():
         raise UsageError(f"--out {args.out}: is a symbolic link (credentials are never written through one)")
     topology = load_topology(args.topology)
+    compose = None
+    if args.compose is not None:
+        from cli.compose import compose_text
+
+        compose = compose_text(args, topology.agents)
+        mount = mount or Path("/run/secrets")
+        hosts += ["router"] if "router" not in hosts else []  # the router's name in the compose network
     try:
         write_credentials(args.out, args.run_id, neighbour_ids(topology), args.tls, hosts, mount)
     except (ValueError, CredentialsError) as exc:
         raise UsageError(str(exc)) from None
     count = len(members(topology.agents))
     print(f"wrote {args.out}/router.json5 and the files of {count} members (mode 0600)")
+    if compose is not None:
+        from cli.compose import write_compose
+
+        write_compose(args.compose, compose)
+        print(f"wrote {args.compose}: {count} services and the router, each with only its own secrets")
     return 0
 
 

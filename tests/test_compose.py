@@ -8,6 +8,7 @@ import json
 import os
 import shutil
 import subprocess
+import time
 from pathlib import Path
 from typing import Any
 
@@ -124,10 +125,11 @@ def test_any_topology_runs_in_compose_by_its_file_and_a_scale(tmp_path: Path) ->
 
 
 def test_the_secure_compose_variant_runs_over_mutual_tls(tmp_path: Path) -> None:
-    """docker-compose.secure.yml: every link on tls/, each member by its certificate, its files
-    as secrets (so one service per agent, none claimed); the run verifies and matches simulate
-    (zenohd -c router.json5 stands in as `etswarm router --credentials router.json5`)."""
-    services = _config("docker-compose.yml", "docker-compose.secure.yml")
+    """docker-compose.secure.yml (generated; test_compose_file.py): every link on tls/, each
+    member by its certificate, its files as secrets (one service per agent, none claimed); the
+    run verifies and matches simulate (zenohd -c router.json5 stands in as `etswarm router
+    --credentials router.json5`)."""
+    services = _config("docker-compose.secure.yml")
     assert "agent" not in _containers(services)  # no claiming agent joins a secure run
     secrets = tmp_path / "secrets"
     make = [*CLI, "credentials", "paper-g1", "--run-id", "compose", "--tls", "--router-host", "127.0.0.1"]
@@ -139,10 +141,60 @@ def test_the_secure_compose_variant_runs_over_mutual_tls(tmp_path: Path) -> None
     (tmp_path / "compose").mkdir()
     replace = {"tls/router:7447": endpoint, "/run/secrets": str(secrets), "/out": str(tmp_path)}
     for name, spec in services.items():  # each service gets only its own files
-        if name not in ("router", "agent"):
+        if name != "router":
             own = {f"{name}.json5", f"{name}.pem", f"{name}.key", "ca.pem"}
             assert {s["source"] if isinstance(s, dict) else s for s in spec["secrets"]} == own, name
     router = [*CLI, "router", "--listen", endpoint, "--credentials", str(secrets / "router.json5")]
     summary = _run_services(services, replace, router)
     assert summary["security"] == "tls"
     assert summary["trigger_times"] == exact_trigger_times("paper-g1")
+
+
+def _generate(tmp_path: Path, topology: str, *more: str) -> tuple[Path, float]:
+    """`etswarm credentials TOPOLOGY --compose` into ``tmp_path``: the compose file and the seconds taken."""
+    compose = tmp_path / "docker-compose.secure.yml"
+    make = [*CLI, "credentials", topology, "--run-id", "compose", *more, "--out", str(tmp_path / "secrets")]
+    start = time.monotonic()
+    done = subprocess.run([*make, "--compose", str(compose)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return compose, time.monotonic() - start
+
+
+def test_a_generated_secure_compose_file_runs_a_12_agent_network_over_mutual_tls(tmp_path: Path) -> None:
+    """`credentials net.yaml --tls --compose FILE` for a generated 12-agent network: it validates,
+    each agent service has exactly its own secrets, and its commands complete a verified run
+    that matches simulate."""
+    topologies = tmp_path / "topologies"
+    topologies.mkdir()
+    net = topologies / "net.yaml"
+    generate = [*CLI, "generate", "--agents", "12", "--seed", "5", "--out", str(net)]
+    subprocess.run(generate, check=True, capture_output=True, timeout=60)
+    compose, _ = _generate(tmp_path, str(net), "--tls")
+    services = _config(str(compose))
+    agents = [n for n in services if n.startswith("agent-")]
+    assert len(agents) == 12 and len(services) == 15
+    for name in agents:
+        own = {f"{name}.json5", f"{name}.pem", f"{name}.key", "ca.pem"}
+        assert {s["source"] if isinstance(s, dict) else s for s in services[name]["secrets"]} == own, name
+    local = tmp_path / "local"  # the same members' files, naming where they are here
+    make = [*CLI, "credentials", str(net), "--run-id", "compose", "--tls", "--router-host", "127.0.0.1"]
+    make += ["--mount", str(local), "--out", str(local)]
+    subprocess.run(make, check=True, capture_output=True, timeout=60)
+    endpoint = "tls/" + fresh_endpoint()[len("tcp/") :]
+    (tmp_path / "compose").mkdir()
+    replace = {"tls/router:7447": endpoint, "/run/secrets": str(local), "/out": str(tmp_path),
+               "/topologies": str(topologies)}  # fmt: skip
+    router = [*CLI, "router", "--listen", endpoint, "--credentials", str(local / "router.json5")]
+    summary = _run_services(services, replace, router)
+    assert summary["security"] == "tls" and len(summary["agents"]) == 12
+    expected = subprocess.run([*CLI, "simulate", str(net), "--x0-seed", "0", "--json"],
+                              capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert summary["trigger_times"] == json.loads(expected.stdout)["trigger_times"]
+
+
+def test_a_1000_agent_secure_compose_file_is_generated_in_bounded_time_and_validates(tmp_path: Path) -> None:
+    """random-1000: the credentials and the compose file in under 30 s, and compose resolves
+    all 1003 services."""
+    compose, seconds = _generate(tmp_path, "random-1000")
+    assert seconds < 30, seconds
+    assert len(_config(str(compose))) == 1003

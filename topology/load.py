@@ -30,6 +30,11 @@ def builtin_names() -> list[str]:
     return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
+def is_builtin(ref: str) -> bool:
+    """Whether ``ref`` names a built-in topology (``random-N[-SEED]`` or a built-in YAML), not a file."""
+    return _RANDOM.match(ref) is not None or ref in builtin_names()
+
+
 def load_document(ref: str) -> tuple[Document, str]:
     """The raw document for a path or name, and a label for messages."""
     match = _RANDOM.match(ref)
