@@ -5,7 +5,9 @@
     python tools/mutation.py --report MODULE ...            the table from the verdicts already there
     python tools/mutation.py --survivors MODULE ...         the table, then every survivor's diff
 
-By default one plain ``mutmut run``: mutmut keeps each mutant's verdict in mutants/ and tests again
+By default one plain ``mutmut run``, after one that tests no mutant but makes them all, and the
+listed equivalents marked survived without running them (no test can fail on them; each would run
+every test that reaches its function): mutmut keeps each mutant's verdict in mutants/ and tests again
 only the mutants that have none (all of them on the first run; afterwards those of a changed
 function, or of a function whose tests changed). ``--each`` re-runs every mutant of each module in
 a run of its own and prints its time; ``--last MODULE`` does that for MODULE after the others.
@@ -116,6 +118,28 @@ def score_of(module: str, equivalents: set[tuple[str, str, str]], diffs: dict[st
     return s
 
 
+def mark_equivalents(modules: list[str], equivalents: set[tuple[str, str, str]]) -> int:
+    """Give each listed equivalent mutant that has no verdict yet the verdict it would earn,
+    survived, so that ``mutmut run`` does not spend the whole of its tests' time on it (an
+    equivalent runs every test that reaches its function, and none can fail); the count marked.
+    Only mutants of a function named in the list are diffed."""
+    functions = {function for function, _removed, _added in equivalents}
+    marked = 0
+    for module in modules:
+        path = meta_path(module)
+        if not path.exists():
+            continue
+        meta = json.loads(path.read_text())
+        codes: dict[str, int | None] = meta["exit_code_by_key"]
+        for name, code in codes.items():
+            listed = code is None and name.partition("__mutmut_")[0] in functions
+            if listed and signature(name, diff_of(name, module)) in equivalents:
+                codes[name] = 0
+                marked += 1
+        path.write_text(json.dumps(meta, indent=4))
+    return marked
+
+
 def run_mutmut(modules: list[str], jobs: int, log_name: str) -> float:
     """One ``mutmut run``: every mutant of ``modules`` again, or (none given) those without a verdict;
     its output to mutants/logs/LOG_NAME.log."""
@@ -180,6 +204,11 @@ def main(argv: list[str] | None = None) -> int:
             for module in [m for m in args.modules if m not in args.last]:
                 seconds[module] = run_mutmut([module], args.jobs, module)
         else:
+            # First a run that tests no mutant (it makes them and the tests' coverage), then the
+            # listed equivalents get their verdict without running, then the run itself.
+            run_mutmut(["zz_no_such_module"], args.jobs, "generate")
+            marked = mark_equivalents(args.modules, load_equivalents())
+            print(f"{marked} equivalent mutants not run (tools/mutation_equivalents.txt)", flush=True)
             run_mutmut([], args.jobs, "run")
         for module in args.last:
             seconds[module] = run_mutmut([module], args.jobs, module)
