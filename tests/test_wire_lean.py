@@ -65,7 +65,8 @@ def test_the_lean_decoders_and_the_models_agree_on_drawn_maps(kind: str, data: s
 
 
 @pytest.mark.parametrize("kind", sorted(VALID))
-@pytest.mark.parametrize("value", WIRE_EDGES, ids=repr)
+# ids by position: the values' reprs (bytes, nan, an accent) are not node ids a test runner can pass back
+@pytest.mark.parametrize("value", WIRE_EDGES, ids=[f"edge{k}" for k in range(len(WIRE_EDGES))])
 def test_every_field_at_every_edge_value_gets_one_verdict(kind: str, value: object) -> None:
     """Each field of each hot message set to each edge value (a bool for an int, 2^63, -0.0,
     5e-324, nan, an id of 257 characters, a list of 65 numbers, bytes for a string ...)."""

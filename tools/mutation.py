@@ -140,9 +140,13 @@ def mark_equivalents(modules: list[str], equivalents: set[tuple[str, str, str]])
     return marked
 
 
+NO_MUTANT = "zz_no_such_module"  # a filter that matches no mutant: mutmut makes them all, tests none
+
+
 def run_mutmut(modules: list[str], jobs: int, log_name: str) -> float:
     """One ``mutmut run``: every mutant of ``modules`` again, or (none given) those without a verdict;
-    its output to mutants/logs/LOG_NAME.log."""
+    its output to mutants/logs/LOG_NAME.log. With ``[NO_MUTANT]`` mutmut makes the mutants and
+    the tests' coverage, then stops at its filter ("nothing matches"): expected, not a failure."""
     logs = MUTANTS / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
@@ -155,6 +159,9 @@ def run_mutmut(modules: list[str], jobs: int, log_name: str) -> float:
             check=False,
         )
     seconds = time.monotonic() - start
+    if modules == [NO_MUTANT] and "nothing matches" in (logs / f"{log_name}.log").read_text()[-2000:]:
+        print(f"mutants made: {seconds:.0f} s", flush=True)
+        return seconds
     if proc.returncode != 0:
         print(
             f"{log_name}: mutmut failed (exit {proc.returncode}), see {logs / log_name}.log", file=sys.stderr
@@ -206,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             # First a run that tests no mutant (it makes them and the tests' coverage), then the
             # listed equivalents get their verdict without running, then the run itself.
-            run_mutmut(["zz_no_such_module"], args.jobs, "generate")
+            run_mutmut([NO_MUTANT], args.jobs, "generate")
             marked = mark_equivalents(args.modules, load_equivalents())
             print(f"{marked} equivalent mutants not run (tools/mutation_equivalents.txt)", flush=True)
             run_mutmut([], args.jobs, "run")
