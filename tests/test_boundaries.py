@@ -98,6 +98,9 @@ def test_f_zero_at_a_concave_start_is_not_a_crossing_either() -> None:
     assert iv.at_zero() == (0.0, 6.0, -6.0)
     t = trigger_time(iv, 1.0, 2.0)
     assert t is not None and t > 1.0 and iv.trigger(t - 1.0) > 0.0
+    tau = first_crossing(iv, 1.0)  # the relative form agrees: after 0, the first float with F > 0
+    assert tau is not None and tau > 0.0
+    assert iv.trigger(tau) > 0.0 and iv.trigger(math.nextafter(tau, 0.0)) <= 0.0
 
 
 def test_f_positive_at_the_start_fires_at_t_ref_even_with_no_time_left() -> None:
