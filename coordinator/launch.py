@@ -116,16 +116,23 @@ def spawn_window() -> int:
     return 8 * (os.cpu_count() or 1)
 
 
+CHECK_ALIVE_S = 0.25  # how often the paced spawning looks for a child that exited (as the watchdog does)
+
+
 def wait_for_joins(coordinator: RunCoordinator, group: ProcessGroup, joined: int, timeout: float) -> None:
     """Pace the spawning: wait until at least ``joined`` agents have joined; RunFailed if a
     process exits with an error meanwhile, or nobody joins for ``timeout`` seconds."""
     last, since = coordinator.joined, time.monotonic()
+    checked = since
     while coordinator.joined < joined:
-        group.check_alive()
+        clock = time.monotonic()
+        if clock - checked >= CHECK_ALIVE_S:  # a poll of every child: not on each 10 ms look
+            group.check_alive()
+            checked = clock
         now = coordinator.joined
         if now != last:
-            last, since = now, time.monotonic()
-        elif time.monotonic() - since > timeout:
+            last, since = now, clock
+        elif clock - since > timeout:
             raise RunFailed(f"agents did not join within {timeout:g} s ({now} joined, {joined} needed "
                             "before more start)")  # fmt: skip
         time.sleep(0.01)
