@@ -3,6 +3,7 @@ summary reads the same after ``simulate``, ``run`` and ``inspect``."""
 
 from __future__ import annotations
 
+import json
 import re
 import statistics
 import sys
@@ -43,6 +44,26 @@ def print_check(rep: JSONObject) -> None:
     print(f"gains ({symbol}, rule {rep['gain_rule']}):")
     for a, g in rep["gains"].items():
         print(f"  agent {a:>4}: {g:.6g}")
+
+
+def print_summary(
+    summary: Summary, *, as_json: bool, verbose: bool, faults: bool, speed: float | None = None,
+    networked: bool = False,
+) -> None:  # fmt: skip
+    """A run's summary on stdout, flushed: before any figure is drawn (that takes seconds for a
+    large swarm). ``speed``: a real-time run's; ``networked``: a run of processes (its recorder's
+    verification and its processes)."""
+    if as_json:
+        print(json.dumps(summary), flush=True)
+        return
+    print_run(summary, verbose)
+    if faults:
+        print_faults(summary)
+    if speed is not None:
+        print_realtime(summary, speed)
+    if networked:
+        print_verification(summary)
+    sys.stdout.flush()
 
 
 def print_run(summary: Summary, verbose: bool = False) -> None:
@@ -94,8 +115,12 @@ def wrote_line(out: Path, names: list[str]) -> str:
     rest = [n for n in names if not n.endswith(".png")]
     if figures:
         rest.append(f"{len(figures)} figure{'s' * (len(figures) != 1)} ({', '.join(figures)})")
-    listed = rest[0] if len(rest) == 1 else ", ".join(rest[:-1]) + " and " + rest[-1]
-    return f"wrote {listed} in {out}/"
+    return f"wrote {and_list(rest)} in {out}/"
+
+
+def and_list(items: list[str]) -> str:
+    """``a``, ``a and b``, ``a, b and c`` (empty: the empty string)."""
+    return ", ".join(items[:-1]) + " and " + items[-1] if len(items) > 1 else "".join(items)
 
 
 def print_faults(summary: Summary) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import signal
 import sys
@@ -27,7 +26,7 @@ from cli.options import (
     initial_state_of,
     topology_and_document,
 )
-from cli.printing import print_faults, print_realtime, print_run, print_verification, wrote_line
+from cli.printing import print_summary, wrote_line
 from cli.recordings import draw_from_recording
 
 if TYPE_CHECKING:
@@ -155,16 +154,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     finally:
         _end(progress)
-    if args.json:  # the summary first: drawing the figures of a large swarm takes seconds
-        print(json.dumps(summary), flush=True)
-    else:
-        print_run(summary, args.verbose)
-        if faults.shown:
-            print_faults(summary)
-        if clock == ClockKind.REALTIME:
-            print_realtime(summary, args.speed)
-        print_verification(summary)
-        sys.stdout.flush()
+    speed = args.speed if clock == ClockKind.REALTIME else None
+    print_summary(summary, as_json=args.json, verbose=args.verbose, faults=faults.shown, speed=speed,
+                  networked=True)  # fmt: skip
     # None with --external (the recorder is another command): then the figures are drawn from the
     # file a recorder was told to write in DIR, if there is one, and the "wrote" line does not name it
     own = None if summary["recording"] is None else Path(summary["recording"])

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from typing import Any
 
 from bus.clock import ClockKind
@@ -22,7 +20,7 @@ from cli.options import (
     initial_state_of,
     topology_of,
 )
-from cli.printing import print_faults, print_run
+from cli.printing import print_summary
 
 
 def add_parsers(sub: Any) -> None:
@@ -56,13 +54,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     except EventBudgetExceeded as exc:
         raise UsageError(f"{topology.name}: {exc}") from None
     summary = build_summary(topology, ClockKind.EXACT, result.t_end, result.reports, links=result.links)
-    if args.json:  # the summary first: drawing the figures of a large swarm takes seconds
-        print(json.dumps(summary), flush=True)
-    else:
-        print_run(summary, args.verbose)
-        if faults.shown:
-            print_faults(summary)
-        sys.stdout.flush()
+    print_summary(summary, as_json=args.json, verbose=args.verbose, faults=faults.shown)
     if args.out is not None:
         from cli.recordings import wrote_line
         from recorder.figure_data import figure_data
