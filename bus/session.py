@@ -6,7 +6,9 @@ session in router mode is a full router, so ``etswarm run`` embeds one and needs
 
 from __future__ import annotations
 
+import functools
 import json
+import os
 import socket
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -80,18 +82,24 @@ def open_session(
 ) -> zenoh.Session:
     """Open a zenoh session (close it, or use it as a context manager). With RUST_LOG set (for
     example ``RUST_LOG=zenoh_transport=debug``) zenoh's own log goes to stderr, into the logs."""
-    import os
-
     import zenoh
 
-    if os.environ.get("RUST_LOG"):
-        zenoh.init_log_from_env_or("error")
+    _zenoh_log()
     return zenoh.open(
         session_config(
             mode, listen=listen, connect=connect, connect_timeout_ms=connect_timeout_ms,
             credentials=credentials,
         )
     )
+
+
+@functools.cache
+def _zenoh_log() -> None:
+    """zenoh's own log on stderr if RUST_LOG asks for it: once a process, whatever it opens."""
+    import zenoh
+
+    if os.environ.get("RUST_LOG"):
+        zenoh.init_log_from_env_or("error")
 
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
