@@ -88,11 +88,11 @@ def cmd_report(args: argparse.Namespace) -> int:
 def wrote_line(stage: Staging, out: Path) -> str:
     """``wrote A, B and C to OUT/``: exactly the files staged, in the order of a run's files."""
     from cli.files import RUN_FILES
+    from cli.printing import and_list
 
     names = sorted((p.name for p in stage.folder.iterdir()),
                    key=lambda n: (RUN_FILES.index(n) if n in RUN_FILES else len(RUN_FILES), n))  # fmt: skip
-    listed = ", ".join(names[:-1]) + " and " + names[-1] if len(names) > 1 else "".join(names)
-    return f"wrote {listed or 'nothing'} to {out}/"
+    return f"wrote {and_list(names) or 'nothing'} to {out}/"
 
 
 def _recorded_plan(recording: Path, rec: Recording, agents: list[str], horizon: float) -> FaultPlan | None:
