@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 PACKAGES := topology bus faults security agents recorder coordinator cli
 
-.PHONY: demo test test-fast lint typecheck bench mutation clean
+.PHONY: demo test test-fast lint typecheck bench mutation clean native
 
 # The install compiles the sources too: an editable install leaves them uncompiled, and with
 # PYTHONDONTWRITEBYTECODE set every agent process would compile them again (0.2 s of CPU and 1 MiB
@@ -17,8 +17,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m compileall -q $(PACKAGES) > /dev/null
 	touch $(STAMP)
 
+# The compiled kernel: the law, the core and the sequencer compiled by mypyc from their own sources
+# into native/ (tools/native.py; nothing to do when current, pure Python without a C compiler).
+native: $(STAMP)
+	$(BIN)/python tools/native.py
+
 # The paper's leaderless swarm as OS processes over zenoh: counts, verification, recording.
-demo: $(STAMP)
+demo: native
 	$(BIN)/etswarm check paper-g1
 	$(BIN)/etswarm run paper-g1 --x0-seed 0 --out out/demo --force
 	$(BIN)/etswarm inspect out/demo/recording.mcap
@@ -32,11 +37,11 @@ typecheck: $(STAMP)
 	$(BIN)/mypy
 
 # Every test, slow ones included (no -m filter).
-test: lint typecheck
+test: lint typecheck native
 	$(BIN)/python -m pytest
 
 # The layers that start no process and open no zenoh session (pure, threads; tests/conftest.py).
-test-fast: $(STAMP)
+test-fast: native
 	$(BIN)/python -m pytest -m "not processes and not slow"
 
 # Mutation testing of the pure cores with the fast tests (mutmut 3; not part of `make test`), then
@@ -48,11 +53,11 @@ MUTATION_JOBS ?= 2
 mutation: $(STAMP)
 	$(BIN)/python tools/mutation.py --jobs $(MUTATION_JOBS) $(MUTATION_MODULES)
 
-bench: $(STAMP)
+bench: native
 	$(BIN)/python bench/simulate.py
 	$(BIN)/python bench/runtime.py
 	$(BIN)/python bench/faults.py
 	$(BIN)/python bench/figures.py
 
 clean:
-	rm -rf $(VENV) out mutants .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) out mutants native .pytest_cache .mypy_cache .ruff_cache

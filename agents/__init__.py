@@ -1,1 +1,5 @@
 """The agent: the law (pure math), the sans-io agent core, and (in `agents.process`) its zenoh shell."""
+
+from agents.native import extend
+
+extend(__path__, "agents")  # the compiled law and core, when built from these sources (agents/native.py)

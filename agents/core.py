@@ -99,7 +99,7 @@ def state_at(report: AgentReport, t: float) -> list[float]:
     return [xv + sv * tau for xv, sv in zip(x, s, strict=True)] if tau > 0.0 else list(x)
 
 
-class ProtocolViolation(RuntimeError):
+class ProtocolViolation(Exception):
     """A shell drove the core against its rules (a bug in the shell, never bad input)."""
 
 

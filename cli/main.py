@@ -39,7 +39,10 @@ def build_parser() -> Parser:
         ours = version("etswarm")
     except PackageNotFoundError:  # run from a source tree that was never installed
         ours = "unknown"
-    parser.add_argument("--version", action="version", version=f"etswarm {ours}")
+    from agents.native import status
+
+    # The kernel's state says how fast the exact clock runs here (the results are the same).
+    parser.add_argument("--version", action="version", version=f"etswarm {ours} (kernel: {status()})")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for group in (network, simulate, run, members, recordings):
         group.add_parsers(sub)

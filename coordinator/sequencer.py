@@ -36,7 +36,7 @@ _NO_PLAN = -1
 MAX_EVENTS = 1_000_000  # the default budget: about 80 s of simulate, far more than any example needs
 
 
-class EventBudgetExceeded(RuntimeError):
+class EventBudgetExceeded(Exception):
     """More events than the budget before the horizon (rule 5); the text says when and how to raise it."""
 
 

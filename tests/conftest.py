@@ -19,6 +19,10 @@ zenoh sessions), from its module's ``pytestmark`` (or a parameter's marks); coll
 otherwise. A test below ``processes`` that opens a zenoh session or starts a Python process,
 or a ``pure`` test that starts a thread, fails saying so. ``make test-fast`` runs the two
 lower layers.
+
+``source_only`` marks a test that patches the law's or the core's functions or classes (to count
+evaluations): with the compiled kernel in use it is skipped here, and ``tests/test_native.py`` runs
+every such test again on the Python sources (``ETSWARM_PURE=1``).
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import pytest
 import zenoh
 from hypothesis import settings
 
+from agents import native
 from tests.procs import fresh_endpoint
 
 LAYERS = ("pure", "threads", "processes")
@@ -51,6 +56,12 @@ def layers_of(item: pytest.Item) -> set[str]:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     wrong = [f"  {item.nodeid}: {', '.join(sorted(layers_of(item))) or 'none'}" for item in items
              if len(layers_of(item)) != 1]  # fmt: skip
+    if native.status() == "compiled":
+        # Patching the law's own functions or classes reaches only its Python source.
+        skip = pytest.mark.skip(reason="patches the law: run on the sources by tests/test_native.py")
+        for item in items:
+            if item.get_closest_marker("source_only"):
+                item.add_marker(skip)
     if wrong:
         raise pytest.UsageError(
             "each test needs exactly one layer marker (pure, threads or processes): give its module "

@@ -108,6 +108,7 @@ class _CountingInterval(Interval):
         return super().trigger(tau)
 
 
+@pytest.mark.source_only
 @pytest.mark.parametrize("ulps", [1, 3, 10, 100, 10_000])
 @pytest.mark.parametrize("side", [-1, 1])
 def test_settling_from_k_ulps_off_costs_about_2_log2_k_evaluations(ulps: int, side: int) -> None:
@@ -166,6 +167,7 @@ class _CountingPsi(Interval):
         return super().psi(tau)
 
 
+@pytest.mark.source_only
 @pytest.mark.parametrize(
     ("a", "psi0", "gain", "g"), [(0.01, 0.01, 1.0, 0.0), (0.04, 0.02, 2.0, 0.0), (0.0025, 0.05, 3.0, 0.001),
                                  (0.2, 0.5, 0.5, 0.05)],

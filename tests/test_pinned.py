@@ -329,6 +329,7 @@ def test_the_quadratic_step_is_the_smallest_positive_root(
         assert got == pytest.approx(root, rel=1e-15)
 
 
+@pytest.mark.source_only
 @pytest.mark.parametrize("name", ["paper-g1", "paper-g1-leader", "random-20"])
 def test_a_plan_costs_a_few_evaluations_of_psi(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """architecture.md: "most plans cost about five evaluations of psi" (Halley from the Taylor
