@@ -37,8 +37,9 @@ def refuse_state(
     """
     if dimension is not None and len(x_hat) != dimension:
         return f"x_hat has {len(x_hat)} entries, the network has d = {dimension}"
-    if not all(map(math.isfinite, x_hat)):
-        return "x_hat is not finite"
+    for value in x_hat:  # a loop, not all(map(...)): the compiled kernel calls isfinite in C
+        if not math.isfinite(value):
+            return "x_hat is not finite"
     if seq <= last_seq:
         return f"seq {seq} not above the last seen, {last_seq}"
     if t is not None and not (not_before <= t <= t_end):

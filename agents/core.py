@@ -39,11 +39,11 @@ import itertools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from operator import mul
 
 from agents.acceptance import refuse_state
-from agents.config import AgentConfig, Matrix, Vector
+from agents.config import AgentConfig, Vector
 from agents.law import Interval, trigger_time
+from agents.vectors import InputRows, dot, flow, matvec, saturate, summed
 
 TracePoint = tuple[float, Vector, Vector]  # (t, x, u_hat) at an input change
 FlowPoint = tuple[float, Vector, Vector]  # (t, x, s = sat(u_hat)) at an input change
@@ -111,25 +111,10 @@ class _Neighbour:
     present: bool = False
 
 
-def _scaled(m: Matrix, k: float) -> Matrix:
-    return tuple(tuple(k * v for v in row) for row in m)
-
-
-def _summed(ms: Iterable[Matrix], d: int) -> Matrix:
-    total = [[0.0] * d for _ in range(d)]
-    for m in ms:
-        for r in range(d):
-            for c in range(d):
-                total[r][c] += m[r][c]
-    return tuple(tuple(row) for row in total)
-
-
-def _matvec(m: Matrix, v: Vector) -> list[float]:
-    return [sum(map(mul, row, v)) for row in m]
-
-
 def _float_vector(values: Iterable[float]) -> Vector | None:
     """``values`` as a tuple of floats, or None."""
+    if type(values) is tuple and all(type(v) is float for v in values):
+        return values  # already one (every clock passes a broadcast's own tuple): no copy
     try:
         return tuple(map(float, values))
     except (TypeError, ValueError):
@@ -170,21 +155,13 @@ class AgentCore:
         self.x_hat = zeros
         self.psi = c.protocol.psi0
         self._nb = {j: _Neighbour(k) for k, j in enumerate(c.neighbours)}
-        self._abs = tuple(_scaled(w, float(s)) for w, s in zip(c.weights, c.signs, strict=True))
-        self._abs_in_sum = _summed(
-            (_scaled(w, float(s)) for w, s in zip(c.input_weights, c.input_signs, strict=True)), d
-        )
-        # u_hat = sum_l B_il w_l - (sum_j |A_ij| + sum_l |B_il|) x_hat_i + sum_j A_ij x_hat_j
-        drive = [0.0] * d
-        for w, v in zip(c.input_weights, c.input_values, strict=True):
-            drive = [a + b for a, b in zip(drive, _matvec(w, v), strict=True)]
-        self._drive = tuple(drive)
-        # ... = drive + [-(sum_j |A_ij| + sum_l |B_il|) | A_i1 ... A_ik] . [x_hat_i; x_hat_j ...]:
-        # one row-times-stack product per component and replan (the hot path of every shell).
-        degree = _summed([*self._abs, self._abs_in_sum], d)
-        self._gather = tuple(
-            tuple(-v for v in degree[r]) + tuple(v for w in c.weights for v in w[r]) for r in range(d)
-        )
+        rows = InputRows(c.weights, c.signs, c.input_weights, c.input_signs, c.input_values, d)
+        self._abs, self._abs_in_sum = rows.abs, rows.abs_in_sum
+        self._drive, self._gather = rows.drive, rows.gather
+        # The plain floats of the hot path, read once (the config is a Python object).
+        p = c.protocol
+        self._d, self._t_end, self._level, self._gain = d, float(c.t_end), float(p.saturation), float(c.gain)
+        self._rho, self._theta, self._beta, self._delta = float(p.rho), float(p.theta), p.beta, p.delta
         self._stack = [0.0] * ((len(c.neighbours) + 1) * d)
         self._missing = len(c.neighbours)
         self._present = [False] * len(c.neighbours)
@@ -220,7 +197,7 @@ class AgentCore:
         before paying for the plan that follows it (the plan is the same either way).
         """
         if self._plan_from is not None:
-            t_end = self.config.t_end
+            t_end = self._t_end
             planned = trigger_time(self._interval, self._plan_from, t_end)
             self._trigger = self._plan = math.inf if planned is None else planned
             if self.max_silence is not None:
@@ -353,28 +330,30 @@ class AgentCore:
         tau = t - self.t_ref
         if tau > 0.0:
             self.psi = self._interval.psi(tau)
-            self.x = tuple([x + s * tau for x, s in zip(self.x, self._s, strict=False)])
+            self.x = flow(self.x, self._s, tau)
             self.t_ref = t
 
     def _set_input(self, t: float) -> None:
         """Recompute u_hat from the copies held (eqs. 7 / 17) and mark the plan due."""
         if self._saturated:
             self.saturated_until = t
-        d = self.config.dimension
+        d = self._d
         stack = self._stack
-        stack[:d] = self.x_hat
+        x_hat = self.x_hat
+        for k in range(d):
+            stack[k] = x_hat[k]
         if self._missing == 0:
-            u = [dr + sum(map(mul, row, stack)) for dr, row in zip(self._drive, self._gather, strict=False)]
+            drive, gather = self._drive, self._gather
+            u = [drive[r] + dot(gather[r], stack) for r in range(d)]
         else:
             # Only under faults: leave out every neighbour not heard from yet (both its terms).
             present = [k for k, here in enumerate(self._present) if here]
-            degree = _summed([*(self._abs[k] for k in present), self._abs_in_sum], d)
-            u = [dr - sum(map(mul, row, self.x_hat)) for dr, row in zip(self._drive, degree, strict=True)]
+            degree = summed([*(self._abs[k] for k in present), self._abs_in_sum], d)
+            u = [dr - dot(row, list(self.x_hat)) for dr, row in zip(self._drive, degree, strict=True)]
             for k in present:
-                pull = _matvec(self.config.weights[k], tuple(stack[(k + 1) * d : (k + 2) * d]))
+                pull = matvec(self.config.weights[k], stack[(k + 1) * d : (k + 2) * d])
                 u = [a + b for a, b in zip(u, pull, strict=True)]
-        level = self.config.protocol.saturation
-        s = [level if v > level else -level if v < -level else v for v in u]
+        s = saturate(u, self._level)
         self._saturated = s != u
         self.u_hat = tuple(u)
         self._s = tuple(s)
@@ -388,13 +367,14 @@ class AgentCore:
         self._plan_from = t  # the plan is due; see next_event_time
 
     def _make_interval(self) -> Interval:
-        p = self.config.protocol
         a = b = c = g = 0.0
-        # A plain loop: for d of a few entries it beats map/sum (measured: 0.8 us against 1.6).
-        for sk, xh, xk, uk in zip(self._s, self.x_hat, self.x, self.u_hat, strict=False):
-            ek = xh - xk
+        s, x_hat, x, u_hat = self._s, self.x_hat, self.x, self.u_hat
+        for k in range(len(s)):  # an index loop: the compiled kernel runs it on C doubles
+            sk = s[k]
+            ek = x_hat[k] - x[k]
             a += sk * sk
             b += ek * sk
             c += ek * ek
-            g += uk * sk
-        return Interval(a, -2.0 * b, c, p.rho * g, self.psi, self.config.gain, p.theta, p.beta, p.delta)
+            g += u_hat[k] * sk
+        theta, beta, delta = self._theta, self._beta, self._delta
+        return Interval(a, -2.0 * b, c, self._rho * g, self.psi, self._gain, theta, beta, delta)

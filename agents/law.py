@@ -174,8 +174,11 @@ def _quadratic_step(f: float, d: float, dd: float) -> float | None:
     root = math.sqrt(disc)
     # The two roots in a cancellation-free form; keep the smallest positive one.
     q = -(d + math.copysign(root, d)) if d != 0.0 else root
-    cands = [h for h in (q / dd, (2.0 * f / q) if q != 0.0 else -1.0) if h > 0.0]
-    return min(cands) if cands else None
+    h1 = q / dd
+    h2 = (2.0 * f / q) if q != 0.0 else -1.0
+    if h1 > 0.0:
+        return min(h1, h2) if h2 > 0.0 else h1
+    return h2 if h2 > 0.0 else None
 
 
 def _halley(
@@ -283,26 +286,27 @@ def trigger_time(iv: Interval, t_ref: float, t_end: float) -> float | None:
     return t if t <= t_end else None
 
 
+def _positive(iv: Interval, t_ref: float, u: float) -> bool:
+    """Whether F is positive at absolute time ``u`` (a function, not a closure: called natively)."""
+    return iv.trigger(u - t_ref) > 0.0
+
+
 def _settle(iv: Interval, t_ref: float, t: float, t_end: float) -> float:
     """The float boundary near ``t``: F > 0 at the result, not at the float below it.
 
     Usually one or two evaluations (the estimate is within an ulp or two); otherwise the
     bracket is widened by doubling steps and closed by bisection over the floats.
     """
-
-    def positive(u: float) -> bool:
-        return iv.trigger(u - t_ref) > 0.0
-
-    if positive(t):
+    if _positive(iv, t_ref, t):
         hi, step = t, math.ulp(t)
         lo = math.nextafter(t, -math.inf)
-        while lo > t_ref and positive(lo):
+        while lo > t_ref and _positive(iv, t_ref, lo):
             hi, lo, step = lo, lo - step, 2.0 * step
         lo = max(lo, t_ref)
     else:
         lo, step = t, math.ulp(t)
         hi = math.nextafter(t, math.inf)
-        while not positive(hi):
+        while not _positive(iv, t_ref, hi):
             if hi > t_end:  # no crossing after all (rounding at a tangency): past the horizon
                 return hi
             lo, hi, step = hi, hi + step, 2.0 * step
@@ -310,7 +314,7 @@ def _settle(iv: Interval, t_ref: float, t: float, t_end: float) -> float:
         mid = lo + 0.5 * (hi - lo)
         if mid <= lo or mid >= hi:
             mid = math.nextafter(lo, math.inf)
-        if positive(mid):
+        if _positive(iv, t_ref, mid):
             hi = mid
         else:
             lo = mid

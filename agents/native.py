@@ -16,8 +16,10 @@ from pathlib import Path
 
 COMPILED = (
     "agents.law",
+    "agents.vectors",
     "agents.acceptance",
     "agents.core",
+    "agents.runtime",
     "coordinator.sequencer",
     "coordinator.simulate",
 )
