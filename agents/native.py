@@ -18,6 +18,7 @@ COMPILED = (
     "agents.law",
     "agents.vectors",
     "agents.acceptance",
+    "agents.config",
     "agents.core",
     "agents.runtime",
     "coordinator.sequencer",

@@ -30,7 +30,7 @@ from typing import NamedTuple
 from bus.plan import START_TAG, Cause, EventKind, Plan, Tag
 
 CRASH, DELIVER, FIRE = EventKind.CRASH, EventKind.DELIVER, EventKind.FIRE
-_STATE = Cause.STATE
+_STATE, _CRASH_CAUSE = Cause.STATE, Cause.CRASH
 
 _NO_PLAN = -1
 MAX_EVENTS = 1_000_000  # the default budget: about 80 s of simulate, far more than any example needs
@@ -83,11 +83,12 @@ class Sequencer:
 
     def answer(self, agent: int, tag: Tag, plan: Plan | None) -> bool:
         """Take ``agent``'s answer ``tag`` with its fresh plan (rules 1, 3); False if not due."""
-        if self.awaiting.get(agent) != tag:
+        due = self.awaiting.get(agent)
+        if due is not tag and due != tag:  # most answers carry the very tag the event named
             return False
         del self.awaiting[agent]
         self._version[agent] += 1
-        if tag[0] == Cause.CRASH:
+        if tag[0] == _CRASH_CAUSE:
             self.alive[agent] = False
             self._answering = []
         elif plan is not None and plan[0] <= self.t_end:

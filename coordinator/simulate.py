@@ -3,6 +3,7 @@ receiver-side fault layer, driven by the sequencer shared with the virtual clock
 
 from __future__ import annotations
 
+import gc
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -100,6 +101,27 @@ def simulate(
         The event budget (:class:`coordinator.sequencer.EventBudgetExceeded` past it).
     """
     horizon = topology.horizon if t_end is None else float(t_end)
+    # The run makes no reference cycles (refcounting frees all it drops), and with a thousand
+    # cores alive every full collection walks all their objects: 7% of a run at n = 1000.
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        return _run(topology, x0, horizon, trace, faults, crashes, max_silence, max_events)
+    finally:
+        if collecting:
+            gc.enable()
+
+
+def _run(
+    topology: Topology,
+    x0: FloatArray,
+    horizon: float,
+    trace: bool,
+    faults: Fates | None,
+    crashes: tuple[tuple[str, float], ...],
+    max_silence: float | None,
+    max_events: int,
+) -> SimulationResult:
     n = topology.n
     index = {a: i for i, a in enumerate(topology.agents)}
     cores = [
@@ -107,7 +129,6 @@ def simulate(
         for i in range(n)
     ]
     runtimes = [AgentRuntime(core, index, faults) for core in cores]
-    plans = [rt.plan for rt in runtimes]
     nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(n)]
     log: list[Broadcast] = []
     reports: list[AgentReport | None] = [None] * n
@@ -146,7 +167,7 @@ def simulate(
                     runtimes[j].on_copy(b.t, b.agent, b.seq, b.t, b.x_hat)
             tag = awaiting[i]
             for j in list(awaiting):
-                sequencer.answer(j, tag, plans[j]())
+                sequencer.answer(j, tag, runtimes[j].plan())
     for i, rt in enumerate(runtimes):
         if reports[i] is None:
             reports[i] = rt.core.finish(horizon)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from agents.config import agent_config
+from agents.core import ProtocolViolation
 from agents.law import sat
 from coordinator.simulate import SimulationResult, simulate
 from coordinator.summary import build_summary, consensus_error, gauge_average
@@ -175,3 +176,22 @@ def test_brute_force_fixed_step_agrees_to_the_order_of_its_step() -> None:
         assert worst < 30 * h
         errors.append(worst)
     assert errors[1] < errors[0] / 3
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_simulate_leaves_the_garbage_collector_as_it_found_it(enabled: bool) -> None:
+    """simulate runs without cyclic collection (it makes no cycles) and gives the caller back the
+    collector it had, on or off, also when the run fails."""
+    import gc
+
+    t = load_topology("paper-g1")
+    was = gc.isenabled()
+    try:
+        gc.enable() if enabled else gc.disable()
+        simulate(t, initial_states(t, 0), 0.5)
+        assert gc.isenabled() is enabled
+        with pytest.raises(ProtocolViolation):
+            simulate(t, np.zeros((t.n, 1)), 0.5)  # x0 of the wrong dimension
+        assert gc.isenabled() is enabled
+    finally:
+        gc.enable() if was else gc.disable()
