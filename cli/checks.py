@@ -45,6 +45,24 @@ def check_router_host(host: str) -> str:
     return host
 
 
+def linked_hosts(count: int, values: list[str] | None) -> list[list[str]]:
+    """Each linked router's hosts (``--routers K``), from ``--router-host N=HOST`` (repeatable);
+    a router given none is named by 127.0.0.1 and localhost, as a single router is."""
+    hosts: list[list[str]] = [[] for _ in range(count)]
+    for value in values or []:
+        n, sep, host = value.partition("=")
+        if not sep:
+            raise UsageError(
+                f"--router-host {_shown(value)}: with --routers, say which router it names: N=HOST "
+                f"(N from 1 to {count})"
+            )
+        if not (n.isdigit() and 1 <= int(n) <= count):
+            raise UsageError(f"--router-host {_shown(value)}: no router {_shown(n)} of --routers {count}")
+        name = check_router_host(host)
+        hosts[int(n) - 1] += [] if name in hosts[int(n) - 1] else [name]
+    return [h or ["127.0.0.1", "localhost"] for h in hosts]
+
+
 def check_mount(mount: Path | None) -> Path | None:
     """``--mount DIR``: where the members find the files, written into them: an absolute path."""
     if mount is None:

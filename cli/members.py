@@ -54,7 +54,12 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--tls", action="store_true", help="certificates of a run CA instead of passwords")
     p.add_argument(
         "--router-host", action="append", metavar="HOST",
-        help="with --tls: a name or address of the router, for its certificate (repeatable)",
+        help="with --tls: a name or address of the router, for its certificate (repeatable); "
+        "with --routers, N=HOST names router N",
+    )  # fmt: skip
+    p.add_argument(
+        "--routers", type=router_count, metavar="K",
+        help="with --tls: K linked routers instead of one (router-1.json5 ... router-K.json5)",
     )  # fmt: skip
     p.add_argument(
         "--mount", type=Path, metavar="DIR", help="where the members find these files (e.g. /run/secrets)"
@@ -102,7 +107,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_credentials(args: argparse.Namespace) -> int:
-    from cli.checks import check_mount, check_router_host
+    from cli.checks import check_mount, check_router_host, linked_hosts
     from coordinator.launch import neighbour_ids
     from security.credentials import CredentialsError, members
     from security.ids import check_run_id
@@ -113,9 +118,18 @@ def cmd_credentials(args: argparse.Namespace) -> int:
         check_run_id(args.run_id)
     except ValueError as exc:
         raise UsageError(f"--run-id: {exc}") from None
+    if args.routers is not None and not args.tls:
+        raise UsageError(
+            f"--routers {args.routers}: linked routers need --tls (with a user and password zenoh "
+            "authenticates only the router that opens a link, and the other drops all it sends)"
+        )
     if args.router_host is not None and not args.tls:
         raise UsageError("--router-host: only a --tls run's router has a certificate to name it in")
-    hosts = [check_router_host(h) for h in args.router_host or ["127.0.0.1", "localhost"]]
+    if args.routers is not None and args.compose is not None:
+        raise UsageError(f"--compose: a compose file has one router; not with --routers {args.routers}")
+    linked = None if args.routers is None else linked_hosts(args.routers, args.router_host)
+    single = args.router_host or ["127.0.0.1", "localhost"]
+    hosts = [] if linked is not None else [check_router_host(h) for h in single]
     mount = check_mount(args.mount)
     if args.out.is_symlink():
         raise UsageError(f"--out {args.out}: is a symbolic link (credentials are never written through one)")
@@ -128,11 +142,12 @@ def cmd_credentials(args: argparse.Namespace) -> int:
         mount = mount or Path("/run/secrets")
         hosts += ["router"] if "router" not in hosts else []  # the router's name in the compose network
     try:
-        write_credentials(args.out, args.run_id, neighbour_ids(topology), args.tls, hosts, mount)
+        write_credentials(args.out, args.run_id, neighbour_ids(topology), args.tls, hosts, mount, linked)
     except (ValueError, CredentialsError) as exc:
         raise UsageError(str(exc)) from None
     count = len(members(topology.agents))
-    print(f"wrote {args.out}/router.json5 and the files of {count} members (mode 0600)")
+    routers = "router.json5" if linked is None else f"router-1.json5 ... router-{len(linked)}.json5"
+    print(f"wrote {args.out}/{routers} and the files of {count} members (mode 0600)")
     if compose is not None:
         from cli.compose import write_compose
 
@@ -154,6 +169,8 @@ def cmd_router(args: argparse.Namespace) -> int:
         doc = None if args.credentials is None else read_router(args.credentials)
     except CredentialsError as exc:
         raise UsageError(str(exc)) from None
+    if doc is not None and args.connect:
+        check_links(args.credentials, doc, args.connect)
     if args.credentials is not None:
         warn_loose(str(args.credentials), loose_files([args.credentials]))
     try:
@@ -172,6 +189,35 @@ def cmd_router(args: argparse.Namespace) -> int:
     finally:
         session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves close() untyped
     return 0
+
+
+def router_count(text: str) -> int:
+    """An argparse type: a number of linked routers, from 2 to :data:`security.chain.MAX_ROUTERS`."""
+    from security.chain import MAX_ROUTERS
+
+    if not (text.isdigit() and 2 <= int(text) <= MAX_ROUTERS):
+        raise argparse.ArgumentTypeError(f"must be an integer from 2 to {MAX_ROUTERS}, got {text!r}")
+    return int(text)
+
+
+def check_links(path: Path, doc: dict[str, Any], connect: list[str]) -> None:
+    """A secure router linked to others: only over TLS, with a linked router's file."""
+    from bus.session import kind_of
+    from security.chain import can_link
+
+    if kind_of(doc) != "tls":
+        raise UsageError(
+            f"--connect: {path} is a user and password router's; linked routers need TLS "
+            "(`etswarm credentials --tls --routers K`: zenoh's passwords authenticate one side of a link)"
+        )
+    if not can_link(doc):
+        raise UsageError(
+            f"--credentials {path}: a single router's file, with no certificate to link with; "
+            "use a router-N.json5 of `etswarm credentials --tls --routers K`"
+        )
+    for endpoint in connect:
+        if not endpoint.startswith("tls/"):
+            raise UsageError(f"--connect {endpoint}: a TLS router links on tls/ endpoints only")
 
 
 def warn_loose(where: str, loose: list[str]) -> None:

@@ -30,7 +30,8 @@ from coordinator.spec import CoordinatorOutcome, RunFailed, RunSpec, Waits, plan
 from coordinator.summary import LinkRow, Summary, build_summary, percentiles
 from coordinator.virtual import VirtualCoordinator
 from faults.plan import FaultPlan
-from security.credentials import ROUTER_FILE, read_member, read_router
+from security.chain import run_router_file
+from security.credentials import read_member, read_router
 from security.ids import check_run_id
 from topology.model import Document, FloatArray, Topology
 
@@ -220,7 +221,7 @@ def run_swarm(
             raise ValueError(f"--connect: {exc}") from None
     else:
         endpoint = opts.listen or free_tcp_endpoint()
-        router_doc = None if folder is None else read_router(folder / ROUTER_FILE)
+        router_doc = None if folder is None else read_router(run_router_file(folder))
         if router_doc is not None and kind_of(router_doc) == "tls" and endpoint.startswith("tcp/"):
             endpoint = "tls/" + endpoint[len("tcp/") :]  # every link of a TLS run is on tls/
         try:

@@ -7,7 +7,8 @@ only derives those two from the topology, least privilege, and writes them where
 expects them:
 
 * ``DIR/router.json5``: the router's auth (a ``dictionary_file``, ``DIR/users.txt``) and its
-  access control;
+  access control; for routers linked over TLS, ``DIR/router-<n>.json5`` each instead
+  (:mod:`security.chain`);
 * ``DIR/<member>.json5``: the config fragment each member joins with (its user and password),
   loadable with ``zenoh.Config.from_file``. Members: ``coordinator``, ``recorder``,
   ``agent-<id>``.
@@ -215,7 +216,8 @@ def read_router(path: Path) -> dict[str, Any]:
     try:
         if kind_of(doc) == "tls":
             tls = doc["transport"]["link"]["tls"]
-            for k in ("root_ca_certificate", "listen_private_key", "listen_certificate"):
+            linked = ("connect_private_key", "connect_certificate") if "connect_certificate" in tls else ()
+            for k in ("root_ca_certificate", "listen_private_key", "listen_certificate", *linked):
                 _readable(path, Path(tls[k]), MEMBER_FILE_BYTES)
         else:
             usrpwd = doc["transport"]["auth"]["usrpwd"]
@@ -285,35 +287,47 @@ def _canonical(acl: Any) -> Any:
 
 
 def check_folder(folder: Path, run_id: str, neighbours: Mapping[str, Sequence[str]]) -> list[str]:
-    """CredentialsError unless ``folder`` holds the router's and every member's file, made for
-    this run id *and this topology*: its access control must be the one
-    :func:`access_control` derives from them (the agents and each one's neighbours), so
-    credentials made for another network are refused, not run until they stall. Returns the
-    files that others may read or write (to warn about)."""
+    """CredentialsError unless ``folder`` holds the router's (or each linked router's,
+    :mod:`security.chain`) and every member's file, made for this run id *and this topology*:
+    its access control must be the one :func:`access_control` derives from them (the agents and
+    each one's neighbours), so credentials made for another network are refused, not run until
+    they stall. Returns the files that others may read or write (to warn about)."""
+    from security.chain import add_routers, linked_files, linked_names, router_names
+
     if not folder.is_dir():
         raise CredentialsError(f"--credentials {folder}: not a folder (make one with `etswarm credentials`)")
-    router = read_router(folder / ROUTER_FILE)
-    acl = router["access_control"]
-    keys = [k for rule in acl.get("rules", []) if isinstance(rule, dict)
-            for k in rule.get("key_exprs", []) if isinstance(k, str)]  # fmt: skip
-    if not any(k.startswith(f"{RunKeys(run_id).root}/") for k in keys):
-        raise CredentialsError(f"--credentials {folder}: made for another run id than '{run_id}'")
-    subject = "cert_common_names" if kind_of(router) == "tls" else "usernames"
-    try:
-        same = _canonical(acl) == _canonical(access_control(run_id, neighbours, subject))
-    except (KeyError, TypeError, AttributeError):
-        where = folder / ROUTER_FILE
-        raise CredentialsError(f"{where}: not a router's credentials (access_control)") from None
-    if not same:
-        made = [s.get("id") for s in acl.get("subjects", []) if isinstance(s, dict)]
-        theirs = sorted(str(m)[len("agent-"):] for m in made if str(m).startswith("agent-"))
-        ours = sorted(neighbours)
-        what = "agents" if theirs != ours else "neighbours"
-        raise CredentialsError(
-            f"--credentials {folder}: made for another topology (its access control names other "
-            f"{what} than this network's {len(ours)} agents); make them for this one"
-        )
-    files = [folder / ROUTER_FILE]
+    linked = linked_files(folder)
+    for where in linked or [folder / ROUTER_FILE]:
+        router = read_router(where)
+        acl = router["access_control"]
+        keys = [k for rule in acl.get("rules", []) if isinstance(rule, dict)
+                for k in rule.get("key_exprs", []) if isinstance(k, str)]  # fmt: skip
+        if not any(k.startswith(f"{RunKeys(run_id).root}/") for k in keys):
+            raise CredentialsError(f"--credentials {folder}: made for another run id than '{run_id}'")
+        subject = "cert_common_names" if kind_of(router) == "tls" else "usernames"
+        expected = access_control(run_id, neighbours, subject)
+        try:
+            if linked:  # the members' rules and the routers beside it
+                other_routers = add_routers(expected, run_id, linked_names(acl))
+                expected = add_routers(expected, run_id, router_names(len(linked)))
+                if _canonical(acl) == _canonical(other_routers) != _canonical(expected):
+                    raise CredentialsError(
+                        f"--credentials {folder}: {where.name} was made for other routers than the "
+                        f"{len(linked)} router files beside it; make them again in an empty folder"
+                    )
+            same = _canonical(acl) == _canonical(expected)
+        except (KeyError, TypeError, AttributeError):
+            raise CredentialsError(f"{where}: not a router's credentials (access_control)") from None
+        if not same:
+            made = [s.get("id") for s in acl.get("subjects", []) if isinstance(s, dict)]
+            theirs = sorted(str(m)[len("agent-"):] for m in made if str(m).startswith("agent-"))
+            ours = sorted(neighbours)
+            what = "agents" if theirs != ours else "neighbours"
+            raise CredentialsError(
+                f"--credentials {folder}: made for another topology (its access control names other "
+                f"{what} than this network's {len(ours)} agents); make them for this one"
+            )
+    files = linked or [folder / ROUTER_FILE]
     for m in members(list(neighbours)):
         read_member(folder / f"{m}.json5")
         files.append(folder / f"{m}.json5")

@@ -3,7 +3,8 @@
 Generated with the maintained ``cryptography`` library: a run CA (EC P-256, self-signed) and,
 per member, a key and a certificate whose common name is the member (``coordinator``,
 ``recorder``, ``agent-<id>``, and ``router`` for the router's listening side, with the host
-names and addresses the members will connect to as subject alternative names). The router's
+names and addresses the members will connect to as subject alternative names; or, for linked
+routers, ``router-<n>`` for each, on both sides of its links). The router's
 access control then names members by their certificates' common names; no password is used.
 Files: ``ca.pem``, ``<member>.pem``, ``<member>.key``, returned as bytes for
 :mod:`security.write` to write (mode 0600, never through a link).
@@ -13,13 +14,17 @@ from __future__ import annotations
 
 import datetime
 import ipaddress
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 VALID_DAYS = 30
 
 
-def certificates(members: Sequence[str], router_hosts: Sequence[str]) -> dict[str, bytes]:
-    """``ca.pem`` and a key and certificate per member and for the router, by file name."""
+def certificates(
+    members: Sequence[str], router_hosts: Sequence[str], linked: Mapping[str, Sequence[str]] | None = None
+) -> dict[str, bytes]:
+    """``ca.pem`` and a key and certificate per member and for the router, by file name; with
+    ``linked`` (router name -> its hosts, :mod:`security.chain`) one for each of those routers
+    instead, naming its own hosts only."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -61,11 +66,12 @@ def certificates(members: Sequence[str], router_hosts: Sequence[str]) -> dict[st
         .sign(ca_key, hashes.SHA256())
     )
     files = {"ca.pem": ca.public_bytes(serialization.Encoding.PEM)}
-    for member in [*members, "router"]:
+    routers = dict(linked) if linked is not None else {"router": router_hosts}
+    for member in [*members, *routers]:
         key = ec.generate_private_key(ec.SECP256R1())
         names: list[x509.GeneralName] = [x509.DNSName(member)]
-        if member == "router":
-            for host in router_hosts:
+        if member in routers:
+            for host in routers[member]:
                 try:
                     names.append(x509.IPAddress(ipaddress.ip_address(host)))
                 except ValueError:

@@ -55,6 +55,7 @@ def write_credentials(
     tls: bool = False,
     router_hosts: Sequence[str] = ("127.0.0.1", "localhost"),
     mount: Path | None = None,
+    linked: Sequence[Sequence[str]] | None = None,
 ) -> Path:
     """Make a run's credentials folder; ``neighbours``: agent -> its neighbours.
 
@@ -62,16 +63,20 @@ def write_credentials(
     and password, and the access control names members by their certificates' common names;
     ``router_hosts`` are the names and addresses the members reach the router by. ``mount``
     is where the members will find these files, if not here (a container's ``/run/secrets``).
+    ``linked`` (with ``tls`` only): linked routers instead of one, each given by its hosts
+    (:mod:`security.chain`: ``router-<n>.json5``, ``.pem`` and ``.key`` for each).
     """
     if out.is_symlink():
         raise CredentialsError(f"{out}: is a symbolic link; credentials are never written through one")
+    if linked is not None and not tls:
+        raise CredentialsError("linked routers need TLS: a user and password authenticate one side of a link")
     everyone = members(list(neighbours))
     made = [p for p in (out, *out.parents) if not os.path.lexists(p)]
     try:
         out.mkdir(parents=True, exist_ok=True, mode=0o700)
         os.chmod(out, 0o700)  # not a link: checked above
         folder = mount if mount is not None else out.resolve()
-        files = _documents(run_id, neighbours, everyone, folder, tls, router_hosts)
+        files = _documents(run_id, neighbours, everyone, folder, tls, router_hosts, linked)
         write_private_files(out, files)
     except OSError as exc:
         for p in made:  # only folders this call made, and only if still empty
@@ -83,16 +88,15 @@ def write_credentials(
 
 def _documents(
     run_id: str, neighbours: Mapping[str, Sequence[str]], everyone: list[str], folder: Path, tls: bool,
-    router_hosts: Sequence[str],
+    router_hosts: Sequence[str], linked: Sequence[Sequence[str]] | None,
 ) -> dict[str, bytes]:  # fmt: skip
-    """Every file of the folder, by name: the router's, each member's, and the passwords or
-    the certificates and keys."""
+    """Every file of the folder, by name: the router's (or each linked router's), each member's,
+    and the passwords or the certificates and keys."""
     acl = access_control(run_id, neighbours, "cert_common_names" if tls else "usernames")
     files: dict[str, bytes] = {}
     if tls:
         from security.tls import certificates
 
-        files.update(certificates(everyone, router_hosts))
         ca = str(folder / "ca.pem")
         router_tls = {
             "root_ca_certificate": ca,
@@ -100,6 +104,17 @@ def _documents(
             "listen_certificate": str(folder / "router.pem"),
             "enable_mtls": True,
         }
+        if linked is not None:
+            from security.chain import add_routers, linked_router_tls, router_names
+
+            names = router_names(len(linked))
+            files.update(certificates(everyone, (), dict(zip(names, linked, strict=True))))
+            acl = add_routers(acl, run_id, names)
+            for name in names:
+                doc = {"transport": {"link": {"tls": linked_router_tls(folder, name)}}, "access_control": acl}
+                files[f"{name}.json5"] = (json.dumps(doc, indent=2) + "\n").encode()
+        else:
+            files.update(certificates(everyone, router_hosts))
         router: dict[str, Any] = {"transport": {"link": {"tls": router_tls}}, "access_control": acl}
         fragments: dict[str, Any] = {
             m: {
@@ -124,7 +139,8 @@ def _documents(
         fragments = {
             m: {"transport": {"auth": {"usrpwd": {"user": m, "password": pw}}}} for m, pw in passwords.items()
         }
-    files[ROUTER_FILE] = (json.dumps(router, indent=2) + "\n").encode()
+    if linked is None:
+        files[ROUTER_FILE] = (json.dumps(router, indent=2) + "\n").encode()
     for m, fragment in fragments.items():
         files[f"{m}.json5"] = (json.dumps(fragment, indent=2) + "\n").encode()
     return files

@@ -22,7 +22,7 @@ from bus.messages import ControlMsg, GrantMsg, StateMsg, encode
 from bus.session import RouterUnreachable, connect_bus
 from security.credentials import read_member
 from tests.helpers import assert_one_line_error, exact_trigger_times, wait_until
-from tests.procs import CLI, fresh_endpoint, run_cli, start_run
+from tests.procs import CLI, end_group, fresh_endpoint, run_cli, start_run
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
@@ -175,3 +175,40 @@ def test_bad_credentials_are_one_line_and_exit_2(argv: list[str], needle: str, t
     if args[0] == "run":
         args += ["--run-id", "mine", "--out", str(tmp_path / "o")]
     assert_one_line_error(run_cli(args), needle)
+
+
+def test_a_secure_run_is_router_1_of_a_chain_and_its_members_join_at_router_2(tmp_path: Path) -> None:
+    """`etswarm run --tls --credentials` of `credentials --tls --routers 2` embeds router 1; an
+    `etswarm router` with router-2.json5 links to it over mutual TLS, and the recorder and every
+    agent join at router 2 only: the run verifies and equals simulate (on loopback, no namespaces;
+    tests/test_netns_secure.py runs and attacks a chain of three across hosts)."""
+    run_id, creds = "linked2", tmp_path / "creds"
+    subprocess.run([*CLI, "credentials", "paper-g1", "--run-id", run_id, "--tls", "--routers", "2",
+                    "--out", str(creds)], check=True, capture_output=True, timeout=60)  # fmt: skip
+    first, second = ("tls/" + fresh_endpoint()[len("tcp/") :] for _ in range(2))
+    run = [*CLI, "run", "paper-g1", "--tls", "--credentials", str(creds), "--x0-seed", "0", "--json",
+           "--listen", first, "--run-id", run_id, "--external", "--out", str(tmp_path / "run")]  # fmt: skip
+    proc = subprocess.Popen(run, stdout=subprocess.PIPE, stderr=subprocess.PIPE, process_group=0)
+    members: list[subprocess.Popen[bytes]] = []
+
+    def join(*argv: str) -> None:
+        members.append(subprocess.Popen([*CLI, *argv], stderr=subprocess.DEVNULL, process_group=proc.pid))
+
+    try:
+        join("router", "--listen", second, "--connect", first, "--credentials", str(creds / "router-2.json5"))
+        wait = ["--connect", second, "--timeout", "60"]
+        join("record", "--run-id", run_id, "--credentials", str(creds / "recorder.json5"),
+             "--out", str(tmp_path / "r.mcap"), *wait)  # fmt: skip
+        for a in ["1", "2", "3", "4", "5"]:
+            join("agent", "--run-id", run_id, "--id", a, "--credentials", str(creds / f"agent-{a}.json5"),
+                 *wait)  # fmt: skip
+        stdout, stderr = proc.communicate(timeout=120)
+        assert proc.returncode == 0, stderr
+        for p in members[1:]:
+            assert p.wait(timeout=60) == 0
+    finally:
+        end_group(proc.pid, [proc, *members])
+    summary = json.loads(stdout)
+    assert summary["security"] == "tls" and summary["verification"]["ok"]
+    assert summary["recorded_broadcasts"] == summary["total_broadcasts"]
+    assert summary["trigger_times"] == exact_trigger_times("paper-g1")
