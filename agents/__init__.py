@@ -1,5 +1,5 @@
 """The agent: the law (pure math), the sans-io agent core, and (in `agents.process`) its zenoh shell."""
 
-from agents.native import extend
+from bus.native import extend
 
-extend(__path__, "agents")  # the compiled law and core, when built from these sources (agents/native.py)
+extend(__path__, "agents")  # the compiled law and core, when built from these sources (bus/native.py)

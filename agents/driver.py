@@ -28,7 +28,7 @@ from bus.wire import Control, Grant, State, encode_fault, encode_state
 Reject = Callable[[str], None]
 
 
-class AgentSetupError(RuntimeError):
+class AgentSetupError(Exception):
     """The agent cannot join the run (unknown id, no coordinator, bad configuration)."""
 
 

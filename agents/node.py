@@ -82,7 +82,7 @@ def kill_this_process() -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
-class CoordinatorLost(RuntimeError):
+class CoordinatorLost(Exception):
     """The coordinator left before stopping the run."""
 
 
@@ -236,15 +236,18 @@ class AgentNode:
         gc.collect()
         gc.freeze()  # setup objects live to the end: the collector need not walk them again
         self.bus.declare_token(keys.alive("agent", self.agent))
-        while not self.clock.wait(self._finished, 0.5):
-            with self._lock:
-                if self._outcome is not None and self.clock.monotonic() > self._released_by:
-                    break
+        while not self.clock.wait(self._finished, 0.5) and not self._released():
+            pass
         with self._lock:
             if self._error is not None:
                 raise self._error
             assert self._outcome is not None
             return self._outcome
+
+    def _released(self) -> bool:
+        """Whether the agent has reported and its release time has passed."""
+        with self._lock:
+            return self._outcome is not None and self.clock.monotonic() > self._released_by
 
     def _guarded(
         self, handler: Callable[[str, Any], None], timed: bool = False

@@ -2,7 +2,7 @@
 
 Each sum is the plain left-to-right one of Python 3.11's ``sum`` (``0.0 + p0 + p1 + ...``), written
 as an index loop on tuples and lists (not sequences) so that the compiled kernel
-(agents/native.py) runs it on C doubles: with d of a few entries the call overhead of
+(bus/native.py) runs it on C doubles: with d of a few entries the call overhead of
 ``sum(map(...))`` and of ``zip`` was most of a plan's cost.
 """
 

@@ -8,6 +8,7 @@ The pinger embeds a router (as `etswarm run` does); the ponger is a client conne
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -51,6 +52,7 @@ def ping(count: int) -> dict[str, float]:
             raise RuntimeError("ponger did not join")
         time.sleep(0.3)
         rtts = []
+        cpu_before = (_cpu_s(os.getpid()), _cpu_s(proc.pid))
         for k in range(count + 50):
             got.clear()
             t0 = time.perf_counter()
@@ -60,6 +62,7 @@ def ping(count: int) -> dict[str, float]:
             if k >= 50:  # warm-up
                 rtts.append(time.perf_counter() - t0)
             time.sleep(0.002)  # sporadic, as virtual-clock steps are
+        cpu_after = (_cpu_s(os.getpid()), _cpu_s(proc.pid))
         bus.publish("bench/ping", b"quit")
         proc.wait(30)
     finally:
@@ -67,7 +70,20 @@ def ping(count: int) -> dict[str, float]:
             proc.kill()
         bus.close()
     median = statistics.median(rtts)
-    return {"rtt_median_s": median, "rtt_p90_s": sorted(rtts)[int(0.9 * len(rtts))], "one_way_s": median / 2}
+    trips = count + 50
+    return {
+        "rtt_median_s": median, "rtt_p90_s": sorted(rtts)[int(0.9 * len(rtts))], "one_way_s": median / 2,
+        # CPU of a round trip (two messages), all threads: the pinger with its router, the ponger
+        "pinger_cpu_per_rt_s": (cpu_after[0] - cpu_before[0]) / trips,
+        "ponger_cpu_per_rt_s": (cpu_after[1] - cpu_before[1]) / trips,
+    }  # fmt: skip
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far, every thread (/proc/PID/stat)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def main() -> None:
@@ -82,7 +98,8 @@ def main() -> None:
     print(
         f"zenoh ping-pong (client <-> embedded router, {args.count} sporadic 64-byte messages): "
         f"round trip median {r['rtt_median_s'] * 1e6:.0f} us, p90 {r['rtt_p90_s'] * 1e6:.0f} us, "
-        f"one way {r['one_way_s'] * 1e6:.0f} us"
+        f"one way {r['one_way_s'] * 1e6:.0f} us; CPU per round trip (two messages): pinger and its router "
+        f"{r['pinger_cpu_per_rt_s'] * 1e6:.0f} us, ponger {r['ponger_cpu_per_rt_s'] * 1e6:.0f} us"
     )
 
 

@@ -39,7 +39,7 @@ def build_parser() -> Parser:
         ours = version("etswarm")
     except PackageNotFoundError:  # run from a source tree that was never installed
         ours = "unknown"
-    from agents.native import status
+    from bus.native import status
 
     # The kernel's state says how fast the exact clock runs here (the results are the same).
     parser.add_argument("--version", action="version", version=f"etswarm {ours} (kernel: {status()})")

@@ -1,5 +1,5 @@
 """Loads a topology, configures agents, runs the clocks, launches swarms; the CLI."""
 
-from agents.native import extend
+from bus.native import extend
 
-extend(__path__, "coordinator")  # the compiled sequencer and simulate (agents/native.py)
+extend(__path__, "coordinator")  # the compiled sequencer and simulate (bus/native.py)

@@ -1,4 +1,4 @@
-"""The compiled kernel (tools/native.py, agents/native.py): in use, and the same bit for bit.
+"""The compiled kernel (tools/native.py, bus/native.py): in use, and the same bit for bit.
 
 The law, the core, the sequencer and simulate run compiled by mypyc from their own sources; a
 process with ``ETSWARM_PURE=1`` runs those sources as Python. Every float of every result must be
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from agents import native
+from bus import native
 
 pytestmark = pytest.mark.processes
 
@@ -35,7 +35,7 @@ CASES = [
 # Prints, for each case, every broadcast and every report's floats in hex (exact) as JSON.
 FINGERPRINT = """
 import json, sys
-from agents import native
+from bus import native
 from coordinator.simulate import simulate
 from faults.parse import parse_fault_plan
 from topology import load_topology

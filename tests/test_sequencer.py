@@ -15,8 +15,8 @@ from agents.runtime import AgentRuntime
 from agents.virtual import VirtualAgent
 from bus.clock import ManualClock
 from bus.keys import RunKeys
-from bus.messages import ControlMsg, StateMsg
-from bus.plan import Cause, EventKind
+from bus.plan import Cause, EventKind, Tag
+from bus.wire import Control, State
 from coordinator.sequencer import Sequencer
 from faults.parse import parse_fault_plan
 from topology import load_topology
@@ -41,10 +41,10 @@ def test_ties_go_crashes_then_deliveries_then_firings() -> None:
     _started(seq, {0: (1.0, FIRE, -1, 0), 1: (1.0, DELIVER, 0, 3)})
     ev = seq.next_event()
     assert ev is not None and (ev.kind, ev.agent) == (CRASH, 2)
-    assert seq.answer(2, (CRASH, 2, 0), None)
+    assert seq.answer(2, Tag(Cause.CRASH, 2, 0), None)
     ev = seq.next_event()
     assert ev is not None and (ev.kind, ev.agent, ev.sender, ev.seq) == (DELIVER, 1, 0, 3)
-    assert seq.answer(1, (DELIVER, 0, 3), None)
+    assert seq.answer(1, Tag(Cause.DELIVER, 0, 3), None)
     ev = seq.next_event()
     assert ev is not None and (ev.kind, ev.agent, ev.seq) == (FIRE, 0, 2)
     assert seq.awaiting == {0: (STATE, 0, 2), 1: (STATE, 0, 2)}  # the crashed agent answers nothing
@@ -64,7 +64,7 @@ def test_deliveries_at_one_time_go_by_receiver_then_sender_then_seq() -> None:
     order = []
     while (ev := seq.next_event()) is not None:
         order.append((ev.agent, ev.sender, ev.seq))
-        assert seq.answer(ev.agent, (DELIVER, ev.sender, ev.seq), None)
+        assert seq.answer(ev.agent, Tag(Cause.DELIVER, ev.sender, ev.seq), None)
     assert order == [(0, 2, 9), (1, 0, 4), (2, 1, 1)]
 
 
@@ -100,11 +100,11 @@ def test_a_dropped_copy_is_still_answered_with_a_plan() -> None:
     )  # type: ignore[arg-type]  # fmt: skip
     driver = VirtualAgent(ctx)
     x0 = initial_states(t, 0)
-    driver.start(list(x0[1]), ControlMsg(kind="start", t_end=1.0, wall=0.0))
+    driver.start(list(x0[1]), Control(kind="start", t_end=1.0, wall=0.0, t0=None, speed=1.0))
     for j in core.config.neighbours:
-        driver.on_state(j, StateMsg(seq=1, t=0.0, x_hat=list(x0[t.index(j)]), wall=0.0))
+        driver.on_state(j, State(seq=1, t=0.0, x_hat=list(x0[t.index(j)]), wall=0.0))
     bus.sent.clear()
-    driver.on_state("1", StateMsg(seq=2, t=0.0, x_hat=[0.1, 0.2, 0.3], wall=0.0))
+    driver.on_state("1", State(seq=2, t=0.0, x_hat=[0.1, 0.2, 0.3], wall=0.0))
     plans = [m for k, m in bus.sent if k.endswith("/plan")]
     assert [(p["cause"], p["cause_agent"], p["cause_seq"]) for p in plans] == [("state", "1", 2)]
     assert [m["kind"] for k, m in bus.sent if k.endswith("/fault")] == ["drop"]

@@ -35,6 +35,7 @@ from bus.messages import (
     encode_state,
 )
 from bus.plan import Cause, EventKind, Plan, Tag
+from bus.wire import Answer, decode_plan
 
 pytestmark = pytest.mark.pure
 
@@ -254,18 +255,23 @@ def test_an_answer_travels_by_id_and_comes_back_by_rank(
         assert (msg.next_kind, msg.next_sender, msg.next_seq) == ("deliver", SENDER_OF[plan.sender], plan.seq)
     else:
         assert (msg.next_kind, msg.next_sender, msg.next_seq) == ("fire", None, 0)
-    assert decode_answer(msg, INDEX) == (tag, plan)
+    assert decode_answer(decode_plan(wire), INDEX) == (tag, plan)  # the coordinator's path
+
+
+def _answer(**fields: Any) -> Answer:
+    """A decoded plan (bus.wire.Answer), its delivery fields empty unless given."""
+    return Answer(**{"next_kind": None, "next_sender": None, "next_seq": 0, **fields})
 
 
 def test_an_answer_naming_an_agent_the_run_does_not_have_is_refused() -> None:
     """An unknown cause agent or delivery sender: None (the coordinator counts it as rejected)."""
-    unknown_cause = PlanMsg(cause="state", cause_agent="z", cause_seq=2, t_next=None, wall=0.0)
+    unknown_cause = _answer(cause="state", cause_agent="z", cause_seq=2, t_next=None, wall=0.0)
     assert decode_answer(unknown_cause, INDEX) is None
-    unknown_sender = PlanMsg(cause="state", cause_agent="a", cause_seq=2, t_next=1.0, next_kind="deliver",
-                             next_sender="z", next_seq=3, wall=0.0)  # fmt: skip
+    unknown_sender = _answer(cause="state", cause_agent="a", cause_seq=2, t_next=1.0, next_kind="deliver",
+                            next_sender="z", next_seq=3, wall=0.0)  # fmt: skip
     assert decode_answer(unknown_sender, INDEX) is None
-    no_sender = PlanMsg(cause="state", cause_agent="a", cause_seq=2, t_next=1.0, next_kind="deliver",
-                        next_sender=None, next_seq=3, wall=0.0)  # fmt: skip
+    no_sender = _answer(cause="state", cause_agent="a", cause_seq=2, t_next=1.0, next_kind="deliver",
+                       next_sender=None, next_seq=3, wall=0.0)  # fmt: skip
     assert decode_answer(no_sender, INDEX) is None
-    fire = PlanMsg(cause="deliver", cause_agent="c", cause_seq=5, t_next=1.0, wall=0.0)
+    fire = _answer(cause="deliver", cause_agent="c", cause_seq=5, t_next=1.0, wall=0.0)
     assert decode_answer(fire, INDEX) == (Tag(Cause.DELIVER, 2, 5), Plan(1.0, EventKind.FIRE, -1, 0))

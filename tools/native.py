@@ -2,7 +2,7 @@
 
 The law, the agent core and the sequencer are plain Python, and stay the one implementation:
 mypyc compiles those same files into C extensions, kept apart in ``native/`` (never beside the
-sources, so an edited ``.py`` is never shadowed by an old build). ``agents/native.py`` puts them
+sources, so an edited ``.py`` is never shadowed by an old build). ``bus/native.py`` puts them
 ahead of the sources at import time only if they were built from the sources as they are now
 (a hash of each), and never with ``ETSWARM_PURE=1``. No compiler, or a failed build, leaves the
 pure modules in use: same results, slower (``etswarm --version`` says which).
@@ -28,7 +28,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from agents.native import COMPILED, NATIVE_DIR, STAMP_FILE, source_stamp, status  # noqa: E402
+from bus.native import COMPILED, NATIVE_DIR, STAMP_FILE, source_stamp, status  # noqa: E402
 
 
 def build(force: bool = False) -> int:
@@ -55,7 +55,8 @@ def build(force: bool = False) -> int:
         cwd = Path.cwd()
         os.chdir(tmp)  # away from pyproject.toml, which setup() would read as this build's project
         try:
-            extensions = mypycify(paths, group_name="agents.kernel", target_dir=tmp)
+            options = [f"--config-file={ROOT / 'pyproject.toml'}"]  # the project's mypy settings
+            extensions = mypycify([*options, *paths], group_name="bus.kernel", target_dir=tmp)
             setup(
                 name="etswarm-native",
                 ext_modules=extensions,
