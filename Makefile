@@ -18,9 +18,11 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The compiled kernel: the law, the core and the sequencer compiled by mypyc from their own sources
-# into native/ (tools/native.py; nothing to do when current, pure Python without a C compiler).
+# into native/ (tools/native.py; nothing to do when current, pure Python without a C compiler), and
+# the bytecode of any source added since the install.
 native: $(STAMP)
 	$(BIN)/python tools/native.py
+	$(BIN)/python -m compileall -q $(PACKAGES) > /dev/null
 
 # The paper's leaderless swarm as OS processes over zenoh: counts, verification, recording.
 demo: native

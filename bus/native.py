@@ -1,16 +1,17 @@
-"""Which modules run compiled: the mypyc build of the exact clock's own sources, when it is current.
+"""Which modules run compiled: mypyc builds of their own sources, used only while those are current.
 
-``tools/native.py`` compiles :data:`COMPILED` into ``native/<package>/`` and writes there a hash of
+``tools/native.py`` compiles :data:`COMPILED` (the exact clock and the agent's message path) into
+``native/<package>/`` and writes there a checksum of
 their sources. A package whose ``__init__`` calls :func:`extend` then finds a compiled module ahead
-of its source, but only while every source still hashes as it did at the build (an edited law is
+of its source, but only while every source still checksums as at the build (an edited law is
 never shadowed by an old one) and ``ETSWARM_PURE`` is unset. Compiled or not, the results are the
 same bit for bit (``tests/test_native.py``); only the speed differs.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
+import zlib
 from functools import cache
 from pathlib import Path
 
@@ -34,16 +35,17 @@ COMPILED = (
 )
 ROOT = Path(__file__).resolve().parents[1]
 NATIVE_DIR = ROOT / "native"
-STAMP_FILE = NATIVE_DIR / "sources.sha256"
+STAMP_FILE = NATIVE_DIR / "sources.txt"
 
 
 def source_stamp() -> str:
-    """A hash of the compiled modules' sources as they are now."""
-    digest = hashlib.sha256()
+    """A checksum of the compiled modules' sources as they are now: per module its name, size and
+    CRC-32. Not hashlib: OpenSSL would cost every agent process 0.6 MiB of its own memory."""
+    parts = []
     for module in COMPILED:
-        digest.update(module.encode() + b"\0")
-        digest.update((ROOT / (module.replace(".", "/") + ".py")).read_bytes())
-    return digest.hexdigest()
+        source = (ROOT / (module.replace(".", "/") + ".py")).read_bytes()
+        parts.append(f"{module}:{len(source)}:{zlib.crc32(source):08x}")
+    return " ".join(parts)
 
 
 @cache

@@ -4,7 +4,7 @@ The law, the agent core and the sequencer are plain Python, and stay the one imp
 mypyc compiles those same files into C extensions, kept apart in ``native/`` (never beside the
 sources, so an edited ``.py`` is never shadowed by an old build). ``bus/native.py`` puts them
 ahead of the sources at import time only if they were built from the sources as they are now
-(a hash of each), and never with ``ETSWARM_PURE=1``. No compiler, or a failed build, leaves the
+(a checksum of each), and never with ``ETSWARM_PURE=1``. No compiler, or a failed build, leaves the
 pure modules in use: same results, slower (``etswarm --version`` says which).
 
 Floating point stays bit for bit: the C code does each operation of the source in its order,
