@@ -49,7 +49,7 @@ test-fast: native
 # Mutation testing of the pure cores with the fast tests (mutmut 3; not part of `make test`), then
 # the score per module (tools/mutation.py; it fails below 90% in a module). mutmut keeps its verdicts
 # in mutants/: a second run tests only what changed. Two mutants at a time (MUTATION_JOBS, one per core).
-MUTATION_MODULES := agents.law agents.core agents.acceptance coordinator.sequencer coordinator.simulate \
+MUTATION_MODULES := agents.law agents.vectors agents.core agents.acceptance coordinator.sequencer coordinator.simulate \
 	coordinator.summary faults.plan faults.inbox bus.messages bus.wire topology.checks recorder.verify
 MUTATION_JOBS ?= 2
 mutation: $(STAMP)

@@ -10,7 +10,8 @@ Rules (docs/design.md, real time; section 7, faults):
    (or applied at once if it arrived later than that). Its delivery delay (sim time applied
    minus the sender's stamp) is recorded.
 3. One thread waits (never spins) until the earliest of: the next trigger instant, the next
-   held delivery, its crash time, the horizon; a message wakes it early. A trigger already
+   held delivery, its crash time, the horizon; a message that moves the plan before that instant
+   wakes it early (a later plan it finds when it wakes). A trigger already
    due when it looks (it woke late) fires at once, at the sim time it fires: the lateness
    (wall fired minus wall planned) is recorded per broadcast. If it was so late that psi fell
    to zero or below, psi restarts at psi0 (core rule 9): else F(0) >= 0 after the broadcast
@@ -62,6 +63,7 @@ class RealtimeAgent(Driver):
         self.delivery_delay: list[float] = []
         self.applied: list[tuple[str, int, float]] = []  # (sender, seq, sim time applied), for replay
         self._wake = threading.Event()
+        self._wake_at = math.inf  # the monotonic instant the driver thread sleeps until
         self._killed = threading.Event()
         self._started = False
         self._done = False
@@ -128,7 +130,11 @@ class RealtimeAgent(Driver):
             self.refused_copy(sender, msg.seq)
         else:
             self.record_outcome(outcome, sender, msg.seq, msg.t, t_apply)
-        self._wake.set()
+        # Wake the driver only if the plan now falls before the instant it sleeps until: a later
+        # plan it finds when it wakes anyway (a thread switch per copy saved, most copies).
+        plan = self.runtime.plan() if core.running else None
+        if plan is not None and self._wall_of(plan.t) < self._wake_at:
+            self._wake.set()
 
     def on_grant(self, grant: Grant) -> None:
         """The coordinator holds the crash report: die (rule 4)."""
@@ -143,6 +149,7 @@ class RealtimeAgent(Driver):
                 if self._done:
                     return
                 wake_at = self._step()
+                self._wake_at = math.inf if wake_at is None else wake_at
             if wake_at is None:
                 break
             self.clock.wait(self._wake, max(0.0, wake_at - self.clock.monotonic()))

@@ -12,6 +12,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bus.native import status
 from coordinator.simulate import simulate
 from tests.test_simulate import _brute_force
 from topology import load_topology
@@ -85,7 +86,7 @@ def main() -> None:
     if 100 in rates and 1000 in rates:
         growth = rates[100] / rates[1000]
         print(f"cost per event n=1000 vs n=100: {growth:.2f}x (target <= 2x)")
-        print(f"events/s at n=1000: {rates[1000]:.0f} (target >= 10000)")
+        print(f"events/s at n=1000: {rates[1000]:.0f} (target >= 30000; kernel {status()})")
     if not args.quick:
         fixed_step_comparison()
 

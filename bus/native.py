@@ -30,6 +30,12 @@ COMPILED = (
     "bus.keys",
     "bus.plan",
     "faults.inbox",
+    "recorder.node",
+    "recorder.timeline",
+    "recorder.live",
+    "recorder.mcap_writer",
+    "recorder.topics",
+    "recorder.derived",
     "coordinator.sequencer",
     "coordinator.simulate",
 )

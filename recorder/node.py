@@ -84,11 +84,11 @@ FAULTS_METADATA = "etswarm.faults"
 
 REPORT_GRACE_S = 2.0  # how long a failing recorder waits for the coordinator to hear its report
 
-class RecorderSetupError(RuntimeError):
+class RecorderSetupError(Exception):
     """The recorder cannot start (no coordinator answered, unwritable file)."""
 
 
-class RecorderFailed(RuntimeError):
+class RecorderFailed(Exception):
     """The recording broke off (the coordinator vanished, the disk is full); the text says why."""
 
 

@@ -90,7 +90,8 @@ def test_a_recorder_whose_coordinator_vanishes_closes_its_file_and_says_so(tmp_p
 
 def test_a_full_disk_under_the_recording_fails_the_run_naming_the_disk_and_the_file() -> None:
     """Recording onto /dev/full (ENOSPC): the run fails with 'No space left on device' and the path."""
+    from recorder.node import RecorderFailed
     from tests.swarm_threads import run_in_threads
 
-    with pytest.raises(RuntimeError, match=r"cannot write /dev/full: No space left on device"):
+    with pytest.raises(RecorderFailed, match=r"cannot write /dev/full: No space left on device"):
         run_in_threads(PAPER, initial_states(PAPER, 0), 1.0, Path("/dev/full"))
