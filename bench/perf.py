@@ -141,6 +141,9 @@ def realtime_figures(trees: dict[str, Path], t_end: str, sizes: list[int]) -> di
     return out
 
 
+TARGETS = (30_000, 1.4, 50, 10)  # issue 17: events/s, ms of CPU per event, us per message, ms p99
+
+
 def plot(sim: dict[str, Any], virt: dict[str, dict[str, float]], rt: dict[str, Any], path: Path) -> None:
     import matplotlib
 
@@ -158,7 +161,9 @@ def plot(sim: dict[str, Any], virt: dict[str, dict[str, float]], rt: dict[str, A
     axes[3].bar(labels, [rt[n]["delay_p99"] for n in labels], color=["0.6", "C0"])
     axes[3].set_yscale("log")
     axes[3].set_title("real time random-100: delivery delay p99 (ms)", fontsize=9)
-    for ax in axes:
+    for ax, target in zip(axes, TARGETS, strict=True):
+        ax.axhline(target, color="r", lw=0.8, ls="--", label=f"target {target:g}")
+        ax.legend(fontsize=7)
         ax.tick_params(labelsize=8)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)

@@ -63,6 +63,19 @@ def test_every_agent_broadcasts_at_time_zero() -> None:
     assert (out.t, out.seq, out.x_hat) == (0.0, 1, (0.3, 0.4))
 
 
+def test_integers_given_as_a_state_are_held_and_sent_as_floats() -> None:
+    """x(0) or a copy given as integers (a tuple of ints, say) is held and broadcast as floats:
+    what goes on the wire is the same whatever number type the caller used."""
+    a, b = _pair()
+    out = a.start((1, 0))
+    assert out.x_hat == (1.0, 0.0) and all(type(v) is float for v in out.x_hat)
+    b.start((0.0, 1.0))
+    assert b.receive(0.0, "a", 1, (2, 3))
+    b.begin()
+    fired = b.fire(0.1)
+    assert all(type(v) is float for v in fired.x_hat) and all(type(v) is float for v in b.x)
+
+
 def test_no_motion_and_no_plan_before_begin() -> None:
     """Until begin() the agent holds still (rule 1)."""
     a, b = _pair()
