@@ -161,7 +161,8 @@ class AgentCore:
         # The plain floats of the hot path, read once (the config is a Python object).
         p = c.protocol
         self._d, self._t_end, self._level, self._gain = d, float(c.t_end), float(p.saturation), float(c.gain)
-        self._rho, self._theta, self._beta, self._delta = float(p.rho), float(p.theta), p.beta, p.delta
+        self._rho, self._theta = float(p.rho), float(p.theta)
+        self._beta, self._delta = float(p.beta), float(p.delta)
         self._stack = [0.0] * ((len(c.neighbours) + 1) * d)
         self._missing = len(c.neighbours)
         self._present = [False] * len(c.neighbours)
@@ -349,7 +350,7 @@ class AgentCore:
             # Only under faults: leave out every neighbour not heard from yet (both its terms).
             present = [k for k, here in enumerate(self._present) if here]
             degree = summed([*(self._abs[k] for k in present), self._abs_in_sum], d)
-            u = [dr - dot(row, list(self.x_hat)) for dr, row in zip(self._drive, degree, strict=True)]
+            u = [dr - dot(row, stack) for dr, row in zip(self._drive, degree, strict=True)]  # x_hat_i
             for k in present:
                 pull = matvec(self.config.weights[k], stack[(k + 1) * d : (k + 2) * d])
                 u = [a + b for a, b in zip(u, pull, strict=True)]

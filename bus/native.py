@@ -1,11 +1,11 @@
 """Which modules run compiled: mypyc builds of their own sources, used only while those are current.
 
-``tools/native.py`` compiles :data:`COMPILED` (the exact clock and the agent's message path) into
-``native/<package>/`` and writes there a checksum of
-their sources. A package whose ``__init__`` calls :func:`extend` then finds a compiled module ahead
-of its source, but only while every source still checksums as at the build (an edited law is
-never shadowed by an old one) and ``ETSWARM_PURE`` is unset. Compiled or not, the results are the
-same bit for bit (``tests/test_native.py``); only the speed differs.
+``tools/native.py`` compiles :data:`COMPILED` (the exact clock, the agent's and the recorder's
+message paths) into ``native/<package>/`` and writes there a checksum of their sources. A package
+whose ``__init__`` calls :func:`extend` then finds a compiled module ahead of its source, but only
+while every source still checksums as at the build (an edited law is never shadowed by an old
+one) and ``ETSWARM_PURE`` is unset. Compiled or not, the results are the same bit for bit
+(``tests/test_native.py``); only the speed differs.
 """
 
 from __future__ import annotations
@@ -44,12 +44,17 @@ NATIVE_DIR = ROOT / "native"
 STAMP_FILE = NATIVE_DIR / "sources.txt"
 
 
+def source_of(module: str) -> Path:
+    """The source file of a compiled module."""
+    return ROOT / (module.replace(".", "/") + ".py")
+
+
 def source_stamp() -> str:
     """A checksum of the compiled modules' sources as they are now: per module its name, size and
     CRC-32. Not hashlib: OpenSSL would cost every agent process 0.6 MiB of its own memory."""
     parts = []
     for module in COMPILED:
-        source = (ROOT / (module.replace(".", "/") + ".py")).read_bytes()
+        source = source_of(module).read_bytes()
         parts.append(f"{module}:{len(source)}:{zlib.crc32(source):08x}")
     return " ".join(parts)
 

@@ -1,11 +1,12 @@
-"""Build the compiled kernel: the exact clock's modules compiled by mypyc from their own sources.
+"""Build the compiled kernel: the modules of ``bus.native.COMPILED`` compiled by mypyc from their sources.
 
-The law, the agent core and the sequencer are plain Python, and stay the one implementation:
-mypyc compiles those same files into C extensions, kept apart in ``native/`` (never beside the
+The exact clock and the agent's and recorder's message paths are plain Python, and stay the one
+implementation: mypyc compiles those same files into C extensions, kept apart in ``native/`` (never beside the
 sources, so an edited ``.py`` is never shadowed by an old build). ``bus/native.py`` puts them
 ahead of the sources at import time only if they were built from the sources as they are now
-(a checksum of each), and never with ``ETSWARM_PURE=1``. No compiler, or a failed build, leaves the
-pure modules in use: same results, slower (``etswarm --version`` says which).
+(a checksum of each), and never with ``ETSWARM_PURE=1``. No C compiler is a warning and the pure
+modules stay in use (same results, slower; ``etswarm --version`` says which); a build that fails
+exits 1, so ``make`` stops on it rather than running slower unnoticed.
 
 Floating point stays bit for bit: the C code does each operation of the source in its order,
 in IEEE double, and ``-ffp-contract=off`` forbids fused multiply-adds (which some targets would
@@ -28,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bus.native import COMPILED, NATIVE_DIR, STAMP_FILE, source_stamp, status  # noqa: E402
+from bus.native import COMPILED, NATIVE_DIR, STAMP_FILE, source_of, source_stamp, status  # noqa: E402
 
 
 def build(force: bool = False) -> int:
@@ -36,7 +37,7 @@ def build(force: bool = False) -> int:
 
     Nothing to do when the build is current; no C compiler is a warning, not a failure.
     """
-    if not force and not os.environ.get("ETSWARM_PURE") and status() == "compiled":
+    if not force and status() == "compiled":
         return 0
     compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
     if shutil.which(compiler) is None:
@@ -49,7 +50,7 @@ def build(force: bool = False) -> int:
         print(f"native: not built ({exc}); the pure Python modules are used", file=sys.stderr)
         return 1
     shutil.rmtree(NATIVE_DIR, ignore_errors=True)
-    paths = [str(ROOT / (m.replace(".", "/") + ".py")) for m in COMPILED]
+    paths = [str(source_of(m)) for m in COMPILED]
     os.environ["CFLAGS"] = (os.environ.get("CFLAGS", "") + " -ffp-contract=off").strip()
     with tempfile.TemporaryDirectory(prefix="etswarm-native-") as tmp:
         cwd = Path.cwd()
