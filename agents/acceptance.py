@@ -47,6 +47,17 @@ def refuse_state(
     return None
 
 
+def state_acceptable(seq: int, x_hat: tuple[float, ...], dimension: int, last_seq: int) -> bool:
+    """``refuse_state(seq, x_hat, dimension=dimension, last_seq=last_seq) is None``, without the
+    reason: the core's test of every copy it is given (a typed loop the kernel runs in C)."""
+    if len(x_hat) != dimension or seq <= last_seq:
+        return False
+    for k in range(len(x_hat)):  # noqa: SIM110 (a loop, not all(...): a generator is a Python object)
+        if not math.isfinite(x_hat[k]):
+            return False
+    return True
+
+
 class SummaryFields(Protocol):
     """What :func:`refuse_summary` reads of a summary (``bus.messages.SummaryMsg`` has it)."""
 

@@ -16,21 +16,21 @@ from bus.data import JSONObject
 from topology.protocol import Protocol
 
 if TYPE_CHECKING:
-    from topology.model import Topology
+    from topology.model import InputEdge, Topology
 
 Vector = tuple[float, ...]
 Matrix = tuple[Vector, ...]
 
 
 def _matrix(rows: Any, d: int) -> Matrix:
-    m = tuple(tuple(float(v) for v in row) for row in rows)
+    m = tuple([tuple([float(v) for v in row]) for row in rows])
     if len(m) != d or any(len(r) != d for r in m):
         raise ValueError(f"a weight must be {d}x{d}")
     return m
 
 
 def _vector(values: Any, d: int) -> Vector:
-    v = tuple(float(x) for x in values)
+    v = tuple([float(x) for x in values])
     if len(v) != d:
         raise ValueError(f"a vector must have {d} entries")
     return v
@@ -123,18 +123,38 @@ class AgentConfig:
 
 def agent_config(topology: Topology, i: int, t_end: float | None = None) -> AgentConfig:
     """The local configuration of agent index ``i``."""
+    return _config(topology, i, t_end, {}, topology.input_edges_of(i))
+
+
+def agent_configs(topology: Topology, t_end: float | None = None) -> list[AgentConfig]:
+    """Every agent's :func:`agent_config`, each weight converted once (not once per end)."""
+    matrices: dict[int, Matrix] = {}
+    inputs: list[list[InputEdge]] = [[] for _ in range(topology.n)]
+    for e in topology.input_edges:
+        inputs[e.agent].append(e)
+    return [_config(topology, i, t_end, matrices, tuple(inputs[i])) for i in range(topology.n)]
+
+
+def _config(
+    topology: Topology, i: int, t_end: float | None, matrices: dict[int, Matrix], ins: tuple[InputEdge, ...]
+) -> AgentConfig:
     d = topology.dimension
     nbs = topology.neighbours(i)
-    ins = topology.input_edges_of(i)
+    weights = []
+    for _, e in nbs:
+        m = matrices.get(id(e))  # an edge lives as long as its topology, so its id is its name
+        if m is None:
+            m = matrices[id(e)] = _matrix(e.weight.tolist(), d)
+        weights.append(m)
     return AgentConfig(
         agent=topology.agents[i],
         dimension=d,
-        neighbours=tuple(topology.agents[j] for j, _ in nbs),
-        weights=tuple(_matrix(e.weight.tolist(), d) for _, e in nbs),
-        signs=tuple(e.sign for _, e in nbs),
-        input_weights=tuple(_matrix(e.weight.tolist(), d) for e in ins),
-        input_signs=tuple(e.sign for e in ins),
-        input_values=tuple(_vector(topology.input_values[e.input].tolist(), d) for e in ins),
+        neighbours=tuple([topology.agents[j] for j, _ in nbs]),
+        weights=tuple(weights),
+        signs=tuple([e.sign for _, e in nbs]),
+        input_weights=tuple([_matrix(e.weight.tolist(), d) for e in ins]),
+        input_signs=tuple([e.sign for e in ins]),
+        input_values=tuple([_vector(topology.input_values[e.input].tolist(), d) for e in ins]),
         gain=float(topology.gains[i]),
         protocol=topology.protocol,
         t_end=float(topology.horizon if t_end is None else t_end),

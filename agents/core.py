@@ -39,11 +39,12 @@ import itertools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Final
 
-from agents.acceptance import refuse_state
+from agents.acceptance import state_acceptable
 from agents.config import AgentConfig, Vector
 from agents.law import Interval, trigger_time
-from agents.vectors import InputRows, dot, flow, matvec, saturate, summed
+from agents.vectors import InputRows, dot, flow, matvec, saturate
 
 TracePoint = tuple[float, Vector, Vector]  # (t, x, u_hat) at an input change
 FlowPoint = tuple[float, Vector, Vector]  # (t, x, s = sat(u_hat)) at an input change
@@ -52,14 +53,32 @@ FlowPoint = tuple[float, Vector, Vector]  # (t, x, s = sat(u_hat)) at an input c
 # entries plain floats are as fast as arrays (and faster in a process that just woke up).
 
 
-@dataclass(frozen=True)
 class Broadcast:
-    """Agent ``agent``'s broadcast number ``seq`` (1, 2, ...) of ``x_hat`` at sim time ``t``."""
+    """Agent ``agent``'s broadcast number ``seq`` (1, 2, ...) of ``x_hat`` at sim time ``t``.
 
-    agent: str
-    seq: int
-    t: float
-    x_hat: Vector
+    Immutable, compared by value. A plain class, not a frozen dataclass: one is made per
+    event, and a dataclass's generated ``__init__`` runs as interpreted Python.
+    """
+
+    __slots__ = ("agent", "seq", "t", "x_hat")
+
+    def __init__(self, agent: str, seq: int, t: float, x_hat: Vector) -> None:
+        self.agent: Final = agent
+        self.seq: Final = seq
+        self.t: Final = t
+        self.x_hat: Final = x_hat
+
+    def _fields(self) -> tuple[str, int, float, Vector]:
+        return (self.agent, self.seq, self.t, self.x_hat)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Broadcast) and self._fields() == other._fields()
+
+    def __hash__(self) -> int:
+        return hash(self._fields())
+
+    def __repr__(self) -> str:
+        return f"Broadcast(agent={self.agent!r}, seq={self.seq!r}, t={self.t!r}, x_hat={self.x_hat!r})"
 
 
 @dataclass
@@ -103,12 +122,11 @@ class ProtocolViolation(Exception):
     """A shell drove the core against its rules (a bug in the shell, never bad input)."""
 
 
-@dataclass
 class _Neighbour:
-    index: int
-    seq: int = 0  # the last seq applied from it
-    applied: int = 0  # copies applied from it
-    present: bool = False
+    def __init__(self, index: int) -> None:
+        self.index = index
+        self.seq = 0  # the last seq applied from it
+        self.applied = 0  # copies applied from it
 
 
 def _float_vector(values: Iterable[float]) -> Vector | None:
@@ -121,42 +139,41 @@ def _float_vector(values: Iterable[float]) -> Vector | None:
         return None
 
 
-@dataclass
 class AgentCore:
     """The state machine of one agent (rules at the top of this module).
 
     Pass ``trace=[]`` to collect ``(t, x, u_hat)`` at every input change (for the figures).
+    A plain class, not a dataclass: the compiled kernel builds a thousand per run, and a
+    dataclass's generated ``__init__`` runs as interpreted Python.
     """
 
-    config: AgentConfig
-    max_silence: float | None = None
-    t_ref: float = 0.0
-    x: Vector = field(init=False)
-    x_hat: Vector = field(init=False)
-    psi: float = field(init=False)
-    seq: int = 0
-    rejected: int = 0
-    received: int = 0
-    keepalives: int = 0
-    psi_restarts: int = 0
-    trigger_times: list[float] = field(default_factory=list)
-    since_saturation: list[FlowPoint] = field(default_factory=list)
-    saturated_until: float = 0.0
-    trace: list[TracePoint] | None = None
-    _started: bool = False
-    _running: bool = False
-    _finished: bool = False
-
-    def __post_init__(self) -> None:
-        c = self.config
+    def __init__(
+        self, config: AgentConfig, max_silence: float | None = None, trace: list[TracePoint] | None = None
+    ) -> None:
+        self.config = config
+        self.max_silence = max_silence
+        self.trace = trace
+        self.t_ref = 0.0
+        self.seq = 0
+        self.rejected = 0
+        self.received = 0
+        self.keepalives = 0
+        self.psi_restarts = 0
+        self.trigger_times: list[float] = []
+        self.since_saturation: list[FlowPoint] = []
+        self.saturated_until = 0.0
+        self._started = False
+        self._running = False
+        self._finished = False
+        c = config
         d = c.dimension
         zeros = (0.0,) * d
-        self.x = zeros
-        self.x_hat = zeros
+        self.x: Vector = zeros
+        self.x_hat: Vector = zeros
         self.psi = c.protocol.psi0
         self._nb = {j: _Neighbour(k) for k, j in enumerate(c.neighbours)}
         rows = InputRows(c.weights, c.signs, c.input_weights, c.input_signs, c.input_values, d)
-        self._abs, self._abs_in_sum = rows.abs, rows.abs_in_sum
+        self._rows = rows
         self._drive, self._gather = rows.drive, rows.gather
         # The plain floats of the hot path, read once (the config is a Python object).
         p = c.protocol
@@ -166,8 +183,8 @@ class AgentCore:
         self._stack = [0.0] * ((len(c.neighbours) + 1) * d)
         self._missing = len(c.neighbours)
         self._present = [False] * len(c.neighbours)
-        self.u_hat = zeros
-        self._s = zeros
+        self.u_hat: Vector = zeros
+        self._s: Vector = zeros
         self._saturated = False
         self._interval = self._make_interval()
         self._plan = math.inf
@@ -228,7 +245,7 @@ class AgentCore:
             raise ProtocolViolation(f"agent {self.agent}: started twice")
         values = _float_vector(x0)
         d = self.config.dimension
-        if values is None or refuse_state(1, values, dimension=d, last_seq=0) is not None:
+        if values is None or not state_acceptable(1, values, d, 0):
             raise ProtocolViolation(f"agent {self.agent}: x0 must be {self.config.dimension} finite floats")
         self._started = True
         self.x = values
@@ -244,20 +261,18 @@ class AgentCore:
         """Apply a neighbour's broadcast at local time ``t_apply`` (rule 2); False if rejected."""
         self._require_started()
         nb = self._nb.get(sender)
-        d = self.config.dimension
+        d = self._d
         values = _float_vector(x_hat) if nb is not None else None
-        if (
-            nb is None
-            or values is None
-            or refuse_state(seq, values, dimension=d, last_seq=nb.seq) is not None
-        ):
+        if nb is None or values is None or not state_acceptable(seq, values, d, nb.seq):
             self.rejected += 1
             return False
         t = t_apply
         self._advance(t)
         nb.seq = seq
         nb.applied += 1
-        self._stack[(nb.index + 1) * d : (nb.index + 2) * d] = values
+        stack, at = self._stack, (nb.index + 1) * d
+        for k in range(d):
+            stack[at + k] = values[k]
         if not self._present[nb.index]:
             self._present[nb.index] = True
             self._missing -= 1
@@ -349,7 +364,7 @@ class AgentCore:
         else:
             # Only under faults: leave out every neighbour not heard from yet (both its terms).
             present = [k for k, here in enumerate(self._present) if here]
-            degree = summed([*(self._abs[k] for k in present), self._abs_in_sum], d)
+            degree = self._rows.degree_of(present)
             u = [dr - dot(row, stack) for dr, row in zip(self._drive, degree, strict=True)]  # x_hat_i
             for k in present:
                 pull = matvec(self.config.weights[k], stack[(k + 1) * d : (k + 2) * d])

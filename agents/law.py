@@ -27,7 +27,7 @@ the float just below ``t``: exact to floating point.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 if TYPE_CHECKING:
     import numpy as np
@@ -286,6 +286,12 @@ def trigger_time(iv: Interval, t_ref: float, t_end: float) -> float | None:
     return t if t <= t_end else None
 
 
+# bound once: the kernel would look each up in the math module per call
+_ulp: Final = math.ulp
+_nextafter: Final = math.nextafter
+_INF: Final = math.inf
+
+
 def _positive(iv: Interval, t_ref: float, u: float) -> bool:
     """Whether F is positive at absolute time ``u`` (a function, not a closure: called natively)."""
     return iv.trigger(u - t_ref) > 0.0
@@ -298,22 +304,22 @@ def _settle(iv: Interval, t_ref: float, t: float, t_end: float) -> float:
     bracket is widened by doubling steps and closed by bisection over the floats.
     """
     if _positive(iv, t_ref, t):
-        hi, step = t, math.ulp(t)
-        lo = math.nextafter(t, -math.inf)
+        hi, step = t, _ulp(t)
+        lo = _nextafter(t, -_INF)
         while lo > t_ref and _positive(iv, t_ref, lo):
             hi, lo, step = lo, lo - step, 2.0 * step
         lo = max(lo, t_ref)
     else:
-        lo, step = t, math.ulp(t)
-        hi = math.nextafter(t, math.inf)
+        lo, step = t, _ulp(t)
+        hi = _nextafter(t, _INF)
         while not _positive(iv, t_ref, hi):
             if hi > t_end:  # no crossing after all (rounding at a tangency): past the horizon
                 return hi
             lo, hi, step = hi, hi + step, 2.0 * step
-    while math.nextafter(lo, math.inf) < hi:
+    while _nextafter(lo, _INF) < hi:
         mid = lo + 0.5 * (hi - lo)
         if mid <= lo or mid >= hi:
-            mid = math.nextafter(lo, math.inf)
+            mid = _nextafter(lo, _INF)
         if _positive(iv, t_ref, mid):
             hi = mid
         else:

@@ -8,8 +8,6 @@ as an index loop on tuples and lists (not sequences) so that the compiled kernel
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-
 Vector = tuple[float, ...]
 Matrix = tuple[Vector, ...]
 
@@ -37,28 +35,14 @@ def saturate(u: list[float], level: float) -> list[float]:
     return [level if v > level else -level if v < -level else v for v in u]
 
 
-def scaled(m: Matrix, k: float) -> Matrix:
-    """``k m``."""
-    return tuple([tuple([k * v for v in row]) for row in m])
-
-
-def summed(ms: Iterable[Matrix], d: int) -> Matrix:
-    """The sum of d x d matrices, entry by entry in the order given, from 0.0."""
-    total = [[0.0] * d for _ in range(d)]
-    for m in ms:
-        for r in range(d):
-            for c in range(d):
-                total[r][c] += m[r][c]
-    return tuple([tuple(row) for row in total])
-
-
 class InputRows:
     """What agent i's input is made of (eqs. 7 / 17), from its row of the topology.
 
     ``u_hat = drive - (sum_j |A_ij| + sum_l |B_il|) x_hat_i + sum_j A_ij x_hat_j``, with
     ``drive = sum_l B_il w_l``; ``gather`` holds, per component, the row of
     ``[-(sum_j |A_ij| + sum_l |B_il|) | A_i1 ... A_ik]`` that multiplies the stack
-    ``[x_hat_i; x_hat_j ...]``: one product per component and replan.
+    ``[x_hat_i; x_hat_j ...]``: one product per component and replan. Every sum runs left to
+    right from 0.0 on a C double (a thousand agents are set up per run).
     """
 
     def __init__(
@@ -70,15 +54,47 @@ class InputRows:
         input_values: tuple[Vector, ...],
         d: int,
     ) -> None:
-        self.abs = tuple([scaled(w, float(s)) for w, s in zip(weights, signs, strict=True)])
-        self.abs_in_sum = summed(
-            [scaled(w, float(s)) for w, s in zip(input_weights, input_signs, strict=True)], d
-        )
-        drive = [0.0] * d
-        for w, v in zip(input_weights, input_values, strict=True):
-            drive = [a + b for a, b in zip(drive, matvec(w, list(v)), strict=True)]
+        self._weights = weights
+        self._signs = signs
+        self._d = d
+        # sum_l |B_il| (|B| = sgn(B) B) and sum_l B_il w_l, from 0.0 in the inputs' order
+        in_sum: list[list[float]] = []
+        drive: list[float] = []
+        for r in range(d):
+            row: list[float] = []
+            for c in range(d):
+                acc = 0.0
+                for m in range(len(input_weights)):
+                    acc += float(input_signs[m]) * input_weights[m][r][c]
+                row.append(acc)
+            in_sum.append(row)
+            total = 0.0
+            for m in range(len(input_weights)):
+                total += dot(input_weights[m][r], list(input_values[m]))
+            drive.append(total)
+        self._in_sum = in_sum
         self.drive: Vector = tuple(drive)
-        degree = summed([*self.abs, self.abs_in_sum], d)
-        self.gather: Matrix = tuple(
-            [tuple([-v for v in degree[r]] + [v for w in weights for v in w[r]]) for r in range(d)]
-        )
+        degree = self.degree_of(list(range(len(weights))))
+        gather: list[Vector] = []
+        for r in range(d):
+            entries = [-v for v in degree[r]]
+            for w in weights:
+                entries.extend(w[r])
+            gather.append(tuple(entries))
+        self.gather: Matrix = tuple(gather)
+
+    def degree_of(self, present: list[int]) -> Matrix:
+        """``sum_j |A_ij| + sum_l |B_il|`` over the neighbours at the indices ``present`` (in
+        that order, from 0.0), the input edges' sum added last."""
+        d, weights, signs, in_sum = self._d, self._weights, self._signs, self._in_sum
+        degree: list[Vector] = []
+        for r in range(d):
+            row: list[float] = []
+            for c in range(d):
+                acc = 0.0
+                for k in present:
+                    acc += float(signs[k]) * weights[k][r][c]
+                acc += in_sum[r][c]
+                row.append(acc)
+            degree.append(tuple(row))
+        return tuple(degree)

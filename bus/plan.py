@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 
 class EventKind(IntEnum):
@@ -57,10 +57,11 @@ class Tag(NamedTuple):
 START_TAG = Tag(Cause.START, -1, 0)
 
 # The hot path makes a plan per agent per event: skip NamedTuple's __new__ and enum lookups.
-_FIRE = EventKind.FIRE
-_new_tuple = tuple.__new__
+_FIRE: Final = EventKind.FIRE
+_INF: Final = math.inf
+_new_tuple: Final = tuple.__new__
 
 
 def fire_plan(t: float) -> Plan | None:
     """The plan of an agent whose next event is its own firing at ``t`` (None for inf)."""
-    return None if t == math.inf else _new_tuple(Plan, (t, _FIRE, -1, 0))
+    return None if t == _INF else _new_tuple(Plan, (t, _FIRE, -1, 0))

@@ -25,14 +25,18 @@ from __future__ import annotations
 
 import heapq
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from bus.plan import START_TAG, Cause, EventKind, Plan, Tag
 
 CRASH, DELIVER, FIRE = EventKind.CRASH, EventKind.DELIVER, EventKind.FIRE
-_STATE, _CRASH_CAUSE = Cause.STATE, Cause.CRASH
+_STATE, _CRASH_CAUSE, _DELIVER_CAUSE = Cause.STATE, Cause.CRASH, Cause.DELIVER
 
 _NO_PLAN = -1
+# An event and its tags are made per event: tuple.__new__ skips NamedTuple's __new__, a Python frame.
+_new_tuple = tuple.__new__
+_heappush: Final = heapq.heappush  # bound once: no module lookup per plan
+_heappop: Final = heapq.heappop
 MAX_EVENTS = 1_000_000  # the default budget: about 80 s of simulate, far more than any example needs
 
 
@@ -92,7 +96,7 @@ class Sequencer:
             self.alive[agent] = False
             self._answering = []
         elif plan is not None and plan[0] <= self.t_end:
-            heapq.heappush(self._heap, (plan[0], plan[1], agent, plan[2], plan[3], self._version[agent]))
+            _heappush(self._heap, (plan[0], plan[1], agent, plan[2], plan[3], self._version[agent]))
         return True
 
     def next_event(self) -> Event | None:
@@ -101,7 +105,7 @@ class Sequencer:
             raise RuntimeError(f"answers still due from agents {sorted(self.awaiting)}")
         heap = self._heap
         while heap:
-            t, kind, agent, sender, seq, version = heapq.heappop(heap)
+            t, kind, agent, sender, seq, version = _heappop(heap)
             if not self.alive[agent] or (kind != CRASH and version != self._version[agent]):
                 continue
             if self.events >= self.max_events:
@@ -112,16 +116,17 @@ class Sequencer:
             self.events += 1
             if kind == CRASH:
                 self._version[agent] += 1  # its plan dies with it
-                self.awaiting = {agent: Tag(Cause.CRASH, agent, 0)}
-                return Event(t, CRASH, agent, -1, 0)
+                self.awaiting = {agent: _new_tuple(Tag, (_CRASH_CAUSE, agent, 0))}
+                return _new_tuple(Event, (t, CRASH, agent, -1, 0))
             if kind == DELIVER:
-                self.awaiting = {agent: Tag(Cause.DELIVER, sender, seq)}
-                return Event(t, DELIVER, agent, sender, seq)
+                self.awaiting = {agent: _new_tuple(Tag, (_DELIVER_CAUSE, sender, seq))}
+                return _new_tuple(Event, (t, DELIVER, agent, sender, seq))
             self.grants += 1
             self._seq[agent] += 1
             q = self._seq[agent]
-            self.awaiting = dict.fromkeys(self.replanners(agent), Tag(_STATE, agent, q))
-            return Event(t, FIRE, agent, -1, q)
+            tag = _new_tuple(Tag, (_STATE, agent, q))
+            self.awaiting = {j: tag for j in self.replanners(agent)}
+            return _new_tuple(Event, (t, FIRE, agent, -1, q))
         return None
 
     def replanners(self, agent: int) -> tuple[int, ...]:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agents.config import agent_config
+from agents.config import agent_configs
 from agents.core import AgentCore, AgentReport, Broadcast, TracePoint
 from agents.runtime import AgentRuntime, CopyOutcome
 from bus.plan import Cause, EventKind, Tag
@@ -55,18 +55,18 @@ def link_rows(
     topology: Topology, sent: dict[str, int], counts: dict[str, dict[str, dict[str, int]]]
 ) -> list[LinkRow]:
     """The links table from each sender's broadcast count and each receiver's link counts."""
-    out = []
+    out: list[LinkRow] = []
+    none: dict[str, int] = {}
     for e in topology.edges:
         for frm, to in ((e.i, e.j), (e.j, e.i)):
             a, b = topology.agents[frm], topology.agents[to]
-            c = counts.get(b, {}).get(a, {})
-            out.append(
-                LinkRow({
-                    "from": a, "to": b, "sent": sent.get(a, 0), "delivered": int(c.get("delivered", 0)),
-                    "dropped": int(c.get("dropped", 0)), "delayed": int(c.get("delayed", 0)),
-                    "stale": int(c.get("stale", 0)),
-                })
-            )  # fmt: skip
+            c = counts.get(b, {}).get(a, none)
+            row: LinkRow = {
+                "from": a, "to": b, "sent": sent.get(a, 0), "delivered": int(c.get("delivered", 0)),
+                "dropped": int(c.get("dropped", 0)), "delayed": int(c.get("delayed", 0)),
+                "stale": int(c.get("stale", 0)),
+            }  # fmt: skip
+            out.append(row)
     return out
 
 
@@ -125,8 +125,8 @@ def _run(
     n = topology.n
     index = {a: i for i, a in enumerate(topology.agents)}
     cores = [
-        AgentCore(agent_config(topology, i, horizon), max_silence=max_silence, trace=[] if trace else None)
-        for i in range(n)
+        AgentCore(config, max_silence=max_silence, trace=[] if trace else None)
+        for config in agent_configs(topology, horizon)
     ]
     runtimes = [AgentRuntime(core, index, faults) for core in cores]
     nbrs = [tuple(j for j, _ in topology.neighbours(i)) for i in range(n)]

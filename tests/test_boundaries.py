@@ -6,8 +6,10 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
-from agents.acceptance import refuse_state
+from agents.acceptance import refuse_state, state_acceptable
 from agents.config import agent_config
 from agents.core import AgentCore
 from agents.law import Interval, _crossing, _settle, first_crossing, trigger_time
@@ -66,6 +68,20 @@ def test_any_length_is_taken_without_a_dimension() -> None:
     """dimension None (the recorder before it knows d): only finiteness and seq are checked."""
     assert refuse_state(1, [0.0] * 7, dimension=None, last_seq=0) is None
     assert refuse_state(1, [], dimension=None, last_seq=0) is None
+
+
+@given(
+    seq=st.integers(-3, 6),
+    x_hat=st.lists(st.floats(width=64), max_size=5).map(tuple),
+    dimension=st.integers(0, 4),
+    last_seq=st.integers(-3, 6),
+)
+def test_the_cores_quick_test_is_the_acceptance_rule(
+    seq: int, x_hat: tuple[float, ...], dimension: int, last_seq: int
+) -> None:
+    """state_acceptable (the core's test of each copy) takes exactly what refuse_state takes."""
+    why = refuse_state(seq, x_hat, dimension=dimension, last_seq=last_seq)
+    assert state_acceptable(seq, x_hat, dimension, last_seq) is (why is None)
 
 
 # --- the law at F(0) = 0 and at the horizon -----------------------------------------------------
