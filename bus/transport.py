@@ -243,7 +243,12 @@ class ZenohBus:
                     key,
                     congestion_control=z.CongestionControl.BLOCK,
                     reliability=z.Reliability.RELIABLE,
-                    express=True,
+                    # not express: under load the router then packs the messages queued for one
+                    # link into one batch. Express gave each its own batch, so a link's few batch
+                    # slots filled and BLOCK stalled the router's forwarding for every link:
+                    # real time random-200 delay p50 150-270 ms with it, 18-21 ms without; the
+                    # same sporadic latency and virtual-clock CPU either way (issue 17).
+                    express=False,
                 )
                 self._publishers[key] = pub
         pub.put(payload)
