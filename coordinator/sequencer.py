@@ -23,7 +23,6 @@ Rules:
 
 from __future__ import annotations
 
-import heapq
 from collections.abc import Sequence
 from typing import Final, NamedTuple
 
@@ -32,11 +31,9 @@ from bus.plan import START_TAG, Cause, EventKind, Plan, Tag
 CRASH, DELIVER, FIRE = EventKind.CRASH, EventKind.DELIVER, EventKind.FIRE
 _STATE, _CRASH_CAUSE, _DELIVER_CAUSE = Cause.STATE, Cause.CRASH, Cause.DELIVER
 
-_NO_PLAN = -1
 # An event and its tags are made per event: tuple.__new__ skips NamedTuple's __new__, a Python frame.
 _new_tuple = tuple.__new__
-_heappush: Final = heapq.heappush  # bound once: no module lookup per plan
-_heappop: Final = heapq.heappop
+_DELIVER_KIND: Final = int(EventKind.DELIVER)  # the heap holds kinds as plain ints
 MAX_EVENTS = 1_000_000  # the default budget: about 80 s of simulate, far more than any example needs
 
 
@@ -59,7 +56,14 @@ class Event(NamedTuple):
 
 
 class Sequencer:
-    """Gives the earliest event and knows which answers it awaits; pure, no clock, no I/O."""
+    """Gives the earliest event and knows which answers it awaits; pure, no clock, no I/O.
+
+    The plans are an indexed binary heap of agents (one slot per agent, rule 1): an answer
+    moves its agent's slot, so no stale entry is ever pushed or popped (a firing replans
+    about five agents). Plans compare by (t, kind, agent): one plan per agent, so sender and
+    seq never decide. Crashes are a list sorted by (t, agent), taken before any plan at
+    their t (CRASH is the first kind).
+    """
 
     def __init__(
         self,
@@ -73,12 +77,14 @@ class Sequencer:
         n = len(self._neighbours)
         self._answering = [(i, *nb) for i, nb in enumerate(self._neighbours)]  # while all live
         self.t_end = t_end
-        self._version = [0] * n
-        # heap of (t, kind, agent, sender, seq, version); crashes carry version _NO_PLAN
-        self._heap: list[tuple[float, EventKind, int, int, int, int]] = [
-            (t, CRASH, i, -1, 0, _NO_PLAN) for t, i in crashes if t <= t_end
-        ]
-        heapq.heapify(self._heap)
+        self._crashes = sorted([(t, i) for t, i in crashes if t <= t_end])
+        self._next_crash = 0
+        self._heap: list[int] = []  # agents, earliest plan first
+        self._slot = [-1] * n  # each agent's place in the heap (-1: no plan)
+        self._t = [0.0] * n  # each agent's plan
+        self._kind = [0] * n
+        self._sender = [0] * n
+        self._copy_seq = [0] * n
         self._seq = [1] * n  # broadcast numbers given so far (seq 1 is the initial broadcast)
         self.alive = [True] * n
         self.awaiting: dict[int, Tag] = dict.fromkeys(range(n), START_TAG)
@@ -91,34 +97,50 @@ class Sequencer:
         if due is not tag and due != tag:  # most answers carry the very tag the event named
             return False
         del self.awaiting[agent]
-        self._version[agent] += 1
         if tag[0] == _CRASH_CAUSE:
             self.alive[agent] = False
             self._answering = []
+            self._remove(agent)
         elif plan is not None and plan[0] <= self.t_end:
-            _heappush(self._heap, (plan[0], plan[1], agent, plan[2], plan[3], self._version[agent]))
+            self._t[agent] = plan[0]
+            self._kind[agent] = int(plan[1])
+            self._sender[agent] = plan[2]
+            self._copy_seq[agent] = plan[3]
+            slot = self._slot[agent]
+            if slot < 0:
+                slot = len(self._heap)
+                self._heap.append(agent)
+                self._slot[agent] = slot
+            self._sift_down(self._sift_up(slot))
+        else:
+            self._remove(agent)
         return True
 
     def next_event(self) -> Event | None:
         """The event to happen now (rule 2), or None when the run is over."""
         if self.awaiting:
             raise RuntimeError(f"answers still due from agents {sorted(self.awaiting)}")
-        heap = self._heap
-        while heap:
-            t, kind, agent, sender, seq, version = _heappop(heap)
-            if not self.alive[agent] or (kind != CRASH and version != self._version[agent]):
-                continue
-            if self.events >= self.max_events:
-                raise EventBudgetExceeded(
-                    f"more than {self.max_events} events before t = {self.t_end:g} (the run had reached "
-                    f"t = {t:.6g}); raise --max-events if the network really needs them"
-                )
-            self.events += 1
-            if kind == CRASH:
-                self._version[agent] += 1  # its plan dies with it
+        heap, crashes = self._heap, self._crashes
+        while True:
+            crash_due = self._next_crash < len(crashes)
+            if crash_due and (not heap or crashes[self._next_crash][0] <= self._t[heap[0]]):
+                t, agent = crashes[self._next_crash]
+                self._next_crash += 1
+                if not self.alive[agent]:
+                    continue
+                self._count(t)
+                self._remove(agent)  # its plan dies with it
                 self.awaiting = {agent: _new_tuple(Tag, (_CRASH_CAUSE, agent, 0))}
                 return _new_tuple(Event, (t, CRASH, agent, -1, 0))
-            if kind == DELIVER:
+            if not heap:
+                return None
+            agent = heap[0]
+            t = self._t[agent]
+            self._count(t)
+            self._remove(agent)
+            kind = self._kind[agent]
+            if kind == _DELIVER_KIND:
+                sender, seq = self._sender[agent], self._copy_seq[agent]
                 self.awaiting = {agent: _new_tuple(Tag, (_DELIVER_CAUSE, sender, seq))}
                 return _new_tuple(Event, (t, DELIVER, agent, sender, seq))
             self.grants += 1
@@ -127,7 +149,6 @@ class Sequencer:
             tag = _new_tuple(Tag, (_STATE, agent, q))
             self.awaiting = {j: tag for j in self.replanners(agent)}
             return _new_tuple(Event, (t, FIRE, agent, -1, q))
-        return None
 
     def replanners(self, agent: int) -> tuple[int, ...]:
         """The agents that answer a firing of ``agent``: itself, then its live neighbours."""
@@ -136,3 +157,67 @@ class Sequencer:
         alive = self.alive
         return (agent, *(j for j in self._neighbours[agent] if alive[j]))
 
+    # -- the indexed heap ----------------------------------------------------------------------
+    def _count(self, t: float) -> None:
+        """One more event given (rule 5)."""
+        if self.events >= self.max_events:
+            raise EventBudgetExceeded(
+                f"more than {self.max_events} events before t = {self.t_end:g} (the run had reached "
+                f"t = {t:.6g}); raise --max-events if the network really needs them"
+            )
+        self.events += 1
+
+    def _before(self, a: int, b: int) -> bool:
+        """Whether agent a's plan comes before agent b's: by (t, kind, agent)."""
+        ta, tb = self._t[a], self._t[b]
+        if ta != tb:
+            return ta < tb
+        ka, kb = self._kind[a], self._kind[b]
+        return ka < kb if ka != kb else a < b
+
+    def _sift_up(self, slot: int) -> int:
+        heap, slots = self._heap, self._slot
+        agent = heap[slot]
+        while slot > 0:
+            parent = (slot - 1) >> 1
+            above = heap[parent]
+            if not self._before(agent, above):
+                break
+            heap[slot] = above
+            slots[above] = slot
+            slot = parent
+        heap[slot] = agent
+        slots[agent] = slot
+        return slot
+
+    def _sift_down(self, slot: int) -> None:
+        heap, slots = self._heap, self._slot
+        size = len(heap)
+        agent = heap[slot]
+        while True:
+            child = 2 * slot + 1
+            if child >= size:
+                break
+            if child + 1 < size and self._before(heap[child + 1], heap[child]):
+                child += 1
+            below = heap[child]
+            if not self._before(below, agent):
+                break
+            heap[slot] = below
+            slots[below] = slot
+            slot = child
+        heap[slot] = agent
+        slots[agent] = slot
+
+    def _remove(self, agent: int) -> None:
+        """Take ``agent``'s plan out of the heap (none: nothing to do)."""
+        slot = self._slot[agent]
+        if slot < 0:
+            return
+        self._slot[agent] = -1
+        heap = self._heap
+        last = heap.pop()
+        if last != agent:
+            heap[slot] = last
+            self._slot[last] = slot
+            self._sift_down(self._sift_up(slot))

@@ -160,8 +160,11 @@ def wire_maps(draw: st.DrawFn, valid: dict[str, object]) -> dict[str, object]:
     number, and keys added, in a drawn order."""
     out: dict[str, object] = {}
     values = st.one_of(
-        st.sampled_from(WIRE_EDGES), st.integers(-(2**63), 2**64 - 1), st.floats(),
-        st.text(max_size=3), st.lists(st.floats(), max_size=3),
+        st.sampled_from(WIRE_EDGES),
+        st.integers(-(2**63), 2**64 - 1),
+        st.floats(),
+        st.text(max_size=3),
+        st.lists(st.floats(), max_size=3),
     )
     for key, value in valid.items():
         action = draw(st.sampled_from(("keep", "keep", "drop", "set")))
@@ -173,3 +176,16 @@ def wire_maps(draw: st.DrawFn, valid: dict[str, object]) -> dict[str, object]:
         out[key] = draw(values)
     keys = draw(st.permutations(list(out)))
     return {k: out[k] for k in keys}
+
+
+@st.composite
+def sequencer_plans(draw: st.DrawFn, n: int) -> tuple[float, int, int, int] | None:
+    """An answer's plan for a sequencer of n agents: None, a firing or a delivery, at times on a
+    coarse grid (so that ties are common), some past a horizon of 2.5."""
+    t = draw(st.sampled_from([0.5, 1.0, 1.0, 1.5, 2.0, 2.5, 3.0]))
+    kind = draw(st.sampled_from(["none", "fire", "deliver"]))
+    if kind == "none":
+        return None
+    if kind == "fire":
+        return (t, 2, -1, 0)
+    return (t, 1, draw(st.integers(0, n - 1)), draw(st.integers(1, 4)))

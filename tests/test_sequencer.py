@@ -7,6 +7,8 @@ from typing import Any
 
 import msgpack
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from agents.config import agent_config
 from agents.core import AgentCore
@@ -19,6 +21,7 @@ from bus.plan import Cause, EventKind, Tag
 from bus.wire import Control, State
 from coordinator.sequencer import Sequencer
 from faults.parse import parse_fault_plan
+from tests.strategies import sequencer_plans
 from topology import load_topology
 from topology.initial import initial_states
 
@@ -75,6 +78,50 @@ def test_an_answer_with_another_tag_is_refused() -> None:
     seq.next_event()
     assert not seq.answer(1, (STATE, 0, 7), (2.0, FIRE, -1, 0))
     assert seq.answer(1, (STATE, 0, 2), (2.0, FIRE, -1, 0))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), n=st.integers(1, 6))
+def test_each_event_is_the_earliest_live_plan_or_crash(data: st.DataObject, n: int) -> None:
+    """Against a list of every live plan and crash: each event is its minimum by (t, kind,
+    agent, sender, seq), crashes before plans at one t, nothing past the horizon, dead agents
+    never again; ``events`` counts the events given, not the plans replaced."""
+    neighbours = [tuple(j for j in (i - 1, i + 1) if 0 <= j < n) for i in range(n)]  # a line
+    crashes = data.draw(
+        st.lists(st.tuples(st.sampled_from([0.5, 1.0, 2.0, 3.0]), st.integers(0, n - 1)), max_size=3)
+    )
+    seq = Sequencer(neighbours, 2.5, crashes=crashes)
+    plans: dict[int, tuple[float, int, int, int]] = {}
+    pending = sorted((t, i) for t, i in crashes if t <= 2.5)
+    alive = [True] * n
+
+    def answer_all() -> None:
+        for agent, tag in sorted(seq.awaiting.items()):
+            plan = data.draw(sequencer_plans(n))
+            assert seq.answer(
+                agent, tag, None if plan is None else (plan[0], EventKind(plan[1]), plan[2], plan[3])
+            )
+            plans.pop(agent, None)
+            if tag[0] == Cause.CRASH:
+                alive[agent] = False
+            elif plan is not None and plan[0] <= 2.5:
+                plans[agent] = plan
+
+    answer_all()
+    for events in range(1, 41):
+        live_crashes = [(t, 0, i, -1, 0) for t, i in pending if alive[i]]
+        candidates = live_crashes + [(p[0], p[1], i, p[2], p[3]) for i, p in plans.items()]
+        ev = seq.next_event()
+        if not candidates:
+            assert ev is None
+            return
+        want = min(candidates)
+        assert ev is not None and (ev.t, int(ev.kind), ev.agent, ev.sender) == want[:4]
+        assert seq.events == events
+        if want[1] == 0:
+            pending.remove((want[0], want[2]))  # a second crash of it is skipped: it is dead
+        plans.pop(ev.agent, None)
+        answer_all()
 
 
 class _Recording:
