@@ -91,6 +91,7 @@ class LiveView:
         self.target = topology.consensus_target()
         self.gauged = np.zeros((topology.n, topology.dimension))  # sigma_i x_hat_i, last broadcast
         self.heard = np.zeros(topology.n, dtype=bool)
+        self._all_heard = False
         self.last: dict[str, tuple[int, float]] = {}  # agent -> (seq, t) of its last broadcast
         self.broadcasts = 0
         self.rejected = 0
@@ -103,11 +104,15 @@ class LiveView:
 
     def consensus_error(self) -> float:
         """Rule 1, over the agents heard from so far (NaN before any)."""
-        rows = self.gauged[self.heard]
+        # Once every agent is heard the rows are all of gauged: no masked copy. The largest
+        # norm is the root of the largest squared norm (the root is monotone and correctly
+        # rounded): one root instead of n, the same float as max(norm(rows - centre, axis=1)).
+        rows = self.gauged if self._all_heard else self.gauged[self.heard]
         if not len(rows):
             return math.nan
         centre = self.target if self.target is not None else rows.mean(axis=0)
-        return float(np.linalg.norm(rows - centre, axis=1).max())
+        offset = rows - centre
+        return float(np.sqrt(np.add.reduce(offset * offset, axis=1).max()))
 
     def on_state(self, agent: str, msg: StateMsg) -> list[Frame]:
         """Rules 1 and 2."""
@@ -125,7 +130,9 @@ class LiveView:
         self.broadcasts += 1
         gauged = self.sigma[i] * np.asarray(msg.x_hat, dtype=np.float64)
         self.gauged[i] = gauged
-        self.heard[i] = True
+        if not self._all_heard:
+            self.heard[i] = True
+            self._all_heard = bool(self.heard.all())
         state = {"seq": msg.seq, "t": msg.t, "x_hat": list(msg.x_hat), "wall": msg.wall,
                  "sigma_x_hat": gauged.tolist()}  # fmt: skip
         swarm = {
