@@ -107,11 +107,10 @@ class Sequencer:
             self._sender[agent] = plan[2]
             self._copy_seq[agent] = plan[3]
             slot = self._slot[agent]
-            if slot < 0:
+            if slot < 0:  # a new slot at the end; _fix records where it settles
                 slot = len(self._heap)
                 self._heap.append(agent)
-                self._slot[agent] = slot
-            self._sift_down(self._sift_up(slot))
+            self._fix(slot)
         else:
             self._remove(agent)
         return True
@@ -175,9 +174,11 @@ class Sequencer:
         ka, kb = self._kind[a], self._kind[b]
         return ka < kb if ka != kb else a < b
 
-    def _sift_up(self, slot: int) -> int:
+    def _fix(self, slot: int) -> None:
+        """Move the agent at ``slot`` up, or else down, to where its plan belongs."""
         heap, slots = self._heap, self._slot
         agent = heap[slot]
+        start = slot
         while slot > 0:
             parent = (slot - 1) >> 1
             above = heap[parent]
@@ -186,26 +187,20 @@ class Sequencer:
             heap[slot] = above
             slots[above] = slot
             slot = parent
-        heap[slot] = agent
-        slots[agent] = slot
-        return slot
-
-    def _sift_down(self, slot: int) -> None:
-        heap, slots = self._heap, self._slot
-        size = len(heap)
-        agent = heap[slot]
-        while True:
-            child = 2 * slot + 1
-            if child >= size:
-                break
-            if child + 1 < size and self._before(heap[child + 1], heap[child]):
-                child += 1
-            below = heap[child]
-            if not self._before(below, agent):
-                break
-            heap[slot] = below
-            slots[below] = slot
-            slot = child
+        if slot == start:  # not moved up: perhaps down
+            size = len(heap)
+            while True:
+                child = 2 * slot + 1
+                if child >= size:
+                    break
+                if child + 1 < size and self._before(heap[child + 1], heap[child]):
+                    child += 1
+                below = heap[child]
+                if not self._before(below, agent):
+                    break
+                heap[slot] = below
+                slots[below] = slot
+                slot = child
         heap[slot] = agent
         slots[agent] = slot
 
@@ -217,7 +212,6 @@ class Sequencer:
         self._slot[agent] = -1
         heap = self._heap
         last = heap.pop()
-        if last != agent:
+        if last != agent:  # the last agent fills the hole, and _fix records where it settles
             heap[slot] = last
-            self._slot[last] = slot
-            self._sift_down(self._sift_up(slot))
+            self._fix(slot)

@@ -349,6 +349,15 @@ def test_the_event_budget_gives_exactly_max_events() -> None:
     )
 
 
+def test_the_budget_counts_crashes_and_names_the_time_of_one() -> None:
+    """A crash is an event of the budget too: past it, the text names the crash's time."""
+    seq = Sequencer(LINE, 10.0, crashes=[(4.5, 2)], max_events=1)
+    plans = _started(seq, {0: 1.0})
+    with pytest.raises(EventBudgetExceeded, match=r"the run had reached t = 4\.5\)"):
+        _drain(seq, plans, {})
+    assert seq.events == 1
+
+
 def test_a_run_of_exactly_max_events_completes() -> None:
     """A run that needs exactly the budget is not cut off: the budget is on the next event."""
     seq = Sequencer(LINE, 10.0, max_events=3)

@@ -151,3 +151,16 @@ def test_config_round_trips_exactly() -> None:
         assert back.gain == cfg.gain and back.protocol == cfg.protocol
         np.testing.assert_array_equal(back.weights, cfg.weights)
         np.testing.assert_array_equal(back.input_values, cfg.input_values)
+
+
+def test_broadcasts_compare_by_value() -> None:
+    """Two broadcasts are equal (and hash equal) exactly when agent, seq, t and x_hat are."""
+    from agents.core import Broadcast
+
+    b = Broadcast("1", 2, 0.5, (1.0, 2.0))
+    assert b == Broadcast("1", 2, 0.5, (1.0, 2.0)) and hash(b) == hash(Broadcast("1", 2, 0.5, (1.0, 2.0)))
+    for other in (Broadcast("2", 2, 0.5, (1.0, 2.0)), Broadcast("1", 3, 0.5, (1.0, 2.0)),
+                  Broadcast("1", 2, 0.25, (1.0, 2.0)), Broadcast("1", 2, 0.5, (1.0, 3.0))):  # fmt: skip
+        assert b != other
+    assert b != ("1", 2, 0.5, (1.0, 2.0))
+    assert repr(b) == "Broadcast(agent='1', seq=2, t=0.5, x_hat=(1.0, 2.0))"

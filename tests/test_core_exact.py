@@ -241,3 +241,24 @@ def test_a_keepalive_before_the_law_is_counted_once_per_firing() -> None:
     report = a.finish(0.05)
     assert report.keepalives == len(report.trigger_times) - 1 == 5
     assert report.trigger_times == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05], abs=1e-15)
+
+
+def test_the_input_sums_every_input_edge_of_an_agent() -> None:
+    """An agent with two leader inputs: its u_hat has both -|B_il| (x_hat_i - sgn_l w_l) terms."""
+    from tests.helpers import paper_doc
+    from topology.load import topology_from_document
+
+    doc = paper_doc(leader=True)
+    doc["input_edges"].append(
+        {"agent": "1", "input": "w2", "weight": [[5.0, 1.0, 0.0], [1.0, 4.0, 0.5], [0.0, 0.5, 6.0]]}
+    )
+    topology = topology_from_document(doc, "two-inputs")
+    x0 = RNG.uniform(-1, 1, 3)
+    core = _core(topology, 0, x0)
+    cfg = core.config
+    assert len(cfg.input_weights) == 2
+    nb = {j: RNG.uniform(-1, 1, 3) for j in cfg.neighbours}
+    for j, v in nb.items():
+        assert core.receive(0.0, j, 1, v)
+    core.begin()
+    np.testing.assert_allclose(core.u_hat, _u_hat(cfg, x0, nb), rtol=1e-13, atol=1e-13)
