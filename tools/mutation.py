@@ -233,7 +233,12 @@ def main(argv: list[str] | None = None) -> int:
     low = [s.module for s in scores if s.other or 100 * s.score < args.min_score]
     if low:
         print(f"below {args.min_score:g}% or without verdicts: {', '.join(low)}", file=sys.stderr)
-    return 1 if low else 0
+    # No mutants at all is not a score of 100%: mutmut made none (seen when a module's files in
+    # mutants/ were removed by hand; `rm -rf mutants` and a clean run make them again).
+    empty = [s.module for s in scores if s.total == 0]
+    if empty:
+        print(f"no mutants made of: {', '.join(empty)} (run clean: rm -rf mutants)", file=sys.stderr)
+    return 1 if low or empty else 0
 
 
 if __name__ == "__main__":
