@@ -164,3 +164,12 @@ def test_broadcasts_compare_by_value() -> None:
         assert b != other
     assert b != ("1", 2, 0.5, (1.0, 2.0))
     assert repr(b) == "Broadcast(agent='1', seq=2, t=0.5, x_hat=(1.0, 2.0))"
+
+
+@pytest.mark.parametrize("name", ["paper-g1", "paper-g1-leader", "random-50-1"])
+def test_agent_configs_are_each_agents_own(name: str) -> None:
+    """agent_configs (every weight converted once) gives each agent exactly its agent_config."""
+    from agents.config import agent_configs
+
+    t = load_topology(name)
+    assert agent_configs(t, 1.5) == [agent_config(t, i, 1.5) for i in range(t.n)]
