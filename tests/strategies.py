@@ -160,11 +160,8 @@ def wire_maps(draw: st.DrawFn, valid: dict[str, object]) -> dict[str, object]:
     number, and keys added, in a drawn order."""
     out: dict[str, object] = {}
     values = st.one_of(
-        st.sampled_from(WIRE_EDGES),
-        st.integers(-(2**63), 2**64 - 1),
-        st.floats(),
-        st.text(max_size=3),
-        st.lists(st.floats(), max_size=3),
+        st.sampled_from(WIRE_EDGES), st.integers(-(2**63), 2**64 - 1), st.floats(),
+        st.text(max_size=3), st.lists(st.floats(), max_size=3),
     )
     for key, value in valid.items():
         action = draw(st.sampled_from(("keep", "keep", "drop", "set")))

@@ -117,6 +117,8 @@ def test_each_event_is_the_earliest_live_plan_or_crash(data: st.DataObject, n: i
             return
         want = min(candidates)
         assert ev is not None and (ev.t, int(ev.kind), ev.agent, ev.sender) == want[:4]
+        if ev.kind == DELIVER:  # a firing's seq is its new broadcast number, not the plan's
+            assert ev.seq == want[4]
         assert seq.events == events
         if want[1] == 0:
             pending.remove((want[0], want[2]))  # a second crash of it is skipped: it is dead
