@@ -39,6 +39,8 @@ COMPILED = (
     "coordinator.sequencer",
     "coordinator.simulate",
 )
+# Plain C extensions built beside them: module -> its C source (both kinds share the stamp)
+C_EXTENSIONS = {"bus._threadstate": "bus/threadstate.c"}
 ROOT = Path(__file__).resolve().parents[1]
 NATIVE_DIR = ROOT / "native"
 STAMP_FILE = NATIVE_DIR / "sources.txt"
@@ -53,8 +55,9 @@ def source_stamp() -> str:
     """A checksum of the compiled modules' sources as they are now: per module its name, size and
     CRC-32. Not hashlib: OpenSSL would cost every agent process 0.6 MiB of its own memory."""
     parts = []
-    for module in COMPILED:
-        source = source_of(module).read_bytes()
+    files = [(m, source_of(m)) for m in COMPILED] + [(m, ROOT / c) for m, c in C_EXTENSIONS.items()]
+    for module, path in files:
+        source = path.read_bytes()
         parts.append(f"{module}:{len(source)}:{zlib.crc32(source):08x}")
     return " ".join(parts)
 

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Protocol
 
 from bus.keys import key_matches
+from bus.threadstate import pin_thread
 
 if TYPE_CHECKING:
     import zenoh
@@ -255,6 +256,7 @@ class ZenohBus:
 
     def subscribe(self, pattern: str, handler: Handler) -> None:
         def on_sample(sample: zenoh.Sample) -> None:
+            pin_thread()  # zenoh's thread keeps its Python thread state (bus/threadstate.py)
             handler(str(sample.key_expr), sample.payload.to_bytes())
 
         # indirect=False: run the handler on zenoh's receiving thread. The default hands every
@@ -279,6 +281,7 @@ class ZenohBus:
 
     def serve(self, pattern: str, handler: QueryHandler) -> None:
         def on_query(query: zenoh.Query) -> None:
+            pin_thread()
             ok, payload = handler(str(query.key_expr))
             if ok:
                 query.reply(query.key_expr, payload)
@@ -307,6 +310,7 @@ class ZenohBus:
         z = self._zenoh
 
         def on_sample(sample: zenoh.Sample) -> None:
+            pin_thread()
             handler(str(sample.key_expr), sample.kind == z.SampleKind.PUT)
 
         self._keep.append(self.session.liveliness().declare_subscriber(pattern, on_sample, history=True))

@@ -29,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bus.native import COMPILED, NATIVE_DIR, STAMP_FILE, source_of, source_stamp, status  # noqa: E402
+from bus.native import C_EXTENSIONS, COMPILED, NATIVE_DIR, STAMP_FILE, source_of, source_stamp, status  # noqa: E402
 
 
 def build(force: bool = False) -> int:
@@ -45,7 +45,7 @@ def build(force: bool = False) -> int:
         return 0
     try:
         from mypyc.build import mypycify
-        from setuptools import setup
+        from setuptools import Extension, setup
     except ImportError as exc:
         print(f"native: not built ({exc}); the pure Python modules are used", file=sys.stderr)
         return 1
@@ -58,6 +58,7 @@ def build(force: bool = False) -> int:
         try:
             options = [f"--config-file={ROOT / 'pyproject.toml'}"]  # the project's mypy settings
             extensions = mypycify([*options, *paths], group_name="bus.kernel", target_dir=tmp)
+            extensions += [Extension(m, [str(ROOT / c)]) for m, c in C_EXTENSIONS.items()]
             setup(
                 name="etswarm-native",
                 ext_modules=extensions,
@@ -70,7 +71,7 @@ def build(force: bool = False) -> int:
         finally:
             os.chdir(cwd)
     STAMP_FILE.write_text(source_stamp() + "\n")
-    print(f"native: compiled {', '.join(COMPILED)} into {NATIVE_DIR.relative_to(ROOT)}/")
+    print(f"native: compiled {', '.join([*COMPILED, *C_EXTENSIONS])} into {NATIVE_DIR.relative_to(ROOT)}/")
     return 0
 
 
