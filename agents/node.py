@@ -35,7 +35,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Final
 
 from agents.config import AgentConfig
 from agents.core import AgentCore, AgentReport
@@ -54,6 +54,9 @@ if TYPE_CHECKING:
     from faults.plan import FaultPlan
 
 DRIVERS: dict[ClockKind, type[Driver]] = {ClockKind.VIRTUAL: VirtualAgent, ClockKind.REALTIME: RealtimeAgent}
+
+
+_thread_time: Final = time.thread_time  # bound once: the compiled handler looks nothing up per call
 
 
 def process_memory_kb() -> tuple[int, int]:
@@ -196,6 +199,7 @@ class AgentNode:
         self._started = False
         self._coordinator_seen = self._coordinator_gone = False
         self._held: list[tuple[str, bytes]] = []
+        self._sender_of_key: dict[str, str] = {}  # a neighbour's state key -> the neighbour
         self.reasons: list[str] = []
         self.log = AgentLog(bus, self.keys.log(agent))  # its lines on agent/<id>/log (rule 6)
         self.handler_cpu_s = 0.0  # CPU time spent handling state and clock messages
@@ -228,6 +232,8 @@ class AgentNode:
             info.crash_at,
         )  # fmt: skip
         self._driver = DRIVERS[info.clock](ctx)
+        # the sender is the subscription's, so no key is parsed per message
+        self._sender_of_key = {keys.state(j): j for j in info.config.neighbours}
         for j in info.config.neighbours:
             self.bus.subscribe(keys.state(j), self._guarded(self._on_state, timed=True))
         self.bus.subscribe(keys.clock(self.agent), self._guarded(self._on_grant, timed=True))
@@ -258,14 +264,14 @@ class AgentNode:
             with self._lock:
                 if self._finished.is_set():
                     return
-                cpu_before = time.thread_time()
+                cpu_before = _thread_time()
                 try:
                     handler(key, payload)
                 except Exception as exc:  # surfaced by run(); the agent never dies in a callback
                     self._error = exc
                     self._finished.set()
                 if timed:  # the messages of the steps, for the benchmark
-                    self.handler_cpu_s += time.thread_time() - cpu_before
+                    self.handler_cpu_s += _thread_time() - cpu_before
                     self.handled += 1
 
         return deliver
@@ -309,16 +315,16 @@ class AgentNode:
         if not self._started:
             self._held.append((key, payload))
             return
-        where = self.keys.parse(key)
-        if where is None or where.kind != "state" or where.agent is None:
+        sender = self._sender_of_key.get(key)
+        if sender is None:
             self._reject(f"state on unexpected key {key}")
             return
         try:
             msg = decode_state(payload)
         except BadMessage as exc:
-            self._reject(f"state from {where.agent}: {exc}")
+            self._reject(f"state from {sender}: {exc}")
             return
-        self._driver.on_state(where.agent, msg)
+        self._driver.on_state(sender, msg)
 
     def _on_grant(self, key: str, payload: bytes) -> None:
         if not self._started:

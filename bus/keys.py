@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 PREFIX = "etswarm"
 # One chunk of a key expression: no separators, wildcards or the verbatim/selector marks.
@@ -52,6 +52,13 @@ class KeyParts(NamedTuple):
 
 
 _AGENT_KINDS = frozenset({"state", "plan", "summary", "fault", "log"})
+# The recorder and the coordinator parse a key per message: tuple.__new__ skips NamedTuple's
+# __new__, a Python frame each.
+_new_tuple: Final = tuple.__new__
+
+
+def _parts(kind: str, agent: str | None = None, role: str | None = None) -> KeyParts:
+    return _new_tuple(KeyParts, (kind, agent, role))
 
 
 @dataclass(frozen=True)
@@ -120,15 +127,15 @@ class RunKeys:
         rest = parts[2:]
         head = rest[0]
         if len(rest) == 3 and head == "agent" and rest[2] in _AGENT_KINDS:
-            return KeyParts(rest[2], rest[1])
+            return _parts(rest[2], rest[1])
         if len(rest) == 3 and head == "alive":
-            return KeyParts("alive", rest[2], rest[1])
+            return _parts("alive", rest[2], rest[1])
         if len(rest) == 2 and head in ("clock", "config"):
-            return KeyParts(head, rest[1])
+            return _parts(head, rest[1])
         if len(rest) == 1 and head in ("control", "run", "claim"):
-            return KeyParts(head)
+            return _parts(head)
         if rest == ["recorder", "report"]:
-            return KeyParts("report")
+            return _parts("report")
         return None
 
 

@@ -29,7 +29,8 @@ import numpy as np
 
 from agents.acceptance import refuse_state
 from bus.data import JSONObject
-from bus.messages import FaultMsg, StateMsg, SummaryMsg
+from bus.messages import FaultMsg, SummaryMsg
+from bus.wire import State
 from recorder.schemas import SCHEMAS
 from topology.model import Topology
 
@@ -114,7 +115,7 @@ class LiveView:
         offset = rows - centre
         return float(np.sqrt(np.add.reduce(offset * offset, axis=1).max()))
 
-    def on_state(self, agent: str, msg: StateMsg) -> list[Frame]:
+    def on_state(self, agent: str, msg: State) -> list[Frame]:
         """Rules 1 and 2."""
         i = self.index.get(agent)
         seq, t = self.last.get(agent, (0, 0.0))

@@ -20,13 +20,14 @@ from typing import Any
 
 from bus.clock import Clock, SystemClock
 from bus.keys import RunKeys
-from bus.messages import BadMessage, ControlMsg, FaultMsg, StateMsg, SummaryMsg, decode
+from bus.messages import BadMessage, FaultMsg, SummaryMsg, decode
 from bus.options import add_member_options, error_line, member_of, wait_seconds
 from bus.transport import Bus
+from bus.wire import State, decode_control, decode_state
 from recorder.live import Frame, LiveView, schema_of
 from recorder.node import RecorderSetupError, fetch_run
 
-_MODELS: dict[str, Any] = {"state": StateMsg, "fault": FaultMsg, "summary": SummaryMsg}
+_MODELS: dict[str, Any] = {"state": State, "fault": FaultMsg, "summary": SummaryMsg}  # State: the lean codec
 
 
 class LiveServer:
@@ -88,11 +89,12 @@ class LiveServer:
             return
         with self._lock:
             try:
-                msg = decode(_MODELS[where.kind], payload)
+                model = _MODELS[where.kind]
+                msg = decode_state(payload) if model is State else decode(model, payload)
             except BadMessage:
                 view.rejected += 1
                 return
-            if isinstance(msg, StateMsg):
+            if isinstance(msg, State):
                 frames = view.on_state(where.agent, msg)
             elif isinstance(msg, FaultMsg):
                 frames = view.on_fault(where.agent, msg)
@@ -116,7 +118,7 @@ class LiveServer:
 
     def _on_control(self, key: str, payload: bytes) -> None:
         try:
-            ctl = decode(ControlMsg, payload)
+            ctl = decode_control(payload)
         except BadMessage:
             return
         if ctl.kind == "done":

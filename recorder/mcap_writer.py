@@ -19,13 +19,30 @@ from __future__ import annotations
 
 import bisect
 import json
+import json.encoder
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
 from mcap.writer import CompressionType, Writer
 
 from recorder.schemas import schema_of
+
+
+def _json_text() -> Callable[[Any], str]:
+    """``json.dumps`` with its defaults, for each message: one C encoder made once, where
+    ``json.dumps`` makes one per call behind two Python frames (5.2 against 7.5 us for a state).
+    No check for cycles: a message is decoded data, which has none."""
+    make = json.encoder.c_make_encoder  # type: ignore[attr-defined]  # None without the C accelerator
+    if make is None:
+        return json.dumps
+    encode = make(None, json.JSONEncoder().default, json.encoder.encode_basestring_ascii, None,
+                  ": ", ", ", False, False, True)  # fmt: skip
+    return lambda data: "".join(encode(data, 0))
+
+
+_to_json: Callable[[Any], str] = _json_text()
 
 RUN_METADATA = "etswarm.run"
 VERIFICATION_METADATA = "etswarm.verification"
@@ -84,7 +101,7 @@ class RecordingWriter:
     def add(self, topic: str, kind: str, data: Any, log_ns: int, publish_ns: int, seq: int) -> None:
         """One message on ``topic`` (its channel is registered at once, the message held)."""
         channel = self.channel(topic, kind)
-        payload = json.dumps(data).encode()
+        payload = _to_json(data).encode()
         self._held.append((log_ns, self._added, channel, payload, publish_ns, seq))
         self._added += 1
         self._held_bytes += len(payload)

@@ -37,6 +37,7 @@ import math
 import time
 from collections import Counter
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 from agents.acceptance import come, refuse_state, refuse_summary
@@ -44,13 +45,9 @@ from bus.data import JSONObject
 from bus.keys import KeyParts, RunKeys
 from bus.messages import (
     BadMessage,
-    ControlMsg,
     FaultMsg,
-    GrantMsg,
     LogMsg,
-    PlanMsg,
     ReportMsg,
-    StateMsg,
     SummaryMsg,
     WireMessage,
     decode,
@@ -58,7 +55,17 @@ from bus.messages import (
     encode,
 )
 from bus.transport import Bus, ask
-from bus.wire import MAX_LOG_LINES
+from bus.wire import (
+    MAX_LOG_LINES,
+    Answer,
+    Control,
+    Grant,
+    State,
+    decode_control,
+    decode_grant,
+    decode_plan,
+    decode_state,
+)
 from recorder.mcap_writer import (
     RECORDING_FORMAT,
     RECORDING_METADATA,
@@ -71,10 +78,14 @@ from recorder.schemas import ERROR
 from recorder.timeline import Timeline, fault_data, topology_of
 from recorder.verify import FAULT_NOTE, FaultClaims, crashes_of, neighbours_of, verify_counts
 
-# The message model of each kind of key: agent/<id>/<kind>, and the run's own clock/control.
-_MODELS: dict[str, type[WireMessage]] = {
-    "plan": PlanMsg, "summary": SummaryMsg, "state": StateMsg, "fault": FaultMsg, "clock": GrantMsg,
-    "control": ControlMsg, "log": LogMsg,
+# The decoder of each kind of key: agent/<id>/<kind>, and the run's own clock/control. The hot
+# kinds take the lean codec, which gives the models' verdicts and values (tests/test_wire_lean.py)
+# without building a model per message; the rest are validated as their models.
+_Decoded = State | Answer | Grant | Control | WireMessage
+_DECODERS: dict[str, Callable[[bytes], _Decoded]] = {
+    "state": decode_state, "plan": decode_plan, "clock": decode_grant, "control": decode_control,
+    "summary": partial(decode, SummaryMsg), "fault": partial(decode, FaultMsg),
+    "log": partial(decode, LogMsg),
 }  # fmt: skip
 MAX_NS = 2**64 - 1  # MCAP's times are unsigned 64-bit nanoseconds
 MAX_HELD = 16  # fault records held per (receiver, sender) until the broadcast they name is recorded
@@ -244,7 +255,7 @@ class RecorderNode:
         self.timeline.derive(None if silence is None else float(silence))
         return verification
 
-    def _check_state(self, agent: str, msg: StateMsg) -> None:
+    def _check_state(self, agent: str, msg: State) -> None:
         """The receivers' acceptance rule, so that only real broadcasts are counted."""
         last_seq, last_t = self._last.get(agent, (0, 0.0))
         why = refuse_state(msg.seq, msg.x_hat, dimension=self.dimension, last_seq=last_seq, t=msg.t,
@@ -338,8 +349,8 @@ class RecorderNode:
         """Write one message; the kind of a control message (start, stop, done), else None."""
         where = self.keys.parse(key)
         kind = where.kind if where is not None else ""
-        model = _MODELS.get(kind)
-        if where is None or model is None:
+        decoder = _DECODERS.get(kind)
+        if where is None or decoder is None:
             return None  # config/run queries, liveliness, the recorder's own report
         agent = where.agent or ""
         held = False
@@ -347,8 +358,8 @@ class RecorderNode:
             if not 0 <= receive_ns <= MAX_NS:  # the router's stamp: refused, never clamped
                 receive_ns = time.time_ns()
                 raise BadMessage("a receive time outside MCAP's 64-bit nanoseconds")
-            msg = decode(model, payload)
-            if isinstance(msg, StateMsg):
+            msg = decoder(payload)
+            if isinstance(msg, State):
                 self._check_state(agent, msg)
             elif isinstance(msg, SummaryMsg):
                 self._check_summary(agent, msg, sent)
@@ -362,7 +373,7 @@ class RecorderNode:
             self.timeline.rejected(where, key[len(self.keys.root) + 1 :], str(exc), payload, receive_ns)
             return None
         timeline = self.timeline
-        if isinstance(msg, StateMsg):
+        if isinstance(msg, State):
             if agent in seqs:
                 seqs[agent].append(msg.seq)
             timeline.state(agent, msg, receive_ns, self.rejected)
@@ -382,15 +393,15 @@ class RecorderNode:
             self.faults += 1
             self._fault_counts[(agent, msg.sender or "", msg.kind)] += 1
             timeline.fault(data, receive_ns)
-        elif isinstance(msg, GrantMsg):
+        elif isinstance(msg, Grant):
             if msg.kind == "crash" and msg.agent == agent:
                 self._crash_granted.add(agent)
             timeline.grant(agent, msg, receive_ns)
-        elif isinstance(msg, PlanMsg):
-            timeline.plan(agent, msg.model_dump(), receive_ns)
+        elif isinstance(msg, Answer):
+            timeline.plan(agent, msg._asdict(), receive_ns)
         elif isinstance(msg, LogMsg):
             timeline.agent_log(agent, msg, receive_ns)
-        if not isinstance(msg, ControlMsg):
+        if not isinstance(msg, Control):
             return None
         timeline.control(msg, receive_ns)
         if msg.kind == "start" and self._t0 is None:

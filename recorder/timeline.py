@@ -27,7 +27,8 @@ import time
 
 from bus.data import JSONObject
 from bus.keys import KeyParts
-from bus.messages import ControlMsg, FaultMsg, GrantMsg, LogMsg, StateMsg, SummaryMsg
+from bus.messages import FaultMsg, LogMsg, SummaryMsg
+from bus.wire import Control, Grant, State
 from recorder.derived import XInputs
 from recorder.live import LiveView, fault_time
 from recorder.mcap_writer import RecordingWriter
@@ -84,14 +85,14 @@ class Timeline:
         self.log(_LEVELS[msg.level], msg.text, msg.t, f"agent/{agent}", wall_ns)
 
     # -- what the node took ----------------------------------------------------------------
-    def state(self, agent: str, msg: StateMsg, wall_ns: int, rejected: int) -> None:
+    def state(self, agent: str, msg: State, wall_ns: int, rejected: int) -> None:
         """An accepted broadcast: the state with sigma_x_hat (the live view's frame), then /swarm."""
         log_ns = sim_ns(msg.t, self.t_end)
         frames = []
         if self.view is not None:
             self.view.rejected = rejected  # /swarm counts the recorder's refusals
             frames = self.view.on_state(agent, msg)  # none for an agent not of the run
-        data = frames[0].message if frames else msg.model_dump()
+        data = frames[0].message if frames else msg._asdict()
         self._add(agent_topic(agent, "state"), "state", data, log_ns, wall_ns, msg.seq)
         for frame in frames[1:]:
             self._add(frame.topic, "swarm", frame.message, log_ns, wall_ns, derived=_DERIVED)
@@ -101,13 +102,13 @@ class Timeline:
     def plan(self, agent: str, data: JSONObject, wall_ns: int) -> None:
         self._add(agent_topic(agent, "plan"), "plan", data, self.now, wall_ns)
 
-    def grant(self, to: str, msg: GrantMsg, wall_ns: int) -> None:
+    def grant(self, to: str, msg: Grant, wall_ns: int) -> None:
         log_ns = self.now if self.realtime else sim_ns(msg.t, self.t_end)  # a real-time kill has t = 0
-        self._add(GRANTS, "clock", {**msg.model_dump(), "to": to}, log_ns, wall_ns)
+        self._add(GRANTS, "clock", {**msg._asdict(), "to": to}, log_ns, wall_ns)
 
-    def control(self, msg: ControlMsg, wall_ns: int) -> None:
+    def control(self, msg: Control, wall_ns: int) -> None:
         log_ns = 0 if msg.kind == "start" else sim_ns(msg.t_end, self.t_end)
-        self._add(CONTROL, "control", msg.model_dump(), log_ns, wall_ns)
+        self._add(CONTROL, "control", msg._asdict(), log_ns, wall_ns)
 
     def summary(self, agent: str, msg: SummaryMsg, wall_ns: int) -> None:
         end = msg.crashed if msg.crashed is not None else self.t_end

@@ -186,3 +186,12 @@ def sequencer_plans(draw: st.DrawFn, n: int) -> tuple[float, int, int, int] | No
     if kind == "fire":
         return (t, 2, -1, 0)
     return (t, 1, draw(st.integers(0, n - 1)), draw(st.integers(1, 4)))
+
+
+# Data a recording message holds: what msgpack decodes to, and what the recorder adds (floats of
+# every kind, NaN and infinities included, non-ASCII text, nesting).
+json_data = st.recursive(
+    st.none() | st.booleans() | st.integers(-(2**64), 2**64) | st.floats() | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4),
+    max_leaves=12,
+)

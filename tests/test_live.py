@@ -179,7 +179,7 @@ def test_run_live_serves_the_whole_run_and_says_where(tmp_path: Path) -> None:
 def test_the_consensus_error_is_the_largest_norm_exactly(name: str) -> None:
     """/swarm's consensus error is max_i ||sigma_i x_hat_i - centre|| to the last bit, both
     while agents are still unheard and once all are (states spread over 16 decades)."""
-    from bus.messages import StateMsg
+    from bus.wire import State
     from recorder.live import LiveView
 
     topology = load_topology(name, {"horizon": 1.0})
@@ -190,7 +190,7 @@ def test_the_consensus_error_is_the_largest_norm_exactly(name: str) -> None:
     for k in range(4 * topology.n):
         i = k if k < topology.n else int(rng.integers(topology.n))
         x = rng.standard_normal(topology.dimension) * 10.0 ** rng.integers(-8, 8)
-        view.on_state(topology.agents[i], StateMsg(seq=k + 1, t=0.5, x_hat=x.tolist(), wall=0.0))
+        view.on_state(topology.agents[i], State(seq=k + 1, t=0.5, x_hat=x.tolist(), wall=0.0))
         last[i] = sigma[i] * x
         rows = np.array([last[j] for j in sorted(last)])
         target = topology.consensus_target()

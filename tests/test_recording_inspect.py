@@ -13,7 +13,8 @@ import pytest
 from mcap.reader import make_reader
 
 from bus.keys import KeyParts
-from bus.messages import GrantMsg, PlanMsg, StateMsg, SummaryMsg
+from bus.messages import PlanMsg, SummaryMsg
+from bus.wire import Grant, State
 from recorder.derived import XInputs
 from recorder.mcap_io import (
     RECORDING_FORMAT,
@@ -63,9 +64,9 @@ def _synthetic_run(path: Path, name: str) -> Path:
     timeline = Timeline(writer, run, topology)
     x0 = run["x0"]
     for k, agent in enumerate(topology.agents):
-        timeline.state(agent, StateMsg(seq=1, t=0.0, x_hat=x0[agent], wall=1.0), 10**18 + k, 0)
+        timeline.state(agent, State(seq=1, t=0.0, x_hat=x0[agent], wall=1.0), 10**18 + k, 0)
     for k, agent in enumerate(topology.agents):
-        grant = GrantMsg(step=k, agent=agent, kind="fire", t=0.5, seq=2, wall=1.0)
+        grant = Grant(step=k, agent=agent, kind="fire", t=0.5, seq=2, sender=None, wall=1.0)
         timeline.grant(agent, grant, 10**18 + 10**6 + k)
         plan = PlanMsg(cause="state", cause_agent=agent, cause_seq=1, t_next=0.7, wall=1.0)
         timeline.plan(agent, plan.model_dump(), 10**18 + 10**6 + k)
