@@ -9,8 +9,7 @@ process needs no numpy.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from bus.data import JSONObject
 from topology.protocol import Protocol
@@ -36,8 +35,7 @@ def _vector(values: Any, d: int) -> Vector:
     return v
 
 
-@dataclass(frozen=True)
-class AgentConfig:
+class AgentConfig(NamedTuple):
     """One agent's local view of the network.
 
     Attributes

@@ -38,8 +38,7 @@ import bisect
 import itertools
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
-from typing import Final
+from typing import ClassVar, Final
 
 from agents.acceptance import state_acceptable
 from agents.config import AgentConfig, Vector
@@ -81,23 +80,45 @@ class Broadcast:
         return f"Broadcast(agent={self.agent!r}, seq={self.seq!r}, t={self.t!r}, x_hat={self.x_hat!r})"
 
 
-@dataclass
 class AgentReport:
-    """What an agent knows of its own run (docs/design.md, per-agent parts of the summary)."""
+    """What an agent knows of its own run (docs/design.md, per-agent parts of the summary).
 
-    agent: str
-    broadcasts: int
-    trigger_times: list[float]
-    final_state: list[float]
-    psi: float
-    saturated_until: float
-    rejected: int
-    received: int
-    keepalives: int = 0
-    psi_restarts: int = 0
-    finished_at: float = 0.0  # the horizon, or the crash time
-    since_saturation: list[FlowPoint] = field(default_factory=list)
-    crashed: float | None = None
+    A plain class, not a dataclass: ``dataclasses`` imports ``inspect``, 1.3 MiB of every
+    agent process's own memory. Reports are equal when all of :data:`FIELDS` are.
+    """
+
+    FIELDS: ClassVar[tuple[str, ...]] = (
+        "agent", "broadcasts", "trigger_times", "final_state", "psi", "saturated_until", "rejected",
+        "received", "keepalives", "psi_restarts", "finished_at", "since_saturation", "crashed",
+    )  # fmt: skip
+
+    def __init__(
+        self, agent: str, broadcasts: int, trigger_times: list[float], final_state: list[float],
+        psi: float, saturated_until: float, rejected: int, received: int, keepalives: int = 0,
+        psi_restarts: int = 0, finished_at: float = 0.0, since_saturation: list[FlowPoint] | None = None,
+        crashed: float | None = None,
+    ) -> None:  # fmt: skip
+        self.agent = agent
+        self.broadcasts = broadcasts
+        self.trigger_times = trigger_times
+        self.final_state = final_state
+        self.psi = psi
+        self.saturated_until = saturated_until
+        self.rejected = rejected
+        self.received = received
+        self.keepalives = keepalives
+        self.psi_restarts = psi_restarts
+        self.finished_at = finished_at  # the horizon, or the crash time
+        self.since_saturation: list[FlowPoint] = [] if since_saturation is None else since_saturation
+        self.crashed = crashed
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, AgentReport) and all(
+            getattr(self, name) == getattr(other, name) for name in self.FIELDS
+        )
+
+    def __repr__(self) -> str:
+        return f"AgentReport({', '.join(f'{name}={getattr(self, name)!r}' for name in self.FIELDS)})"
 
     @property
     def min_inter_event(self) -> float | None:

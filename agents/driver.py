@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
 
 from agents.acceptance import refuse_state
@@ -32,8 +31,7 @@ class AgentSetupError(Exception):
     """The agent cannot join the run (unknown id, no coordinator, bad configuration)."""
 
 
-@dataclass(frozen=True)
-class DriverContext:
+class DriverContext(NamedTuple):
     """What a driver is given: the node's bus, keys, runtime, clock and lock, the agent's crash
     time in the plan (the real-time clock acts on it), and the node's callbacks."""
 

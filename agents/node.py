@@ -34,8 +34,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Final
+from typing import TYPE_CHECKING, Any, Final, NamedTuple
 
 from agents.config import AgentConfig
 from agents.core import AgentCore, AgentReport
@@ -89,18 +88,16 @@ class CoordinatorLost(Exception):
     """The coordinator left before stopping the run."""
 
 
-@dataclass
-class AgentOutcome:
+class AgentOutcome(NamedTuple):
     """What the agent shell reports when it leaves."""
 
     report: AgentReport
     rejected: int
     received_from: dict[str, int]
-    reasons: list[str] = field(default_factory=list)
+    reasons: list[str]
 
 
-@dataclass
-class JoinInfo:
+class JoinInfo(NamedTuple):
     """What the coordinator gives an agent: its row, x0, its neighbours' ranks, the faults."""
 
     config: AgentConfig

@@ -8,7 +8,6 @@ The agent builds the message's fields without the model (an agent process import
 
 from __future__ import annotations
 
-import dataclasses
 from typing import TYPE_CHECKING, Any
 
 from agents.core import AgentReport
@@ -18,7 +17,7 @@ if TYPE_CHECKING:
     from bus.messages import SummaryMsg
 
 # Every field of the report but the agent, whose id is the summary's key, never a payload field.
-REPORT_FIELDS = tuple(f.name for f in dataclasses.fields(AgentReport) if f.name != "agent")
+REPORT_FIELDS = tuple(name for name in AgentReport.FIELDS if name != "agent")
 
 
 def summary_fields(report: AgentReport, **shell: Any) -> dict[str, Any]:

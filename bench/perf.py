@@ -2,7 +2,8 @@
 
 Every figure is taken for both trees in this one invocation, their runs alternating (this machine
 drifts: only figures taken side by side compare). The older tree is a git worktree of
-``--baseline`` (default 7d60e06, before the compiled kernel) run by this venv's interpreter.
+``--baseline`` (default 7d60e06, before the compiled kernel) run by this venv's interpreter, with
+its own compiled kernel when it has one (``tools/native.py``), as a user would run it.
 
 1. ``simulate`` random-1000 to t = 0.3: events per second (best of 5), the baseline, this tree as
    Python (``ETSWARM_PURE=1``) and compiled; the trigger times of all three hashed (bit for bit).
@@ -11,7 +12,8 @@ drifts: only figures taken side by side compare). The older tree is a git worktr
    medians of ``--repeats`` runs of each tree.
 3. Real time at speed 1, random-100 to t = 3: delivery delay p99 and lateness p99 for each tree,
    then (this tree only) the largest of 50, 100, 150, 200, 300 agents with lateness p99 below 5 ms.
-4. The floor under 2 and 3: a bare zenoh ping-pong's CPU per round trip (bench/pingpong.py).
+4. The floor under 2 and 3: a bare zenoh ping-pong's CPU per round trip, each tree's own
+   ``bench/pingpong.py`` (its bus, its zenoh settings), medians of three runs each, alternating.
 
 ``python bench/perf.py [--baseline REV] [--repeats K] [--quick] [--plot FILE]``
 """
@@ -31,9 +33,6 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "bench"))
-
-from pingpong import ping  # noqa: E402
 
 from bus.session import free_tcp_endpoint  # noqa: E402
 
@@ -64,6 +63,31 @@ def _python(tree: Path, code: str, *args: str, pure: bool = False) -> dict[str, 
                          text=True, timeout=1800, check=True)  # fmt: skip
     result: dict[str, Any] = json.loads(out.stdout)
     return result
+
+
+PINGPONG = """
+import json, sys
+sys.path.insert(0, "bench")
+from pingpong import ping
+print(json.dumps(ping(int(sys.argv[1]))))
+"""
+
+
+def pingpong_figures(trees: dict[str, Path], count: int, repeats: int) -> dict[str, dict[str, float]]:
+    """The zenoh ping-pong of each tree: medians of the round trip and its CPU (both processes)."""
+    runs: dict[str, list[dict[str, Any]]] = {name: [] for name in trees}
+    for _ in range(repeats):
+        for name, tree in trees.items():
+            runs[name].append(_python(tree, PINGPONG, str(count)))
+    out = {}
+    for name, rs in runs.items():
+        out[name] = {
+            "rtt_us": _median_of(rs, lambda r: r["rtt_median_s"] * 1e6),
+            "cpu_us": _median_of(rs, lambda r: (r["pinger_cpu_per_rt_s"] + r["ponger_cpu_per_rt_s"]) * 1e6),
+        }
+        print(f"  zenoh ping-pong floor, {name}: round trip {out[name]['rtt_us']:.0f} us, CPU per round "
+              f"trip (two messages, both processes) {out[name]['cpu_us']:.0f} us")
+    return out
 
 
 def _run(tree: Path, name: str, *extra: str) -> dict[str, Any]:
@@ -186,13 +210,12 @@ def main() -> None:
         try:
             subprocess.run([sys.executable, "-m", "compileall", "-q", str(base)], check=True,
                            stdout=subprocess.DEVNULL)  # fmt: skip
+            if (base / "tools" / "native.py").exists():  # the baseline's own kernel, from its sources
+                subprocess.run([sys.executable, "tools/native.py"], cwd=base, check=True,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
             trees = {"baseline": base, "now": ROOT}
             print(f"baseline {args.baseline} against this tree ({ROOT}), side by side")
-            pp = ping(100 if args.quick else 500)
-            print(f"  zenoh ping-pong floor: CPU per round trip (two messages) "
-                  f"{pp['pinger_cpu_per_rt_s'] * 1e6:.0f} us in the pinger with its router + "
-                  f"{pp['ponger_cpu_per_rt_s'] * 1e6:.0f} us in the ponger; "
-                  f"one way {pp['one_way_s'] * 1e6:.0f} us")
+            pingpong_figures(trees, 100 if args.quick else 500, 1 if args.quick else 3)
             sim = simulate_figures(trees, 2 if args.quick else 5)
             virt = virtual_figures(trees, 1 if args.quick else args.repeats, "0.5" if args.quick else "2.0")
             sizes = [50] if args.quick else [50, 100, 150, 200, 300]

@@ -19,7 +19,6 @@
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
 from typing import Final, NamedTuple
 
 PREFIX = "etswarm"
@@ -61,14 +60,21 @@ def _parts(kind: str, agent: str | None = None, role: str | None = None) -> KeyP
     return _new_tuple(KeyParts, (kind, agent, role))
 
 
-@dataclass(frozen=True)
 class RunKeys:
-    """The keys of one run."""
+    """The keys of one run (equal, and hashed, by run id)."""
 
-    run_id: str
+    def __init__(self, run_id: str) -> None:
+        check_chunk("run id", run_id)
+        self.run_id: Final = run_id
 
-    def __post_init__(self) -> None:
-        check_chunk("run id", self.run_id)
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, RunKeys) and self.run_id == other.run_id
+
+    def __hash__(self) -> int:
+        return hash(self.run_id)
+
+    def __repr__(self) -> str:
+        return f"RunKeys(run_id={self.run_id!r})"
 
     @property
     def root(self) -> str:

@@ -7,9 +7,8 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 MAX_SEED = 2**64 - 1
 MAX_WAIT_S = 1e6  # threading waits refuse timeouts past about 9e9 s; no wait needs days
@@ -41,8 +40,7 @@ def error_line(*parts: object) -> str:
     return "etswarm: error: " + " ".join(" ".join(str(p).split()) for p in parts)
 
 
-@dataclass(frozen=True)
-class Member:
+class Member(NamedTuple):
     """How one member process joins a run: its run id, router, wait and credentials file."""
 
     run_id: str

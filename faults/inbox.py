@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import heapq
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 
 class Fates(Protocol):
@@ -27,18 +26,23 @@ class Fates(Protocol):
         """None: dropped; 0.0: delivered at once; > 0: the delay in sim seconds."""
 
 
-@dataclass
 class LinkCounts:
     """The copies of one sender's broadcasts that the fault layer touched at one receiver."""
 
-    dropped: int = 0
-    delayed: int = 0
-    stale: int = 0
+    def __init__(self, dropped: int = 0, delayed: int = 0, stale: int = 0) -> None:
+        self.dropped, self.delayed, self.stale = dropped, delayed, stale
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, LinkCounts) and (self.dropped, self.delayed, self.stale) == (
+            other.dropped, other.delayed, other.stale)  # fmt: skip
+
+    def __repr__(self) -> str:
+        return f"LinkCounts(dropped={self.dropped}, delayed={self.delayed}, stale={self.stale})"
 
 
-@dataclass(frozen=True, order=True)
-class HeldCopy:
-    """A delayed copy: applied at ``t_apply``; ``rank`` is the sender's place in agent order."""
+class HeldCopy(NamedTuple):
+    """A delayed copy: applied at ``t_apply``; ``rank`` is the sender's place in agent order.
+    Held copies order as tuples: by apply time, then sender rank, then seq."""
 
     t_apply: float
     rank: int

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 GainRule = Literal["paper", "local"]
 
 
-@dataclass(frozen=True)
-class Protocol:
+class Protocol(NamedTuple):
     """Protocol parameters shared by every agent (paper, Theorems 1 and 3).
 
     ``saturation`` is the level Delta of ``sat_Delta``; ``rho``, ``delta``, ``beta``, ``theta``

@@ -3,8 +3,6 @@ data (docs/design.md: it shares ``agents``, ``gains`` and ``bipartition`` with t
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from bus.data import JSONObject
@@ -51,7 +49,7 @@ def check_report(topology: Topology) -> JSONObject:
         "assumption2": assumption2,
         "gain_rule": topology.protocol.gain,
         "gains": {a: float(g) for a, g in zip(agents, topology.gains, strict=True)},
-        "protocol": dataclasses.asdict(topology.protocol),
+        "protocol": topology.protocol._asdict(),
         "horizon": topology.horizon,
         "n": n,
     }
