@@ -25,7 +25,7 @@ Rules (the core enforces them; the shells only move bytes and clocks):
    (a crash is a finish at the crash time).
 8. ``since_saturation`` holds ``(t, x, s)`` at every input change since the agent's input was
    last saturated: enough to give its state exactly at any time from its own ``saturated_until``
-   on (:func:`state_at`), hence at T_sf, for the gauge drift.
+   on (:func:`agents.report.state_at`), hence at T_sf, for the gauge drift.
 9. ``restart_psi`` is for clocks that can fire late (real time): the paper's Lemma keeps
    psi > 0 only while every trigger fires on time; an agent that woke late (a paused process)
    can find psi <= 0 after its broadcast, when F(0) = -theta g - psi >= 0 would make it fire
@@ -34,19 +34,17 @@ Rules (the core enforces them; the shells only move bytes and clocks):
 
 from __future__ import annotations
 
-import bisect
-import itertools
 import math
 from collections.abc import Iterable
-from typing import ClassVar, Final
+from typing import Final
 
 from agents.acceptance import state_acceptable
 from agents.config import AgentConfig, Vector
 from agents.law import Interval, trigger_time
+from agents.report import AgentReport, FlowPoint
 from agents.vectors import InputRows, dot, flow, matvec, saturate
 
 TracePoint = tuple[float, Vector, Vector]  # (t, x, u_hat) at an input change
-FlowPoint = tuple[float, Vector, Vector]  # (t, x, s = sat(u_hat)) at an input change
 
 # Vectors are tuples of floats: an agent process imports no numpy, and for d of a few
 # entries plain floats are as fast as arrays (and faster in a process that just woke up).
@@ -78,65 +76,6 @@ class Broadcast:
 
     def __repr__(self) -> str:
         return f"Broadcast(agent={self.agent!r}, seq={self.seq!r}, t={self.t!r}, x_hat={self.x_hat!r})"
-
-
-class AgentReport:
-    """What an agent knows of its own run (docs/design.md, per-agent parts of the summary).
-
-    A plain class, not a dataclass: ``dataclasses`` imports ``inspect``, 1.3 MiB of every
-    agent process's own memory. Reports are equal when all of :data:`FIELDS` are.
-    """
-
-    FIELDS: ClassVar[tuple[str, ...]] = (
-        "agent", "broadcasts", "trigger_times", "final_state", "psi", "saturated_until", "rejected",
-        "received", "keepalives", "psi_restarts", "finished_at", "since_saturation", "crashed",
-    )  # fmt: skip
-
-    def __init__(
-        self, agent: str, broadcasts: int, trigger_times: list[float], final_state: list[float],
-        psi: float, saturated_until: float, rejected: int, received: int, keepalives: int = 0,
-        psi_restarts: int = 0, finished_at: float = 0.0, since_saturation: list[FlowPoint] | None = None,
-        crashed: float | None = None,
-    ) -> None:  # fmt: skip
-        self.agent = agent
-        self.broadcasts = broadcasts
-        self.trigger_times = trigger_times
-        self.final_state = final_state
-        self.psi = psi
-        self.saturated_until = saturated_until
-        self.rejected = rejected
-        self.received = received
-        self.keepalives = keepalives
-        self.psi_restarts = psi_restarts
-        self.finished_at = finished_at  # the horizon, or the crash time
-        self.since_saturation: list[FlowPoint] = [] if since_saturation is None else since_saturation
-        self.crashed = crashed
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, AgentReport) and all(
-            getattr(self, name) == getattr(other, name) for name in self.FIELDS
-        )
-
-    def __repr__(self) -> str:
-        return f"AgentReport({', '.join(f'{name}={getattr(self, name)!r}' for name in self.FIELDS)})"
-
-    @property
-    def min_inter_event(self) -> float | None:
-        """Shortest time between two consecutive broadcasts (None with fewer than two)."""
-        t = self.trigger_times
-        return min((b - a for a, b in itertools.pairwise(t)), default=None)
-
-
-def state_at(report: AgentReport, t: float) -> list[float]:
-    """The agent's state at ``t`` (from its own ``saturated_until`` on), exactly as the core
-    would have flowed to it; its final state from ``finished_at`` on."""
-    points = report.since_saturation
-    if t >= report.finished_at or not points:
-        return list(report.final_state)
-    k = bisect.bisect_right(points, t, key=lambda p: p[0]) - 1
-    t_k, x, s = points[max(k, 0)]
-    tau = t - t_k
-    return [xv + sv * tau for xv, sv in zip(x, s, strict=True)] if tau > 0.0 else list(x)
 
 
 class ProtocolViolation(Exception):

@@ -17,7 +17,8 @@ from collections.abc import Callable
 from typing import ClassVar, NamedTuple
 
 from agents.acceptance import refuse_state
-from agents.core import AgentReport, Broadcast
+from agents.core import Broadcast
+from agents.report import AgentReport
 from agents.runtime import AgentRuntime, CopyOutcome
 from bus.clock import Clock, ClockKind
 from bus.keys import RunKeys

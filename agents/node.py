@@ -37,10 +37,11 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Final, NamedTuple
 
 from agents.config import AgentConfig
-from agents.core import AgentCore, AgentReport
+from agents.core import AgentCore
 from agents.driver import AgentSetupError, Driver, DriverContext
 from agents.log import AgentLog
 from agents.realtime import RealtimeAgent
+from agents.report import AgentReport
 from agents.runtime import AgentRuntime
 from agents.summary import summary_fields
 from agents.virtual import VirtualAgent

@@ -18,7 +18,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from enum import StrEnum
 
-from agents.core import AgentCore, AgentReport, Broadcast
+from agents.core import AgentCore, Broadcast
+from agents.report import AgentReport
 from bus.plan import EventKind, Plan, fire_plan
 from faults.inbox import Fates, HeldCopy, Inbox, LinkCounts
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from agents.core import AgentReport
+from agents.report import AgentReport
 from bus.wire import REQUIRED, SUMMARY_FIELDS
 
 if TYPE_CHECKING:

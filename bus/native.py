@@ -20,6 +20,7 @@ COMPILED = (
     "agents.vectors",
     "agents.acceptance",
     "agents.config",
+    "agents.report",
     "agents.core",
     "agents.runtime",
     "agents.driver",

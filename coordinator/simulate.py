@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents.config import agent_configs
-from agents.core import AgentCore, AgentReport, Broadcast, TracePoint
+from agents.core import AgentCore, Broadcast, TracePoint
+from agents.report import AgentReport
 from agents.runtime import AgentRuntime, CopyOutcome
 from bus.plan import Cause, EventKind, Tag
 from coordinator.sequencer import MAX_EVENTS, Sequencer

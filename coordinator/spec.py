@@ -7,7 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from agents.core import AgentReport
+from agents.report import AgentReport
 from bus.data import JSONObject
 from bus.messages import SummaryMsg
 from topology.model import FloatArray, Topology

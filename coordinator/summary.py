@@ -7,7 +7,7 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from agents.core import AgentReport, state_at
+from agents.report import AgentReport, state_at
 from bus.data import JSONObject
 from topology.model import FloatArray, Topology
 

@@ -8,14 +8,21 @@ schemas (:mod:`recorder.topics`, :mod:`recorder.schemas`), so one layout serves 
 ``ws://HOST:PORT`` (Foxglove: "Open connection", Foxglove WebSocket). It serves until the run is
 done or its coordinator has gone, then ``linger`` seconds more (so a player can still look),
 and stops; every wait is bounded. ``python -m recorder.live_server`` is its entry point.
+
+It listens only once every channel of the run exists: a client connected while channels were
+still being made could have one advertised that the server then did not know ("attempted to
+subscribe to unknown channel", seen once in the suite), and never get its frames. A port given
+that is already taken is refused at once, before the wait for the run.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import socket
 import sys
 import threading
+from collections.abc import Callable
 from typing import Any
 
 from bus.clock import Clock, SystemClock
@@ -30,8 +37,24 @@ from recorder.node import RecorderSetupError, fetch_run
 _MODELS: dict[str, Any] = {"state": State, "fault": FaultMsg, "summary": SummaryMsg}  # State: the lean codec
 
 
+class CannotServe(Exception):
+    """The live view cannot listen where it was told (the port is taken, the host not ours)."""
+
+
+def check_free(host: str, port: int) -> None:
+    """CannotServe at once if ``host:port`` cannot be bound now (0: any port, nothing to check)."""
+    if port == 0:
+        return
+    try:
+        with socket.create_server((host, port)):
+            pass
+    except OSError as exc:
+        raise CannotServe(exc.strerror or str(exc)) from None
+
+
 class LiveServer:
-    """Serves one run's live view (module docstring). ``port`` 0: a free one (see :attr:`port`)."""
+    """Serves one run's live view (module docstring). ``port`` 0: a free one (see :attr:`port`,
+    set once it listens)."""
 
     def __init__(
         self, bus: Bus, run_id: str, *, host: str = "127.0.0.1", port: int = 8765,
@@ -48,10 +71,9 @@ class LiveServer:
         self.clock = clock or SystemClock()
         self._foxglove = foxglove
         self._context = foxglove.Context()
-        self._server = foxglove.start_server(
-            name=f"etswarm {run_id}", host=host, port=port, context=self._context
-        )
-        self.port: int = self._server.port
+        self._server: Any = None
+        self.host = host
+        self.port: int = port
         self._channels: dict[str, Any] = {}
         self._lock = threading.Lock()
         self._over = threading.Event()
@@ -59,8 +81,9 @@ class LiveServer:
         self.frames = 0
         self.view: LiveView | None = None
 
-    def run(self) -> int:
-        """Serve until the run is over (and ``linger`` after); the frames served."""
+    def run(self, listening: Callable[[int], None] | None = None) -> int:
+        """Serve until the run is over (and ``linger`` after); the frames served. ``listening``
+        is told the port once the server listens, with every channel made."""
         from topology.load import topology_from_document
 
         try:
@@ -69,6 +92,9 @@ class LiveServer:
             self.view = LiveView(topology, float(run["t_end"]))
             for topic in self.view.topics():  # advertised before the first frame: none is lost
                 self._channel(topic)
+            self._listen()
+            if listening is not None:
+                listening(self.port)
             root = self.keys.root
             for kind in _MODELS:
                 self.bus.subscribe(f"{root}/agent/*/{kind}", self._on_message)
@@ -80,7 +106,17 @@ class LiveServer:
             self.clock.wait(done, self.linger)  # nothing sets it: a bounded pause for the player
             return self.frames
         finally:
-            self._server.stop()
+            if self._server is not None:
+                self._server.stop()
+
+    def _listen(self) -> None:
+        try:
+            self._server = self._foxglove.start_server(
+                name=f"etswarm {self.keys.run_id}", host=self.host, port=self.port, context=self._context
+            )
+        except RuntimeError as exc:  # foxglove: the port is taken (since check_free), the host not ours
+            raise CannotServe(str(exc)) from None
+        self.port = self._server.port
 
     def _on_message(self, key: str, payload: bytes) -> None:
         where = self.keys.parse(key)
@@ -153,18 +189,20 @@ def live_main(args: argparse.Namespace) -> int:
     bus = join_as("live view", m.connect, m.timeout, {"run id": m.run_id}, m.credentials)
     if bus is None:
         return 2
+    server = LiveServer(
+        bus, m.run_id, host=args.host, port=args.port, run_timeout=m.timeout, max_wait=args.max_wait,
+        linger=max(0.0, args.linger),
+    )  # fmt: skip
+
+    def listening(port: int) -> None:
+        print(f"live view of run {m.run_id} on ws://{args.host}:{port}", file=sys.stderr, flush=True)
+
     try:
-        server = LiveServer(
-            bus, m.run_id, host=args.host, port=args.port, run_timeout=m.timeout, max_wait=args.max_wait,
-            linger=max(0.0, args.linger),
-        )  # fmt: skip
-    except RuntimeError as exc:  # foxglove: the port is taken, the host is not ours
-        bus.close()
+        check_free(args.host, args.port)
+        frames = server.run(listening)
+    except CannotServe as exc:
         print(error_line(f"live view: cannot serve on {args.host}:{args.port}:", exc), file=sys.stderr)
         return 2
-    print(f"live view of run {m.run_id} on ws://{args.host}:{server.port}", file=sys.stderr, flush=True)
-    try:
-        frames = server.run()
     except RecorderSetupError as exc:
         print(error_line("live view:", exc), file=sys.stderr)
         return 2

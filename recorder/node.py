@@ -37,7 +37,6 @@ import math
 import time
 from collections import Counter
 from collections.abc import Callable
-from functools import partial
 from pathlib import Path
 
 from agents.acceptance import come, refuse_state, refuse_summary
@@ -49,23 +48,12 @@ from bus.messages import (
     LogMsg,
     ReportMsg,
     SummaryMsg,
-    WireMessage,
-    decode,
     decode_obj,
     encode,
 )
 from bus.transport import Bus, ask
-from bus.wire import (
-    MAX_LOG_LINES,
-    Answer,
-    Control,
-    Grant,
-    State,
-    decode_control,
-    decode_grant,
-    decode_plan,
-    decode_state,
-)
+from bus.wire import MAX_LOG_LINES, Answer, Control, Grant, State
+from recorder.decoding import DECODERS
 from recorder.mcap_writer import (
     RECORDING_FORMAT,
     RECORDING_METADATA,
@@ -78,15 +66,6 @@ from recorder.schemas import ERROR
 from recorder.timeline import Timeline, fault_data, topology_of
 from recorder.verify import FAULT_NOTE, FaultClaims, crashes_of, neighbours_of, verify_counts
 
-# The decoder of each kind of key: agent/<id>/<kind>, and the run's own clock/control. The hot
-# kinds take the lean codec, which gives the models' verdicts and values (tests/test_wire_lean.py)
-# without building a model per message; the rest are validated as their models.
-_Decoded = State | Answer | Grant | Control | WireMessage
-_DECODERS: dict[str, Callable[[bytes], _Decoded]] = {
-    "state": decode_state, "plan": decode_plan, "clock": decode_grant, "control": decode_control,
-    "summary": partial(decode, SummaryMsg), "fault": partial(decode, FaultMsg),
-    "log": partial(decode, LogMsg),
-}  # fmt: skip
 MAX_NS = 2**64 - 1  # MCAP's times are unsigned 64-bit nanoseconds
 MAX_HELD = 16  # fault records held per (receiver, sender) until the broadcast they name is recorded
 # The recording's word on its fault records: how many, how many refused, and what they are.
@@ -349,7 +328,7 @@ class RecorderNode:
         """Write one message; the kind of a control message (start, stop, done), else None."""
         where = self.keys.parse(key)
         kind = where.kind if where is not None else ""
-        decoder = _DECODERS.get(kind)
+        decoder = DECODERS.get(kind)
         if where is None or decoder is None:
             return None  # config/run queries, liveliness, the recorder's own report
         agent = where.agent or ""

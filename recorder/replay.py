@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from agents.config import agent_config
-from agents.core import AgentCore, AgentReport, TracePoint
+from agents.core import AgentCore, TracePoint
+from agents.report import AgentReport
 from bus.data import JSONObject
 from topology.model import Topology
 

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from agents.config import AgentConfig, agent_config
-from agents.core import AgentCore, AgentReport, ProtocolViolation, state_at
+from agents.core import AgentCore, ProtocolViolation
 from agents.law import trigger_time
+from agents.report import AgentReport, state_at
 from topology import load_topology
 
 pytestmark = pytest.mark.pure

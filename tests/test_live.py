@@ -196,3 +196,23 @@ def test_the_consensus_error_is_the_largest_norm_exactly(name: str) -> None:
         target = topology.consensus_target()
         centre = target if target is not None else rows.mean(axis=0)
         assert view.consensus_error() == float(np.linalg.norm(rows - centre, axis=1).max())
+
+
+def test_a_port_already_taken_is_refused_at_once_in_one_line(endpoint: str) -> None:
+    """`etswarm live --port P` with P taken: status 2 and one line naming the address, before
+    any wait for the run (no coordinator ever comes here)."""
+    import socket
+
+    from bus.session import open_session
+
+    router = open_session("router", listen=[endpoint])
+    try:
+        with socket.create_server(("127.0.0.1", 0)) as taken:
+            port = taken.getsockname()[1]
+            argv = [*CLI, "live", "--run-id", "r", "--connect", endpoint, "--port", str(port)]
+            done = subprocess.run(argv, capture_output=True, text=True, timeout=20, check=False)
+    finally:
+        router.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves close() untyped
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"cannot serve on 127.0.0.1:{port}: Address already in use" in lines[0]

@@ -12,8 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agents.core import state_at
 from agents.law import Interval, _phi3_series, _quadratic_step
+from agents.report import state_at
 from coordinator.simulate import SimulationResult, simulate
 from coordinator.summary import build_summary, consensus_error, gauge_average, gauge_drift, percentiles
 from faults.plan import FaultPlan, LinkRule

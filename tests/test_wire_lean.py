@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic_core import PydanticUndefined
 
-from agents.core import AgentReport
+from agents.report import AgentReport
 from agents.summary import summary_fields
 from bus import wire
 from bus.messages import ControlMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg, WireMessage, decode
