@@ -81,12 +81,13 @@ def pingpong_figures(trees: dict[str, Path], count: int, repeats: int) -> dict[s
             runs[name].append(_python(tree, PINGPONG, str(count)))
     out = {}
     for name, rs in runs.items():
-        out[name] = {
-            "rtt_us": _median_of(rs, lambda r: r["rtt_median_s"] * 1e6),
-            "cpu_us": _median_of(rs, lambda r: (r["pinger_cpu_per_rt_s"] + r["ponger_cpu_per_rt_s"]) * 1e6),
-        }
-        print(f"  zenoh ping-pong floor, {name}: round trip {out[name]['rtt_us']:.0f} us, CPU per round "
-              f"trip (two messages, both processes) {out[name]['cpu_us']:.0f} us")
+        out[name] = {"rtt_us": _median_of(rs, lambda r: r["rtt_median_s"] * 1e6)}
+        cpu = ""
+        if "ponger_cpu_per_rt_s" in rs[0]:  # an old tree's ping-pong may time the round trip only
+            both = lambda r: (r["pinger_cpu_per_rt_s"] + r["ponger_cpu_per_rt_s"]) * 1e6  # noqa: E731
+            out[name]["cpu_us"] = _median_of(rs, both)
+            cpu = f", CPU per round trip (two messages, both processes) {out[name]['cpu_us']:.0f} us"
+        print(f"  zenoh ping-pong floor, {name}: round trip {out[name]['rtt_us']:.0f} us{cpu}")
     return out
 
 
