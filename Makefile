@@ -49,8 +49,9 @@ test-fast: native
 # Mutation testing of the pure cores with the fast tests (mutmut 3; not part of `make test`), then
 # the score per module (tools/mutation.py; it fails below 90% in a module). mutmut keeps its verdicts
 # in mutants/: a second run tests only what changed. Two mutants at a time (MUTATION_JOBS, one per core).
-MUTATION_MODULES := agents.law agents.vectors agents.core agents.acceptance coordinator.sequencer coordinator.simulate \
-	coordinator.summary faults.plan faults.inbox bus.messages bus.wire topology.checks recorder.verify
+MUTATION_MODULES := agents.law agents.vectors agents.core agents.report agents.acceptance coordinator.sequencer \
+	coordinator.simulate coordinator.summary faults.plan faults.inbox bus.messages bus.wire topology.checks \
+	recorder.verify
 MUTATION_JOBS ?= 2
 mutation: $(STAMP)
 	$(BIN)/python tools/mutation.py --jobs $(MUTATION_JOBS) $(MUTATION_MODULES)
