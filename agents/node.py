@@ -232,8 +232,8 @@ class AgentNode:
         self._driver = DRIVERS[info.clock](ctx)
         # the sender is the subscription's, so no key is parsed per message
         self._sender_of_key = {keys.state(j): j for j in info.config.neighbours}
-        for j in info.config.neighbours:
-            self.bus.subscribe(keys.state(j), self._guarded(self._on_state, timed=True))
+        for key in self._sender_of_key:
+            self.bus.subscribe(key, self._guarded(self._on_state, timed=True))
         self.bus.subscribe(keys.clock(self.agent), self._guarded(self._on_grant, timed=True))
         self.bus.subscribe(keys.control, self._guarded(self._on_control))
         self.bus.watch_tokens(keys.alive("coordinator", "*"), self._guarded(self._on_coordinator))

@@ -27,14 +27,15 @@ from typing import Any
 
 from bus.clock import Clock, SystemClock
 from bus.keys import RunKeys
-from bus.messages import BadMessage, FaultMsg, SummaryMsg, decode
+from bus.messages import BadMessage, FaultMsg, SummaryMsg
 from bus.options import add_member_options, error_line, member_of, wait_seconds
 from bus.transport import Bus
-from bus.wire import State, decode_control, decode_state
+from bus.wire import State, decode_control
+from recorder.decoding import DECODERS
 from recorder.live import Frame, LiveView, schema_of
 from recorder.node import RecorderSetupError, fetch_run
 
-_MODELS: dict[str, Any] = {"state": State, "fault": FaultMsg, "summary": SummaryMsg}  # State: the lean codec
+_KINDS = ("state", "fault", "summary")  # of agent/<id>/<kind>, decoded as the recorder does
 
 
 class CannotServe(Exception):
@@ -96,7 +97,7 @@ class LiveServer:
             if listening is not None:
                 listening(self.port)
             root = self.keys.root
-            for kind in _MODELS:
+            for kind in _KINDS:
                 self.bus.subscribe(f"{root}/agent/*/{kind}", self._on_message)
             self.bus.subscribe(self.keys.control, self._on_control)
             self.bus.watch_tokens(self.keys.alive("coordinator", "*"), self._on_coordinator)
@@ -121,12 +122,11 @@ class LiveServer:
     def _on_message(self, key: str, payload: bytes) -> None:
         where = self.keys.parse(key)
         view = self.view
-        if where is None or where.agent is None or view is None or where.kind not in _MODELS:
+        if where is None or where.agent is None or view is None or where.kind not in _KINDS:
             return
         with self._lock:
             try:
-                model = _MODELS[where.kind]
-                msg = decode_state(payload) if model is State else decode(model, payload)
+                msg = DECODERS[where.kind](payload)
             except BadMessage:
                 view.rejected += 1
                 return
@@ -134,8 +134,10 @@ class LiveServer:
                 frames = view.on_state(where.agent, msg)
             elif isinstance(msg, FaultMsg):
                 frames = view.on_fault(where.agent, msg)
-            else:
+            elif isinstance(msg, SummaryMsg):
                 frames = view.on_summary(where.agent, msg)
+            else:  # not one of _KINDS: never subscribed to
+                return
             for frame in frames:
                 self._log(frame)
 
