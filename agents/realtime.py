@@ -31,7 +31,7 @@ import threading
 
 from agents.driver import AgentSetupError, Driver, DriverContext, Timing
 from agents.runtime import CopyOutcome
-from bus.clock import ClockKind
+from bus.clock import ClockKind, Wake
 from bus.plan import EventKind
 from bus.wire import Control, Grant, State
 
@@ -62,7 +62,7 @@ class RealtimeAgent(Driver):
         self.lateness: list[float] = []
         self.delivery_delay: list[float] = []
         self.applied: list[tuple[str, int, float]] = []  # (sender, seq, sim time applied), for replay
-        self._wake = threading.Event()
+        self._wake = Wake()  # set by a handler, waited on by the driver thread alone
         self._wake_at = math.inf  # the monotonic instant the driver thread sleeps until
         self._killed = threading.Event()
         self._started = False

@@ -27,6 +27,8 @@ COMPILED = (
     "agents.virtual",
     "agents.realtime",
     "agents.node",
+    "bus.clock",
+    "bus.delivery",
     "bus.wire",
     "bus.keys",
     "bus.plan",

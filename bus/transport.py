@@ -14,14 +14,13 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Protocol
 
+from bus.delivery import Handler, Received, drain_fifo, sample_callback
 from bus.keys import key_matches
 from bus.threadstate import pin_thread
 
 if TYPE_CHECKING:
     import zenoh
 
-Handler = Callable[[str, bytes], None]
-Received = tuple[str, bytes, int]  # key, payload, receive time (ns since the epoch)
 Drain = Callable[[], list[Received]]
 TokenHandler = Callable[[str, bool], None]
 QueryHandler = Callable[[str], tuple[bool, bytes]]
@@ -255,13 +254,9 @@ class ZenohBus:
         pub.put(payload)
 
     def subscribe(self, pattern: str, handler: Handler) -> None:
-        def on_sample(sample: zenoh.Sample) -> None:
-            pin_thread()  # zenoh's thread keeps its Python thread state (bus/threadstate.py)
-            handler(str(sample.key_expr), sample.payload.to_bytes())
-
         # indirect=False: run the handler on zenoh's receiving thread. The default hands every
         # sample to a separate Python thread, one more wake-up on each hop of a step.
-        callback = self._zenoh.handlers.Callback(on_sample, indirect=False)
+        callback = self._zenoh.handlers.Callback(sample_callback(handler), indirect=False)
         self._keep.append(self.session.declare_subscriber(pattern, callback))
 
     def subscribe_drain(self, pattern: str) -> Drain:
@@ -269,15 +264,7 @@ class ZenohBus:
         sub = self.session.declare_subscriber(pattern, self._zenoh.handlers.FifoChannel(1 << 20))
         self._keep.append(sub)
 
-        def drain() -> list[Received]:
-            out = []
-            while (sample := sub.try_recv()) is not None:
-                stamp = sample.timestamp  # the router's HLC time of arrival, when it stamps
-                ns = int(stamp.get_time().timestamp() * 1e9) if stamp is not None else time.time_ns()
-                out.append((str(sample.key_expr), sample.payload.to_bytes(), ns))
-            return out
-
-        return drain
+        return lambda: drain_fifo(sub)
 
     def serve(self, pattern: str, handler: QueryHandler) -> None:
         def on_query(query: zenoh.Query) -> None:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-import bus.transport
+import bus.delivery
 from bus import native
 from bus.session import connect_bus, open_session
 from bus.threadstate import _unpinned
@@ -49,7 +49,7 @@ def kept_states(endpoint: str, pin: bool) -> list[bool]:
     """In this process: a router, a publisher and a subscriber; MESSAGES sent one at a time,
     each awaited; for each callback, whether its thread's local still held the last mark."""
     if not pin:
-        bus.transport.pin_thread = _unpinned  # this process only: a pinned thread stays pinned
+        bus.delivery.pin_thread = _unpinned  # this process only: a pinned thread stays pinned
     router = open_session("router", listen=[endpoint])
     publisher, subscriber = connect_bus(endpoint, WAIT_S), connect_bus(endpoint, WAIT_S)
     try:
