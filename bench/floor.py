@@ -1,0 +1,346 @@
+"""The floor under etswarm's CPU: a run's very messages with no work in them (issue 17).
+
+A virtual-clock event is a grant to the agent that fires, its broadcast to its neighbours, and a
+plan from it and from each neighbour to the coordinator, the recorder taking a copy of every one.
+This benchmark sends exactly those messages, of the real messages' sizes, on the keys and
+through the zenoh settings of a run (`bus.session`, `bus.transport.ZenohBus`), between the same
+processes (a launcher embedding the router and the coordinator, one client process per agent, a
+recorder draining a FIFO every 5 ms), for the firings of the real run (``simulate`` of the same
+topology and x0, in order). The handlers only publish: no decoding, no law, no checks, no
+sequencer, no recording. What the swarm spends per event there is what zenoh, its binding and
+the kernel cost for this pattern of messages, before any of etswarm's own work.
+
+Each repeat runs the floor and the real ``etswarm run`` side by side (alternating), and prints
+both: the swarm's CPU per event, by process kind, and an agent handler's CPU per message.
+
+``--clock realtime`` (``bench/floor_realtime.py``): the real-time clock's messages (no grants,
+no plans), each broadcast at the wall time of the exact run's trigger time at speed 1; printed
+beside ``etswarm run --clock realtime``'s lateness p99 and the share of the two cores kept busy.
+
+``python bench/floor.py [--topology random-50] [--t-end 2.0] [--repeats 3] [--clock realtime]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import msgpack  # noqa: E402
+
+from bus.session import free_tcp_endpoint, open_session  # noqa: E402
+from bus.transport import ZenohBus  # noqa: E402
+from bus.wire import encode_grant, encode_plan, encode_state  # noqa: E402
+
+PREFIX = "etswarm/floor"
+WAIT_S = 120.0  # every wait is bounded
+# payloads of the real messages' sizes (a 3-vector state, a plan naming its cause and next event)
+STATE = encode_state(7, 0.123456789, [0.1234567, -1.2345678, 2.3456789], 1.7e9)
+PLAN = encode_plan("state", "a12", 7, 0.2345678, "fire", None, 0, 1.7e9)
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far, every thread (/proc/PID/stat)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def agent(endpoint: str, me: str, neighbours: list[str]) -> None:
+    """Answer a grant with a broadcast and a plan, a neighbour's broadcast with a plan."""
+    bus = ZenohBus(open_session("client", connect=[endpoint]))
+    lock = threading.Lock()
+    handled = [0, 0.0]  # messages, thread CPU seconds (as agent_handler_cpu_mean_s is taken)
+    state_key, plan_key = f"{PREFIX}/agent/{me}/state", f"{PREFIX}/agent/{me}/plan"
+    quit_ = threading.Event()
+
+    def on_grant(_key: str, _payload: bytes) -> None:
+        t0 = time.thread_time()
+        with lock:
+            bus.publish(state_key, STATE)
+            bus.publish(plan_key, PLAN)
+            handled[0] += 1
+            handled[1] += time.thread_time() - t0
+
+    def on_state(_key: str, _payload: bytes) -> None:
+        t0 = time.thread_time()
+        with lock:
+            bus.publish(plan_key, PLAN)
+            handled[0] += 1
+            handled[1] += time.thread_time() - t0
+
+    bus.subscribe(f"{PREFIX}/clock/{me}", on_grant)
+    for j in neighbours:
+        bus.subscribe(f"{PREFIX}/agent/{j}/state", on_state)
+    bus.subscribe(f"{PREFIX}/quit", lambda k, p: quit_.set())
+    bus.declare_token(f"{PREFIX}/alive/{me}")
+    quit_.wait(WAIT_S * 5)
+    with lock:
+        bus.publish(f"{PREFIX}/report/{me}", msgpack.packb(handled))
+    time.sleep(0.5)  # a session closed right after a put can lose it
+    bus.close()
+
+
+def recorder(endpoint: str) -> None:
+    """Take every message of the run from a FIFO every 5 ms, as the recorder does; count them."""
+    bus = ZenohBus(open_session("client", connect=[endpoint]))
+    drain = bus.subscribe_drain(f"{PREFIX}/agent/**")
+    drain_clock = bus.subscribe_drain(f"{PREFIX}/clock/**")
+    quit_ = threading.Event()
+    bus.subscribe(f"{PREFIX}/quit", lambda k, p: quit_.set())
+    bus.declare_token(f"{PREFIX}/alive/recorder")
+    count = 0
+    deadline = time.monotonic() + WAIT_S * 5
+    while not quit_.is_set() and time.monotonic() < deadline:
+        count += len(drain()) + len(drain_clock())
+        time.sleep(0.005)
+    count += len(drain()) + len(drain_clock())
+    bus.publish(f"{PREFIX}/report/recorder", msgpack.packb([count, 0.0]))
+    time.sleep(0.5)
+    bus.close()
+
+
+def firings(topology_name: str, t_end: float) -> tuple[list[str], list[list[str]], list[int]]:
+    """The agents, their neighbours and the real run's firings in order (``simulate``, x0 seed 0)."""
+    from coordinator.simulate import simulate
+    from topology import load_topology
+    from topology.initial import initial_states
+
+    topo = load_topology(topology_name, {"horizon": t_end})
+    result = simulate(topo, initial_states(topo, 0))
+    index = {a: i for i, a in enumerate(topo.agents)}
+    nbrs = [[topo.agents[j] for j, _ in topo.neighbours(i)] for i in range(topo.n)]
+    return list(topo.agents), nbrs, [index[b.agent] for b in result.broadcasts if b.seq > 1]
+
+
+class FloorSwarm:
+    """The launcher's side of a floor run: the router, the children in one process group of their
+    own (ended by its id), their liveliness tokens and their reports."""
+
+    def __init__(self, agents: list[str], agent_args: list[list[str]]) -> None:
+        self.endpoint = free_tcp_endpoint()
+        self.bus = ZenohBus(open_session("router", listen=[self.endpoint]))
+        self.want = len(agents) + 1
+        self.alive: set[str] = set()
+        self.reports: dict[str, Any] = {}
+        self._joined, self._reported = threading.Event(), threading.Event()
+        self.bus.watch_tokens(f"{PREFIX}/alive/*", self._on_token)
+        self.bus.subscribe(f"{PREFIX}/report/*", self._on_report)
+        me = [sys.executable, str(Path(__file__).resolve()), "--endpoint", self.endpoint]
+        self.procs = [subprocess.Popen([*me, "--recorder"], process_group=0)]
+        self.pgid = self.procs[0].pid
+        self.procs += [subprocess.Popen([*me, *args], process_group=self.pgid) for args in agent_args]
+
+    def _on_token(self, key: str, up: bool) -> None:
+        if up:
+            self.alive.add(key)
+            if len(self.alive) == self.want:
+                self._joined.set()
+
+    def _on_report(self, key: str, payload: bytes) -> None:
+        self.reports[key.rsplit("/", 1)[1]] = msgpack.unpackb(payload)
+        if len(self.reports) == self.want:
+            self._reported.set()
+
+    def join(self) -> list[int]:
+        """Wait for every child's token, then a second for the routes to settle; the pids to
+        measure (the launcher's first, the recorder's second)."""
+        if not self._joined.wait(WAIT_S):
+            raise RuntimeError(
+                f"only {len(self.alive)} of {self.want} floor processes joined in {WAIT_S:g} s"
+            )
+        time.sleep(1.0)
+        return [os.getpid()] + [p.pid for p in self.procs]
+
+    def finish(self, agents_report_first: bool = False) -> dict[str, Any]:
+        """Tell the children to quit (the real-time agents report on their own first) and take
+        their reports."""
+        deadline = time.monotonic() + 30
+        while agents_report_first and len(self.reports) < self.want - 1 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        self.bus.publish(f"{PREFIX}/quit", b"")
+        if not self._reported.wait(30):
+            raise RuntimeError(f"only {len(self.reports)} of {self.want} floor processes reported")
+        for p in self.procs:
+            p.wait(30)
+        return self.reports
+
+    def close(self) -> None:
+        if any(p.poll() is None for p in self.procs):
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.pgid, signal.SIGKILL)
+        for p in self.procs:
+            p.wait(30)
+        self.bus.close()
+
+
+def floor_run(topology_name: str, t_end: float) -> dict[str, Any]:
+    """One floor run: the swarm's CPU per event by process kind, the handlers' CPU per message."""
+    agents, nbrs, order = firings(topology_name, t_end)
+    swarm = FloorSwarm(agents, [["--agent", a, *nbrs[i]] for i, a in enumerate(agents)])
+    bus = swarm.bus
+    step = [0, 0]  # the event granted, the plans still due for it
+    finished = threading.Event()
+    lock = threading.Lock()
+    clock_keys = [f"{PREFIX}/clock/{a}" for a in agents]
+
+    def grant(k: int) -> None:
+        i = order[k]
+        step[0], step[1] = k, 1 + len(nbrs[i])
+        bus.publish(clock_keys[i], encode_grant(k + 1, agents[i], "fire", 0.5, 0, None, time.time()))
+
+    def on_plan(_key: str, _payload: bytes) -> None:
+        with lock:
+            step[1] -= 1
+            if step[1] == 0:
+                if step[0] + 1 == len(order):
+                    finished.set()
+                else:
+                    grant(step[0] + 1)
+
+    bus.subscribe(f"{PREFIX}/agent/*/plan", on_plan)
+    try:
+        pids = swarm.join()
+        before = [_cpu_s(p) for p in pids]
+        t0 = time.perf_counter()
+        with lock:
+            grant(0)
+        if not finished.wait(WAIT_S):
+            raise RuntimeError(f"the floor stalled at event {step[0]} of {len(order)}")
+        wall = time.perf_counter() - t0
+        used = [_cpu_s(p) - b for p, b in zip(pids, before, strict=True)]
+        reports = swarm.finish()
+    finally:
+        swarm.close()
+    events = len(order)
+    handled = sum(reports[a][0] for a in agents)
+    return {
+        "events": events, "wall_per_event_ms": wall / events * 1e3,
+        "cpu_per_event_ms": sum(used) / events * 1e3,
+        "launcher_ms": used[0] / events * 1e3, "recorder_ms": used[1] / events * 1e3,
+        "agents_ms": sum(used[2:]) / events * 1e3,
+        "handler_us": sum(reports[a][1] for a in agents) / handled * 1e6,
+        "recorded": reports["recorder"][0],
+    }  # fmt: skip
+
+
+def real_run(topology_name: str, t_end: float, *extra: str) -> dict[str, Any]:
+    """``etswarm run`` of ``topology_name``, x0 seed 0, with ``extra`` options: its summary, with
+    ``start_t0``, the wall time t0 its start message carried (0 on the virtual clock)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = [sys.executable, "-m", "cli.main", "run", topology_name, "--x0-seed", "0",
+                "--t-end", str(t_end), "--out", f"{tmp}/o", "--listen", free_tcp_endpoint(),
+                "--json", *extra]  # fmt: skip
+        out = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=1800)
+        if out.returncode != 0:
+            raise RuntimeError(f"etswarm run {topology_name} failed: {out.stderr.strip()[-500:]}")
+        summary: dict[str, Any] = json.loads(out.stdout)
+        summary["start_t0"] = _start_t0(Path(tmp) / "o" / "recording.mcap")
+    return summary
+
+
+def _start_t0(recording: Path) -> float:
+    """The wall time t0 of a recorded run's start message (0 on the virtual clock, which has none)."""
+    from mcap.reader import make_reader
+
+    from recorder.topics import CONTROL
+
+    with recording.open("rb") as f:
+        for _, _, message in make_reader(f).iter_messages(topics=[CONTROL]):
+            data = json.loads(message.data)
+            if data.get("kind") == "start":
+                return float(data.get("t0") or 0.0)
+    raise RuntimeError(f"{recording}: no start message")
+
+
+def virtual_figures(topology_name: str, t_end: float) -> dict[str, Any]:
+    """``etswarm run`` on the virtual clock: its timing figures."""
+    timing = real_run(topology_name, t_end)["timing"]
+    return {
+        "events": timing["events"], "wall_per_event_ms": timing["per_event_mean_s"] * 1e3,
+        "cpu_per_event_ms": timing["swarm_cpu_per_event_s"] * 1e3,
+        "handler_us": timing["agent_handler_cpu_mean_s"] * 1e6,
+    }  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--topology", default=None, help="default random-50 (virtual), random-200 (real time)"
+    )
+    parser.add_argument("--t-end", type=float, default=None, help="default 2.0 (virtual), 3.0 (real time)")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--clock", choices=("virtual", "realtime"), default="virtual")
+    parser.add_argument("--endpoint", help=argparse.SUPPRESS)
+    parser.add_argument("--agent", nargs="+", help=argparse.SUPPRESS)
+    parser.add_argument("--rt-agent", nargs="+", help=argparse.SUPPRESS)
+    parser.add_argument("--recorder", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.agent:
+        agent(args.endpoint, args.agent[0], args.agent[1:])
+    elif args.rt_agent:
+        from floor_realtime import rt_agent
+
+        rt_agent(args.endpoint, args.rt_agent[1], args.rt_agent[2:], args.rt_agent[0])
+    elif args.recorder:
+        recorder(args.endpoint)
+    elif args.clock == "realtime":
+        from floor_realtime import realtime_main
+
+        realtime_main(args.topology or "random-200", args.t_end or 3.0, args.repeats)
+    else:
+        virtual_main(args.topology or "random-50", args.t_end or 2.0, args.repeats)
+
+
+def _median(runs: list[dict[str, Any]], key: str) -> float:
+    return statistics.median(r[key] for r in runs)
+
+
+def virtual_main(topology: str, t_end: float, repeats: int) -> None:
+    floors, reals = [], []
+    for _ in range(repeats):  # alternating, so drift falls on both
+        floors.append(floor_run(topology, t_end))
+        reals.append(virtual_figures(topology, t_end))
+        f, r = floors[-1], reals[-1]
+        print(
+            f"  floor: {f['events']} events, {f['cpu_per_event_ms']:.2f} ms CPU per event (agents "
+            f"{f['agents_ms']:.2f}, launcher {f['launcher_ms']:.2f}, recorder {f['recorder_ms']:.2f}), "
+            f"handler {f['handler_us']:.0f} us, {f['wall_per_event_ms']:.2f} ms per event, "
+            f"{f['recorded']} messages recorded; etswarm run: {r['events']} events, "
+            f"{r['cpu_per_event_ms']:.2f} ms CPU per event, handler {r['handler_us']:.0f} us, "
+            f"{r['wall_per_event_ms']:.2f} ms per event",
+            flush=True,
+        )
+    print(f"{topology} to t = {t_end:g} on the virtual clock, medians of {repeats} side by side:")
+    for key, what, unit in (("cpu_per_event_ms", "swarm CPU per event", "ms"),
+                            ("handler_us", "agent handler CPU per message", "us"),
+                            ("wall_per_event_ms", "wall time per event", "ms")):  # fmt: skip
+        f, r = _median(floors, key), _median(reals, key)
+        print(
+            f"  {what}: the messages alone {f:.2f} {unit}, etswarm {r:.2f} {unit} "
+            f"(etswarm's own work {r - f:.2f} {unit}, {100 * (r - f) / r:.0f}%)"
+        )
+    print(
+        "  the floor by process, per event: "
+        + ", ".join(f"{k} {_median(floors, k + '_ms'):.2f} ms" for k in ("agents", "launcher", "recorder"))
+    )
+
+
+if __name__ == "__main__":
+    main()
