@@ -7,6 +7,7 @@ the compiled code then checks nothing of them at run time, it only calls their m
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -15,6 +16,28 @@ from bus.threadstate import pin_thread
 
 Handler = Callable[[str, bytes], None]
 Received = tuple[str, bytes, int]  # key, payload, receive time (ns since the epoch)
+
+
+class Publishers:
+    """A session's publishers by key, each declared (by ``declare``) on its key's first put:
+    ``publish`` is one dict lookup and the put, no interpreted frame (every message sent)."""
+
+    def __init__(self, declare: Callable[[str], Any]) -> None:
+        self._declare = declare
+        self._by_key: dict[str, Any] = {}
+        self._lock = threading.Lock()  # two threads putting first on one key declare it once
+
+    def publish(self, key: str, payload: bytes) -> None:
+        pub = self._by_key.get(key)
+        if pub is None:
+            with self._lock:
+                pub = self._by_key.get(key)
+                if pub is None:
+                    pub = self._by_key[key] = self._declare(key)
+        pub.put(payload)
+
+    def clear(self) -> None:
+        self._by_key.clear()
 
 
 def sample_callback(handler: Handler) -> Callable[[Any], None]:

@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Protocol
 
-from bus.delivery import Handler, Received, drain_fifo, sample_callback
+from bus.delivery import Handler, Publishers, Received, drain_fifo, sample_callback
 from bus.keys import key_matches
 from bus.threadstate import pin_thread
 
@@ -230,28 +230,24 @@ class ZenohBus:
 
         self._zenoh = zenoh
         self.session = session
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._publishers = Publishers(self._declare_publisher)
+        # ``publish`` is the compiled one itself: no frame of this class per message sent
+        self.publish: Callable[[str, bytes], None] = self._publishers.publish
         self._keep: list[object] = []  # declared entities live as long as the bus
-        self._lock = threading.Lock()
 
-    def publish(self, key: str, payload: bytes) -> None:
-        with self._lock:
-            pub = self._publishers.get(key)
-            if pub is None:
-                z = self._zenoh
-                pub = self.session.declare_publisher(
-                    key,
-                    congestion_control=z.CongestionControl.BLOCK,
-                    reliability=z.Reliability.RELIABLE,
-                    # not express: under load the router then packs the messages queued for one
-                    # link into one batch. Express gave each its own batch, so a link's few batch
-                    # slots filled and BLOCK stalled the router's forwarding for every link:
-                    # real time random-200 delay p50 150-270 ms with it, 18-21 ms without; the
-                    # same sporadic latency and virtual-clock CPU either way (issue 17).
-                    express=False,
-                )
-                self._publishers[key] = pub
-        pub.put(payload)
+    def _declare_publisher(self, key: str) -> zenoh.Publisher:
+        z = self._zenoh
+        return self.session.declare_publisher(
+            key,
+            congestion_control=z.CongestionControl.BLOCK,
+            reliability=z.Reliability.RELIABLE,
+            # not express: under load the router then packs the messages queued for one link
+            # into one batch. Express gave each its own batch, so a link's few batch slots
+            # filled and BLOCK stalled the router's forwarding for every link: real time
+            # random-200 delay p50 150-270 ms with it, 18-21 ms without; the same sporadic
+            # latency and virtual-clock CPU either way (issue 17).
+            express=False,
+        )
 
     def subscribe(self, pattern: str, handler: Handler) -> None:
         # indirect=False: run the handler on zenoh's receiving thread. The default hands every
