@@ -45,7 +45,7 @@ from agents.report import AgentReport
 from agents.runtime import AgentRuntime
 from agents.summary import summary_fields
 from agents.virtual import VirtualAgent
-from bus.clock import Clock, ClockKind, SystemClock
+from bus.clock import Clock, ClockKind, SystemClock, Wake
 from bus.keys import RunKeys, check_chunk
 from bus.transport import Bus, ask
 from bus.wire import BadMessage, decode_control, decode_grant, decode_obj, decode_state, encode_obj
@@ -190,7 +190,7 @@ class AgentNode:
         self.kill = kill
         self.rejected = 0
         self._lock = threading.Lock()
-        self._finished = threading.Event()
+        self._finished = Wake()  # waited on by the main thread alone; is_set on every message
         self._error: Exception | None = None
         self._outcome: AgentOutcome | None = None
         self._released_by = float("inf")

@@ -103,6 +103,9 @@ class ManualClock:
         return self.now
 
     def wait(self, event: Waitable, timeout: float) -> bool:
+        # A wait lets the other threads run, as a real one does: compiled code calling compiled
+        # code never hands the GIL over on its own, so a loop of waits would starve them.
+        time.sleep(0)
         if not event.is_set():
             self.now += timeout
         return event.is_set()

@@ -40,7 +40,7 @@ from typing import Any, Protocol
 
 from agents.acceptance import come, refuse_summary
 from agents.summary import report_of
-from bus.clock import Clock, SystemClock
+from bus.clock import Clock, SystemClock, Wake
 from bus.data import JSONObject
 from bus.keys import RunKeys
 from bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
@@ -139,7 +139,7 @@ class RunCoordinator:
         self._cpu_at_join = 0.0
         self.index = {a: i for i, a in enumerate(topology.agents)}
         self.lock = threading.Lock()
-        self._finished = threading.Event()
+        self._finished = Wake()  # waited on by the main thread alone; is_set on every message
         self._error: RunFailed | None = None
         self.phase = Phase.JOIN
         self._progress_at = self.clock.monotonic()
