@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from typing import Any, NamedTuple
+from typing import Any, Final, NamedTuple
 
 import msgpack
 
@@ -98,9 +98,19 @@ class Answer(NamedTuple):
 
 
 # -- plain data ---------------------------------------------------------------------------------
+# One packer for the process: ``msgpack.packb`` is a Python function making a Packer per call
+# (an interpreted frame and a buffer per message sent). Packer.pack runs without handing the
+# GIL over for this data (maps, lists, str, float, int, None), so threads never share a packing
+# half done, and it empties its buffer when a packing fails. Its defaults are packb's
+# (use_bin_type=True, doubles): the same bytes.
+_pack: Final = msgpack.Packer().pack
+# A decoder makes its message per message: tuple.__new__ skips NamedTuple's __new__, a Python frame.
+_new_tuple: Final = tuple.__new__
+
+
 def encode_obj(obj: Any) -> bytes:
     """msgpack of plain data (configs and run descriptions)."""
-    out: bytes = msgpack.packb(obj, use_bin_type=True)
+    out: bytes = _pack(obj)
     return out
 
 
@@ -198,7 +208,10 @@ def _vector(v: Any, where: str) -> list[float]:
         raise _Refused(where, "Input should be a valid list")
     if len(v) > MAX_VECTOR:
         raise _Refused(where, f"List should have at most {MAX_VECTOR} items after validation, not {len(v)}")
-    out = [_number(x, f"{where}.{k}") for k, x in enumerate(v)]
+    # a finite float as it is; anything else to _number, naming its place (no string per item)
+    out = [
+        x if type(x) is float and math.isfinite(x) else _number(x, f"{where}.{k}") for k, x in enumerate(v)
+    ]
     if not out:
         raise _Refused(where, "List should have at least 1 item after validation, not 0")
     return out
@@ -229,12 +242,12 @@ def decode_state(payload: bytes) -> State:
     """A neighbour's broadcast, checked (rules above), or BadMessage."""
     data = unpack_map("StateMsg", payload)
     try:
-        msg = State(
+        msg = _new_tuple(State, (
             _int(_field(data, "seq"), 1, MAX_SEQ, "seq"),
             _time(_field(data, "t"), "t"),
             _vector(_field(data, "x_hat"), "x_hat"),
             _wall(_field(data, "wall"), "wall"),
-        )
+        ))  # fmt: skip
         if len(data) != 4:
             _no_extra(data, _STATE)
     except _Refused as r:
@@ -246,7 +259,7 @@ def decode_grant(payload: bytes) -> Grant:
     """A grant on this agent's ``clock`` key, checked, or BadMessage."""
     data = unpack_map("GrantMsg", payload)
     try:
-        msg = Grant(
+        msg = _new_tuple(Grant, (
             _int(_field(data, "step"), 0, MAX_COUNT, "step"),
             _ident(_field(data, "agent"), "agent"),
             _choice(_field(data, "kind", "fire"), _GRANT_KINDS, "kind"),
@@ -254,7 +267,7 @@ def decode_grant(payload: bytes) -> Grant:
             _int(_field(data, "seq"), 0, MAX_SEQ, "seq"),
             _optional(_ident, _field(data, "sender", None), "sender"),
             _wall(_field(data, "wall"), "wall"),
-        )
+        ))  # fmt: skip
         _no_extra(data, _GRANT)
     except _Refused as r:
         raise _refusal("GrantMsg", r) from None
@@ -286,7 +299,7 @@ def decode_plan(payload: bytes) -> Answer:
     """An agent's answer on its ``plan`` key, checked, or BadMessage."""
     data = unpack_map("PlanMsg", payload)
     try:
-        msg = Answer(
+        msg = _new_tuple(Answer, (
             _choice(_field(data, "cause"), _CAUSE_KINDS, "cause"),
             _optional(_ident, _field(data, "cause_agent"), "cause_agent"),
             _int(_field(data, "cause_seq"), 0, MAX_SEQ, "cause_seq"),
@@ -295,7 +308,7 @@ def decode_plan(payload: bytes) -> Answer:
             _optional(_ident, _field(data, "next_sender", None), "next_sender"),
             _int(_field(data, "next_seq", 0), 0, MAX_SEQ, "next_seq"),
             _wall(_field(data, "wall"), "wall"),
-        )
+        ))  # fmt: skip
         _no_extra(data, _ANSWER)
     except _Refused as r:
         raise _refusal("PlanMsg", r) from None
@@ -305,7 +318,7 @@ def decode_plan(payload: bytes) -> Answer:
 # -- the encoders: the models' fields, in their order, without building a model -------------------
 def encode_state(seq: int, t: float, x_hat: list[float], wall: float) -> bytes:
     """msgpack of a :class:`bus.messages.StateMsg` from its fields: the hot path of every broadcast."""
-    out: bytes = msgpack.packb({"seq": seq, "t": t, "x_hat": x_hat, "wall": wall})
+    out: bytes = _pack({"seq": seq, "t": t, "x_hat": x_hat, "wall": wall})
     return out
 
 
@@ -314,7 +327,7 @@ def encode_plan(
     next_sender: str | None, next_seq: int, wall: float,
 ) -> bytes:  # fmt: skip
     """msgpack of a :class:`bus.messages.PlanMsg` from its fields (the hot path of every step)."""
-    out: bytes = msgpack.packb(
+    out: bytes = _pack(
         {"cause": cause, "cause_agent": cause_agent, "cause_seq": cause_seq, "t_next": t_next,
          "next_kind": next_kind, "next_sender": next_sender, "next_seq": next_seq, "wall": wall}
     )  # fmt: skip
@@ -325,7 +338,7 @@ def encode_grant(
     step: int, agent: str, kind: str, t: float, seq: int, sender: str | None, wall: float
 ) -> bytes:
     """msgpack of a :class:`bus.messages.GrantMsg` from its fields (the coordinator's hot path)."""
-    out: bytes = msgpack.packb(
+    out: bytes = _pack(
         {"step": step, "agent": agent, "kind": kind, "t": t, "seq": seq, "sender": sender, "wall": wall}
     )
     return out
@@ -388,12 +401,12 @@ def decode_answer(msg: Answer, index: Mapping[str, int]) -> tuple[Tag, Plan | No
         if known is None:
             return None
         who = known
-    tag = Tag(_CAUSES[msg.cause], who, msg.cause_seq)
+    tag = _new_tuple(Tag, (_CAUSES[msg.cause], who, msg.cause_seq))
     if msg.t_next is None:
         return tag, None
     if msg.next_kind == "deliver":
         sender = index.get(msg.next_sender or "")
         if sender is None:
             return None
-        return tag, Plan(msg.t_next, EventKind.DELIVER, sender, msg.next_seq)
-    return tag, Plan(msg.t_next, EventKind.FIRE, -1, 0)
+        return tag, _new_tuple(Plan, (msg.t_next, EventKind.DELIVER, sender, msg.next_seq))
+    return tag, _new_tuple(Plan, (msg.t_next, EventKind.FIRE, -1, 0))

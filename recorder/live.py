@@ -22,8 +22,7 @@ it answers with :class:`Frame` s, each a message for one Foxglove channel at a s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -34,16 +33,23 @@ from bus.wire import State
 from recorder.schemas import SCHEMAS
 from topology.model import Topology
 
+_add, _maximum = np.add, np.maximum
 _FAULT_FIELD = {"drop": "dropped", "delay": "delayed", "stale": "stale", "crash": "crashed"}
 
 
-@dataclass(frozen=True)
 class Frame:
-    """One message for one channel: ``topic``, its JSON ``message``, at sim time ``t`` (s)."""
+    """One message for one channel: ``topic``, its JSON ``message``, at sim time ``t`` (s).
 
-    topic: str
-    message: JSONObject
-    t: float
+    A plain class, not a frozen dataclass: two are made per broadcast, and a dataclass's
+    generated ``__init__`` (with ``object.__setattr__`` per field, frozen) runs interpreted.
+    """
+
+    __slots__ = ("message", "t", "topic")
+
+    def __init__(self, topic: str, message: JSONObject, t: float) -> None:
+        self.topic: Final = topic
+        self.message: Final = message
+        self.t: Final = t
 
     @property
     def log_ns(self) -> int:
@@ -108,12 +114,14 @@ class LiveView:
         # Once every agent is heard the rows are all of gauged: no masked copy. The largest
         # norm is the root of the largest squared norm (the root is monotone and correctly
         # rounded): one root instead of n, the same float as max(norm(rows - centre, axis=1)).
+        # The reductions are the ufuncs' own: ndarray.mean and .max run numpy's Python wrappers
+        # (_methods._mean, _amax) around these very calls, the same floats (issue 17).
         rows = self.gauged if self._all_heard else self.gauged[self.heard]
         if not len(rows):
             return math.nan
-        centre = self.target if self.target is not None else rows.mean(axis=0)
+        centre = self.target if self.target is not None else _add.reduce(rows, axis=0) / len(rows)
         offset = rows - centre
-        return float(np.sqrt(np.add.reduce(offset * offset, axis=1).max()))
+        return float(np.sqrt(_maximum.reduce(_add.reduce(offset * offset, axis=1))))
 
     def on_state(self, agent: str, msg: State) -> list[Frame]:
         """Rules 1 and 2."""
