@@ -39,6 +39,8 @@ COMPILED = (
     "recorder.mcap_writer",
     "recorder.topics",
     "recorder.derived",
+    "coordinator.guard",
+    "coordinator.virtual",
     "coordinator.sequencer",
     "coordinator.simulate",
 )

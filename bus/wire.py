@@ -108,6 +108,12 @@ _pack: Final = msgpack.Packer().pack
 _new_tuple: Final = tuple.__new__
 
 
+def as_dict(msg: State | Grant | Control | Answer) -> dict[str, Any]:
+    """A decoded message's fields as a map, in their order (NamedTuple's ``_asdict`` is a Python
+    frame; the recorder writes one per message)."""
+    return dict(zip(msg._fields, msg, strict=True))
+
+
 def encode_obj(obj: Any) -> bytes:
     """msgpack of plain data (configs and run descriptions)."""
     out: bytes = _pack(obj)

@@ -46,6 +46,7 @@ from bus.keys import RunKeys
 from bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
 from bus.transport import Bus
 from coordinator.claims import Claims
+from coordinator.guard import guard
 from coordinator.spec import CoordinatorOutcome, Progress, RunFailed, RunSpec, Waits, config_document
 from coordinator.summary import cross_check
 
@@ -262,17 +263,7 @@ class RunCoordinator:
     # -- the lifecycle (under the lock) --------------------------------------------------
     def guarded(self, handler: Callable[[str, Any], None]) -> Callable[[str, Any], None]:
         """``handler`` run under the lock; a RunFailed it raises ends the run (drivers use it too)."""
-
-        def deliver(key: str, payload: Any) -> None:
-            with self.lock:
-                if self._finished.is_set():
-                    return
-                try:
-                    handler(key, payload)
-                except RunFailed as exc:
-                    self.fail(exc)
-
-        return deliver
+        return guard(self.lock, self._finished, handler, self.fail)
 
     def _advance_phase(self, phase: Phase) -> None:
         if TRANSITIONS.get(self.phase) != phase:

@@ -52,7 +52,7 @@ from bus.messages import (
     encode,
 )
 from bus.transport import Bus, ask
-from bus.wire import MAX_LOG_LINES, Answer, Control, Grant, State
+from bus.wire import MAX_LOG_LINES, Answer, Control, Grant, State, as_dict
 from recorder.decoding import DECODERS
 from recorder.mcap_writer import (
     RECORDING_FORMAT,
@@ -377,7 +377,7 @@ class RecorderNode:
                 self._crash_granted.add(agent)
             timeline.grant(agent, msg, receive_ns)
         elif isinstance(msg, Answer):
-            timeline.plan(agent, msg._asdict(), receive_ns)
+            timeline.plan(agent, as_dict(msg), receive_ns)
         elif isinstance(msg, LogMsg):
             timeline.agent_log(agent, msg, receive_ns)
         if not isinstance(msg, Control):

@@ -28,7 +28,7 @@ import time
 from bus.data import JSONObject
 from bus.keys import KeyParts
 from bus.messages import FaultMsg, LogMsg, SummaryMsg
-from bus.wire import Control, Grant, State
+from bus.wire import Control, Grant, State, as_dict
 from recorder.derived import XInputs
 from recorder.live import LiveView, fault_time
 from recorder.mcap_writer import RecordingWriter
@@ -92,7 +92,7 @@ class Timeline:
         if self.view is not None:
             self.view.rejected = rejected  # /swarm counts the recorder's refusals
             frames = self.view.on_state(agent, msg)  # none for an agent not of the run
-        data = frames[0].message if frames else msg._asdict()
+        data = frames[0].message if frames else as_dict(msg)
         self._add(agent_topic(agent, "state"), "state", data, log_ns, wall_ns, msg.seq)
         for frame in frames[1:]:
             self._add(frame.topic, "swarm", frame.message, log_ns, wall_ns, derived=_DERIVED)
@@ -104,11 +104,11 @@ class Timeline:
 
     def grant(self, to: str, msg: Grant, wall_ns: int) -> None:
         log_ns = self.now if self.realtime else sim_ns(msg.t, self.t_end)  # a real-time kill has t = 0
-        self._add(GRANTS, "clock", {**msg._asdict(), "to": to}, log_ns, wall_ns)
+        self._add(GRANTS, "clock", {**as_dict(msg), "to": to}, log_ns, wall_ns)
 
     def control(self, msg: Control, wall_ns: int) -> None:
         log_ns = 0 if msg.kind == "start" else sim_ns(msg.t_end, self.t_end)
-        self._add(CONTROL, "control", msg._asdict(), log_ns, wall_ns)
+        self._add(CONTROL, "control", as_dict(msg), log_ns, wall_ns)
 
     def summary(self, agent: str, msg: SummaryMsg, wall_ns: int) -> None:
         end = msg.crashed if msg.crashed is not None else self.t_end
