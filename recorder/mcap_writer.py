@@ -21,13 +21,17 @@ import bisect
 import json
 import json.encoder
 import os
+import struct
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from recorder.schemas import schema_of
+
+ZSTD = CompressionType.ZSTD
 
 
 def _json_text() -> Callable[[Any], str]:
@@ -43,6 +47,11 @@ def _json_text() -> Callable[[Any], str]:
 
 
 _to_json: Callable[[Any], str] = _json_text()
+
+# A Message record's opcode, length and fixed fields (MCAP: u8, u64, then u16 channel, u32
+# sequence, u64 log time, u64 publish time; little-endian), then the data.
+_MESSAGE = 0x05
+_MESSAGE_HEAD: Callable[..., bytes] = struct.Struct("<BQHIQQ").pack
 
 RUN_METADATA = "etswarm.run"
 VERIFICATION_METADATA = "etswarm.verification"
@@ -65,15 +74,27 @@ def metadata_text(value: Any) -> str:
 class RecordingWriter:
     """Writes messages in log-time order per chunk; ``flush()`` writes what is held onto the disk."""
 
-    def __init__(self, path: Path, chunk_size: int = 64 * 1024) -> None:
+    def __init__(self, path: Path, chunk_size: int = 64 * 1024, fast: bool = True) -> None:
         self.path = path
         self.chunk_size = chunk_size
         # Never through a link: a symbolic link at the path is an error (ELOOP), not followed.
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
         self._stream: IO[bytes] = os.fdopen(fd, "wb")
         # The mcap writer's own chunking only splits a batch larger than two chunks.
-        self._writer = Writer(self._stream, chunk_size=2 * chunk_size, compression=CompressionType.ZSTD)
+        self._mcap_chunk_size = 2 * chunk_size
+        self._writer = Writer(self._stream, chunk_size=self._mcap_chunk_size, compression=ZSTD)
         self._writer.start(profile="", library="etswarm")
+        # The messages go into the writer's chunk as add_message puts them, but in one compiled
+        # loop (_add_messages), through the writer's own chunk builder and statistics; with an
+        # mcap that keeps them elsewhere, through add_message itself.
+        self._builder: Any = getattr(self._writer, "_Writer__chunk_builder", None)
+        self._stats: Any = getattr(self._writer, "_Writer__statistics", None)
+        self._finish_chunk: Callable[[], None] | None = getattr(self._writer, "_Writer__finalize_chunk", None)
+        self._fast = (
+            fast and self._finish_chunk is not None
+            and hasattr(getattr(self._builder, "record_writer", None), "_buffer")
+            and all(hasattr(self._stats, a) for a in ("channel_message_counts", "message_count"))
+        )  # fmt: skip
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         # (log time, order added, channel, payload, publish time, sequence)
@@ -114,12 +135,49 @@ class RecordingWriter:
         cut = len(held)
         if not full and held:
             cut = bisect.bisect_left(held, (held[-1][0],)) or cut  # the first at the newest time
-        for log_ns, _, channel, payload, publish_ns, seq in held[:cut]:
-            self._writer.add_message(
-                channel_id=channel, log_time=log_ns, data=payload, publish_time=publish_ns, sequence=seq
-            )
+        if self._fast:
+            self._add_messages(held[:cut])
+        else:
+            for log_ns, _, channel, payload, publish_ns, seq in held[:cut]:
+                self._writer.add_message(
+                    channel_id=channel, log_time=log_ns, data=payload, publish_time=publish_ns, sequence=seq
+                )
         self._held = held[cut:]
         self._held_bytes = sum(len(h[3]) for h in self._held)
+
+    def _add_messages(self, batch: list[tuple[int, int, int, bytes, int, int]]) -> None:
+        """What ``Writer.add_message`` does for each message, byte for byte, without its ten
+        Python frames a message (a Message record made, its fields written one ``struct.pack``
+        each): the same statistics, chunk times, message index entries and record bytes, and
+        the chunk finished where ``add_message`` finishes it (tests/test_recording_fast.py)."""
+        stats, builder, finish_chunk = self._stats, self._builder, self._finish_chunk
+        assert finish_chunk is not None  # the fast path only with the writer's own
+        buffer: Any = builder.record_writer._buffer
+        counts = stats.channel_message_counts
+        indices = builder.message_indices
+        for log_ns, _, channel, payload, publish_ns, seq in batch:
+            if stats.message_count == 0:
+                stats.message_start_time = log_ns
+            else:
+                stats.message_start_time = min(log_ns, stats.message_start_time)
+            stats.message_end_time = max(log_ns, stats.message_end_time)
+            counts[channel] += 1
+            stats.message_count += 1
+            if builder.num_messages == 0:
+                builder.message_start_time = log_ns
+            else:
+                builder.message_start_time = min(builder.message_start_time, log_ns)
+            builder.message_end_time = max(builder.message_end_time, log_ns)
+            index = indices.get(channel)
+            if not index:
+                index = indices[channel] = MessageIndex(channel_id=channel, records=[])
+            index.records.append((log_ns, buffer.tell()))
+            builder.num_messages += 1
+            buffer.write(_MESSAGE_HEAD(_MESSAGE, 22 + len(payload), channel, seq, log_ns, publish_ns))
+            buffer.write(payload)
+            if buffer.tell() > self._mcap_chunk_size:
+                finish_chunk()  # where add_message's __maybe_finalize_chunk does
+                buffer = builder.record_writer._buffer  # a new one for the next chunk
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
         self._writer.add_metadata(name=name, data=data)

@@ -195,3 +195,17 @@ json_data = st.recursive(
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4),
     max_leaves=12,
 )
+
+
+# Messages as the recorder holds them for a chunk: (topic, log time, publish time, sequence,
+# payload size), the log times often tied and far apart, some payloads past a chunk's size.
+recording_batches = st.lists(
+    st.tuples(
+        st.sampled_from(["/a", "/b", "/agent/1/state", "/swarm"]),
+        st.integers(0, 2**63) | st.integers(0, 20),
+        st.integers(0, 2**64 - 1),
+        st.integers(0, 2**32 - 1),
+        st.integers(0, 3000) | st.just(0),
+    ),
+    max_size=60,
+)
