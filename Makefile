@@ -50,7 +50,7 @@ test-fast: native
 # the score per module (tools/mutation.py; it fails below 90% in a module). mutmut keeps its verdicts
 # in mutants/: a second run tests only what changed. Two mutants at a time (MUTATION_JOBS, one per core).
 MUTATION_MODULES := agents.law agents.vectors agents.core agents.report agents.acceptance coordinator.sequencer \
-	coordinator.simulate coordinator.summary faults.plan faults.inbox bus.messages bus.wire topology.checks \
+	coordinator.simulate coordinator.summary faults.plan faults.inbox bus.messages bus.wire bus.answers topology.checks \
 	recorder.verify
 MUTATION_JOBS ?= 2
 mutation: $(STAMP)

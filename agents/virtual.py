@@ -24,9 +24,10 @@ import math
 
 from agents.driver import Driver, DriverContext
 from agents.runtime import CopyOutcome
+from bus.answers import encode_answer
 from bus.clock import ClockKind
 from bus.plan import Cause, EventKind
-from bus.wire import Control, Grant, State, encode_answer
+from bus.wire import Control, Grant, State
 
 
 class VirtualAgent(Driver):

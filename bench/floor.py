@@ -32,6 +32,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -308,37 +309,51 @@ def main() -> None:
         virtual_main(args.topology or "random-50", args.t_end or 2.0, args.repeats)
 
 
-def _median(runs: list[dict[str, Any]], key: str) -> float:
+def median_of(runs: list[dict[str, Any]], key: str) -> float:
     return statistics.median(r[key] for r in runs)
 
 
-def virtual_main(topology: str, t_end: float, repeats: int) -> None:
+def side_by_side(
+    floor: Callable[[], dict[str, Any]], real: Callable[[], dict[str, Any]], repeats: int,
+    line: Callable[[dict[str, Any], dict[str, Any]], str],
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:  # fmt: skip
+    """``repeats`` floor runs and real runs, alternating so that drift falls on both; each
+    pair printed by ``line``."""
     floors, reals = [], []
-    for _ in range(repeats):  # alternating, so drift falls on both
-        floors.append(floor_run(topology, t_end))
-        reals.append(virtual_figures(topology, t_end))
-        f, r = floors[-1], reals[-1]
-        print(
-            f"  floor: {f['events']} events, {f['cpu_per_event_ms']:.2f} ms CPU per event (agents "
-            f"{f['agents_ms']:.2f}, launcher {f['launcher_ms']:.2f}, recorder {f['recorder_ms']:.2f}), "
-            f"handler {f['handler_us']:.0f} us, {f['wall_per_event_ms']:.2f} ms per event, "
-            f"{f['recorded']} messages recorded; etswarm run: {r['events']} events, "
-            f"{r['cpu_per_event_ms']:.2f} ms CPU per event, handler {r['handler_us']:.0f} us, "
-            f"{r['wall_per_event_ms']:.2f} ms per event",
-            flush=True,
-        )
+    for _ in range(repeats):
+        floors.append(floor())
+        reals.append(real())
+        print(line(floors[-1], reals[-1]), flush=True)
+    return floors, reals
+
+
+def _virtual_line(f: dict[str, Any], r: dict[str, Any]) -> str:
+    return (
+        f"  floor: {f['events']} events, {f['cpu_per_event_ms']:.2f} ms CPU per event (agents "
+        f"{f['agents_ms']:.2f}, launcher {f['launcher_ms']:.2f}, recorder {f['recorder_ms']:.2f}), "
+        f"handler {f['handler_us']:.0f} us, {f['wall_per_event_ms']:.2f} ms per event, "
+        f"{f['recorded']} messages recorded; etswarm run: {r['events']} events, "
+        f"{r['cpu_per_event_ms']:.2f} ms CPU per event, handler {r['handler_us']:.0f} us, "
+        f"{r['wall_per_event_ms']:.2f} ms per event"
+    )
+
+
+def virtual_main(topology: str, t_end: float, repeats: int) -> None:
+    floors, reals = side_by_side(
+        lambda: floor_run(topology, t_end), lambda: virtual_figures(topology, t_end), repeats, _virtual_line
+    )
     print(f"{topology} to t = {t_end:g} on the virtual clock, medians of {repeats} side by side:")
     for key, what, unit in (("cpu_per_event_ms", "swarm CPU per event", "ms"),
                             ("handler_us", "agent handler CPU per message", "us"),
                             ("wall_per_event_ms", "wall time per event", "ms")):  # fmt: skip
-        f, r = _median(floors, key), _median(reals, key)
+        f, r = median_of(floors, key), median_of(reals, key)
         print(
             f"  {what}: the messages alone {f:.2f} {unit}, etswarm {r:.2f} {unit} "
             f"(etswarm's own work {r - f:.2f} {unit}, {100 * (r - f) / r:.0f}%)"
         )
     print(
         "  the floor by process, per event: "
-        + ", ".join(f"{k} {_median(floors, k + '_ms'):.2f} ms" for k in ("agents", "launcher", "recorder"))
+        + ", ".join(f"{k} {median_of(floors, k + '_ms'):.2f} ms" for k in ("agents", "launcher", "recorder"))
     )
 
 

@@ -10,7 +10,6 @@ after t = 0) and the machine's busy share over the steps (/proc/stat).
 from __future__ import annotations
 
 import json
-import statistics
 import tempfile
 import threading
 import time
@@ -18,8 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import msgpack
-from floor import PREFIX, STATE, WAIT_S, FloorSwarm, firings, real_run
+from floor import PREFIX, STATE, WAIT_S, FloorSwarm, firings, median_of, real_run, side_by_side
 
+from bus.clock import Wake
 from bus.session import open_session
 from bus.transport import ZenohBus
 
@@ -65,7 +65,7 @@ def rt_agent(endpoint: str, me: str, neighbours: list[str], times_file: str) -> 
     bus.declare_token(f"{PREFIX}/alive/{me}")
     late: list[float] = []
     if got.wait(WAIT_S):
-        state_key, never = f"{PREFIX}/agent/{me}/state", threading.Event()
+        state_key, never = f"{PREFIX}/agent/{me}/state", Wake()  # the driver's own wait
         for t in times:
             planned = t0[0] + t
             never.wait(max(0.0, planned - time.time()))  # a bounded wait, as the driver's
@@ -122,29 +122,28 @@ def realtime_figures(topology_name: str, t_end: float) -> dict[str, Any]:
     }
 
 
-def _median(runs: list[dict[str, Any]], key: str) -> float:
-    return statistics.median(r[key] for r in runs)
+def _realtime_line(f: dict[str, Any], r: dict[str, Any]) -> str:
+    return (
+        f"  floor: {f['broadcasts']} broadcasts, lateness p99 {f['late_p99_ms']:.2f} ms, "
+        f"{100 * f['busy']:.0f}% of the cores busy, {f['recorded']} messages recorded; "
+        f"etswarm run: {r['broadcasts']} broadcasts, lateness p99 {r['late_p99_ms']:.2f} ms, "
+        f"{100 * r['busy']:.0f}% of the cores busy"
+    )
 
 
 def realtime_main(topology: str, t_end: float, repeats: int) -> None:
-    floors, reals = [], []
-    for _ in range(repeats):
-        floors.append(rt_floor_run(topology, t_end))
-        reals.append(realtime_figures(topology, t_end))
-        f, r = floors[-1], reals[-1]
-        print(
-            f"  floor: {f['broadcasts']} broadcasts, lateness p99 {f['late_p99_ms']:.2f} ms, "
-            f"{100 * f['busy']:.0f}% of the cores busy, {f['recorded']} messages recorded; "
-            f"etswarm run: {r['broadcasts']} broadcasts, lateness p99 {r['late_p99_ms']:.2f} ms, "
-            f"{100 * r['busy']:.0f}% of the cores busy",
-            flush=True,
-        )
+    floors, reals = side_by_side(
+        lambda: rt_floor_run(topology, t_end),
+        lambda: realtime_figures(topology, t_end),
+        repeats,
+        _realtime_line,
+    )
     print(f"{topology} to t = {t_end:g} in real time at speed 1, medians of {repeats} side by side:")
     print(
-        f"  lateness p99: the messages alone {_median(floors, 'late_p99_ms'):.2f} ms, "
-        f"etswarm {_median(reals, 'late_p99_ms'):.2f} ms"
+        f"  lateness p99: the messages alone {median_of(floors, 'late_p99_ms'):.2f} ms, "
+        f"etswarm {median_of(reals, 'late_p99_ms'):.2f} ms"
     )
     print(
-        f"  the cores kept busy: the messages alone {100 * _median(floors, 'busy'):.0f}%, "
-        f"etswarm {100 * _median(reals, 'busy'):.0f}%"
+        f"  the cores kept busy: the messages alone {100 * median_of(floors, 'busy'):.0f}%, "
+        f"etswarm {100 * median_of(reals, 'busy'):.0f}%"
     )

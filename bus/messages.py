@@ -14,6 +14,7 @@ from typing import Annotated, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from bus.answers import decode_answer, encode_answer
 from bus.wire import (
     MAX_COUNT,
     MAX_ID,
@@ -24,9 +25,7 @@ from bus.wire import (
     MAX_VECTOR,
     MAX_WALL,
     BadMessage,
-    decode_answer,
     decode_obj,
-    encode_answer,
     encode_grant,
     encode_obj,
     encode_plan,

@@ -30,6 +30,7 @@ COMPILED = (
     "bus.clock",
     "bus.delivery",
     "bus.wire",
+    "bus.answers",
     "bus.keys",
     "bus.plan",
     "faults.inbox",

@@ -17,10 +17,11 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from bus.answers import decode_answer
 from bus.data import JSONObject
 from bus.plan import Cause, EventKind, Tag
 from bus.transport import Bus
-from bus.wire import BadMessage, decode_answer, decode_plan, encode_grant
+from bus.wire import BadMessage, decode_plan, encode_grant
 from coordinator.lifecycle import Phase, RunCoordinator
 from coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
 from coordinator.spec import RunFailed, RunSpec, crashes_of

@@ -13,10 +13,7 @@ from mcap.reader import make_reader
 from tests.procs import fresh_endpoint, run_json
 
 pytestmark = pytest.mark.processes
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))
-
-import floor  # noqa: E402  (bench/ is not a package: its scripts import one another by name)
+BENCH = Path(__file__).resolve().parents[1] / "bench"
 
 
 def _kinds_in_steps(recording: Path) -> Counter[str]:
@@ -40,6 +37,9 @@ def test_the_floor_sends_the_real_runs_messages(tmp_path: Path) -> None:
     real = run_json(["run", "random-10", "--x0-seed", "0", "--t-end", "1", "--out", str(tmp_path / "o"),
                      "--listen", fresh_endpoint()])  # fmt: skip
     kinds = _kinds_in_steps(tmp_path / "o" / "recording.mcap")
+    sys.path.insert(0, str(BENCH))  # bench/ is not a package: its scripts import one another by name
+    import floor
+
     figures = floor.floor_run("random-10", 1.0)
     assert figures["events"] == real["timing"]["events"] == kinds["grant"] == kinds["state"]
     assert figures["recorded"] == sum(kinds.values())

@@ -115,7 +115,8 @@ def test_a_drop_probability_equal_to_the_draw_delivers() -> None:
 
 def test_a_delivery_plan_without_a_sender_names_no_agent() -> None:
     """A deliver plan whose next_sender is missing is refused whatever the agents are called."""
-    from bus.wire import Answer, decode_answer
+    from bus.answers import decode_answer
+    from bus.wire import Answer
 
     msg = Answer(cause="state", cause_agent="a", cause_seq=2, t_next=1.0, next_kind="deliver",
                  next_sender=None, next_seq=3, wall=0.0)  # fmt: skip

@@ -94,6 +94,21 @@ def test_a_valid_message_decodes_to_its_exact_fields() -> None:
     )
 
 
+@pytest.mark.parametrize(
+    "msg",
+    [
+        wire.State(2, 1.0, [0.1, 3.0], 5.0),
+        wire.Grant(3, "a", "fire", 0.5, 0, None, 1.0),
+        wire.Control("start", 2.0, 1.0, 7.0, 1.0),
+        wire.Answer("state", "b", 4, 0.25, "fire", None, 0, 1.0),
+    ],
+)
+def test_as_dict_is_the_messages_fields_in_order(msg: Any) -> None:
+    """The recorder's map of a decoded message: NamedTuple's own _asdict, key for key in order."""
+    got = wire.as_dict(msg)
+    assert got == msg._asdict() and list(got) == list(msg._fields)
+
+
 def test_the_summary_fields_are_the_models_with_its_defaults() -> None:
     """bus.wire.SUMMARY_FIELDS lists SummaryMsg's fields in order, with the model's defaults."""
     model = {}
