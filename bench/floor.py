@@ -113,17 +113,20 @@ def recorder(endpoint: str) -> None:
     bus.close()
 
 
-def firings(topology_name: str, t_end: float) -> tuple[list[str], list[list[str]], list[int]]:
-    """The agents, their neighbours and the real run's firings in order (``simulate``, x0 seed 0)."""
+Sent = tuple[str, int, float]  # a broadcast of the exact run: agent, seq, t
+
+
+def exact_run(topology_name: str, t_end: float) -> tuple[list[str], list[list[str]], list[Sent]]:
+    """The agents, their neighbours and the exact run's broadcasts in order, each (agent, seq, t)
+    (``simulate``, x0 seed 0): the run both floors replay."""
     from coordinator.simulate import simulate
     from topology import load_topology
     from topology.initial import initial_states
 
     topo = load_topology(topology_name, {"horizon": t_end})
     result = simulate(topo, initial_states(topo, 0))
-    index = {a: i for i, a in enumerate(topo.agents)}
     nbrs = [[topo.agents[j] for j, _ in topo.neighbours(i)] for i in range(topo.n)]
-    return list(topo.agents), nbrs, [index[b.agent] for b in result.broadcasts if b.seq > 1]
+    return list(topo.agents), nbrs, [(b.agent, b.seq, b.t) for b in result.broadcasts]
 
 
 class FloorSwarm:
@@ -189,7 +192,9 @@ class FloorSwarm:
 
 def floor_run(topology_name: str, t_end: float) -> dict[str, Any]:
     """One floor run: the swarm's CPU per event by process kind, the handlers' CPU per message."""
-    agents, nbrs, order = firings(topology_name, t_end)
+    agents, nbrs, broadcasts = exact_run(topology_name, t_end)
+    index = {a: i for i, a in enumerate(agents)}
+    order = [index[agent] for agent, seq, _ in broadcasts if seq > 1]  # the firings, in order
     swarm = FloorSwarm(agents, [["--agent", a, *nbrs[i]] for i, a in enumerate(agents)])
     bus = swarm.bus
     step = [0, 0]  # the event granted, the plans still due for it

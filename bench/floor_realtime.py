@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import msgpack
-from floor import PREFIX, STATE, WAIT_S, FloorSwarm, firings, median_of, real_run, side_by_side
+from floor import PREFIX, STATE, WAIT_S, FloorSwarm, exact_run, median_of, real_run, side_by_side
 
 from bus.clock import Wake
 from bus.session import open_session
@@ -78,15 +78,10 @@ def rt_agent(endpoint: str, me: str, neighbours: list[str], times_file: str) -> 
 
 def rt_floor_run(topology_name: str, t_end: float) -> dict[str, Any]:
     """One real-time floor run: broadcasts, lateness p99 and the machine's busy share."""
-    from coordinator.simulate import simulate
-    from topology import load_topology
-    from topology.initial import initial_states
-
-    agents, nbrs, _ = firings(topology_name, t_end)
-    topo = load_topology(topology_name, {"horizon": t_end})
+    agents, nbrs, broadcasts = exact_run(topology_name, t_end)
     times: dict[str, list[float]] = {a: [] for a in agents}
-    for b in simulate(topo, initial_states(topo, 0)).broadcasts:
-        times[b.agent].append(b.t)
+    for agent, _, t in broadcasts:
+        times[agent].append(t)
     with tempfile.TemporaryDirectory() as tmp:
         times_file = f"{tmp}/times.json"
         Path(times_file).write_text(json.dumps(times))

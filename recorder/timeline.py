@@ -104,7 +104,9 @@ class Timeline:
 
     def grant(self, to: str, msg: Grant, wall_ns: int) -> None:
         log_ns = self.now if self.realtime else sim_ns(msg.t, self.t_end)  # a real-time kill has t = 0
-        self._add(GRANTS, "clock", {**as_dict(msg), "to": to}, log_ns, wall_ns)
+        data = as_dict(msg)
+        data["to"] = to
+        self._add(GRANTS, "clock", data, log_ns, wall_ns)
 
     def control(self, msg: Control, wall_ns: int) -> None:
         log_ns = 0 if msg.kind == "start" else sim_ns(msg.t_end, self.t_end)
