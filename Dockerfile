@@ -9,5 +9,6 @@ COPY agents agents
 COPY recorder recorder
 COPY coordinator coordinator
 COPY cli cli
+COPY etswarm etswarm
 RUN pip install --no-cache-dir .
 ENTRYPOINT []

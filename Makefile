@@ -3,7 +3,10 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-PACKAGES := topology bus faults security agents recorder coordinator cli
+# The parts of the one import package, etswarm: the top-level folders, each linked as etswarm/<part>
+PARTS := topology bus faults security agents recorder coordinator cli
+# compileall does not follow links, so each part is named through its link (the paths tracebacks show)
+PACKAGES := etswarm $(addprefix etswarm/,$(PARTS))
 
 .PHONY: demo test test-fast lint typecheck bench mutation clean native
 
@@ -49,9 +52,9 @@ test-fast: native
 # Mutation testing of the pure cores with the fast tests (mutmut 3; not part of `make test`), then
 # the score per module (tools/mutation.py; it fails below 90% in a module). mutmut keeps its verdicts
 # in mutants/: a second run tests only what changed. Two mutants at a time (MUTATION_JOBS, one per core).
-MUTATION_MODULES := agents.law agents.vectors agents.core agents.report agents.acceptance coordinator.sequencer \
-	coordinator.simulate coordinator.summary faults.plan faults.inbox bus.messages bus.wire bus.answers topology.checks \
-	recorder.verify
+MUTATION_MODULES := etswarm.agents.law etswarm.agents.vectors etswarm.agents.core etswarm.agents.report etswarm.agents.acceptance etswarm.coordinator.sequencer \
+	etswarm.coordinator.simulate etswarm.coordinator.summary etswarm.faults.plan etswarm.faults.inbox etswarm.bus.messages etswarm.bus.wire etswarm.bus.answers etswarm.topology.checks \
+	etswarm.recorder.verify
 MUTATION_JOBS ?= 2
 mutation: $(STAMP)
 	$(BIN)/python tools/mutation.py --jobs $(MUTATION_JOBS) $(MUTATION_MODULES)

@@ -59,7 +59,7 @@ def state_acceptable(seq: int, x_hat: tuple[float, ...], dimension: int, last_se
 
 
 class SummaryFields(Protocol):
-    """What :func:`refuse_summary` reads of a summary (``bus.messages.SummaryMsg`` has it)."""
+    """What :func:`refuse_summary` reads of a summary (``etswarm.bus.messages.SummaryMsg`` has it)."""
 
     @property
     def broadcasts(self) -> int: ...

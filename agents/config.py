@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from bus.data import JSONObject
-from topology.protocol import Protocol
+from etswarm.bus.data import JSONObject
+from etswarm.topology.protocol import Protocol
 
 if TYPE_CHECKING:
-    from topology.model import InputEdge, Topology
+    from etswarm.topology.model import InputEdge, Topology
 
 Vector = tuple[float, ...]
 Matrix = tuple[Vector, ...]

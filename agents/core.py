@@ -7,7 +7,7 @@ Rules (the core enforces them; the shells only move bytes and clocks):
 2. ``receive(t_apply, sender, seq, x_hat)`` applies a neighbour's broadcast at local time
    ``t_apply`` (the time the copy is applied, which under a delay is later than its stamp):
    the state flows in closed form to it, the neighbour's copy is replaced, and the input and
-   the plan are recomputed. A copy the acceptance rule refuses (:mod:`agents.acceptance`:
+   the plan are recomputed. A copy the acceptance rule refuses (:mod:`etswarm.agents.acceptance`:
    a non-neighbour, a wrong dimension, non-finite numbers, a seq not above the last one
    applied from that sender) is rejected: ``receive`` returns False, counts it in
    ``rejected`` and changes nothing.
@@ -17,7 +17,7 @@ Rules (the core enforces them; the shells only move bytes and clocks):
 4. ``fire(t)`` flows to t, sets x_hat := x (so e = 0), increments seq and returns the
    broadcast. After a broadcast F(0) = -theta g - psi < 0, so no agent fires twice at one t.
 5. ``next_event_time`` is the exact trigger instant of the current interval
-   (:func:`agents.law.trigger_time`), ``t`` itself when a neighbour's broadcast made F > 0,
+   (:func:`etswarm.agents.law.trigger_time`), ``t`` itself when a neighbour's broadcast made F > 0,
    or ``math.inf`` when it does not fall before the horizon. With ``max_silence`` T it is at
    the latest T after the last broadcast (a keepalive, counted in ``keepalives``).
 6. Time never goes backwards: every t passed in must be at least the last one.
@@ -25,7 +25,7 @@ Rules (the core enforces them; the shells only move bytes and clocks):
    (a crash is a finish at the crash time).
 8. ``since_saturation`` holds ``(t, x, s)`` at every input change since the agent's input was
    last saturated: enough to give its state exactly at any time from its own ``saturated_until``
-   on (:func:`agents.report.state_at`), hence at T_sf, for the gauge drift.
+   on (:func:`etswarm.agents.report.state_at`), hence at T_sf, for the gauge drift.
 9. ``restart_psi`` is for clocks that can fire late (real time): the paper's Lemma keeps
    psi > 0 only while every trigger fires on time; an agent that woke late (a paused process)
    can find psi <= 0 after its broadcast, when F(0) = -theta g - psi >= 0 would make it fire
@@ -38,11 +38,11 @@ import math
 from collections.abc import Iterable
 from typing import Final
 
-from agents.acceptance import state_acceptable
-from agents.config import AgentConfig, Vector
-from agents.law import Interval, trigger_time
-from agents.report import AgentReport, FlowPoint
-from agents.vectors import InputRows, dot, flow, matvec, saturate
+from etswarm.agents.acceptance import state_acceptable
+from etswarm.agents.config import AgentConfig, Vector
+from etswarm.agents.law import Interval, trigger_time
+from etswarm.agents.report import AgentReport, FlowPoint
+from etswarm.agents.vectors import InputRows, dot, flow, matvec, saturate
 
 TracePoint = tuple[float, Vector, Vector]  # (t, x, u_hat) at an input change
 

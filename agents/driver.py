@@ -1,12 +1,12 @@
 """The one interface of an agent's clock driver, and what both drivers share.
 
-:class:`agents.node.AgentNode` runs the lifecycle and hands every step to a :class:`Driver`
-(:mod:`agents.virtual`, :mod:`agents.realtime`) through the same five calls, whatever the
+:class:`etswarm.agents.node.AgentNode` runs the lifecycle and hands every step to a :class:`Driver`
+(:mod:`etswarm.agents.virtual`, :mod:`etswarm.agents.realtime`) through the same five calls, whatever the
 clock: ``start``, ``on_state``, ``on_grant``, ``on_stop``, ``timing``. A driver reports through
 its :class:`DriverContext`: ``report`` when it has its final report (at the stop, its horizon
 or its crash), ``die`` when the coordinator holds a crash report.
 
-Shared here: the wire's acceptance of a neighbour's state (:mod:`agents.acceptance`), the
+Shared here: the wire's acceptance of a neighbour's state (:mod:`etswarm.agents.acceptance`), the
 publication of broadcasts and fault records, and the crash.
 """
 
@@ -16,14 +16,14 @@ import threading
 from collections.abc import Callable
 from typing import ClassVar, NamedTuple
 
-from agents.acceptance import refuse_state
-from agents.core import Broadcast
-from agents.report import AgentReport
-from agents.runtime import AgentRuntime, CopyOutcome
-from bus.clock import Clock, ClockKind
-from bus.keys import RunKeys
-from bus.transport import Bus
-from bus.wire import Control, Grant, State, encode_fault, encode_state
+from etswarm.agents.acceptance import refuse_state
+from etswarm.agents.core import Broadcast
+from etswarm.agents.report import AgentReport
+from etswarm.agents.runtime import AgentRuntime, CopyOutcome
+from etswarm.bus.clock import Clock, ClockKind
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.transport import Bus
+from etswarm.bus.wire import Control, Grant, State, encode_fault, encode_state
 
 Reject = Callable[[str], None]
 
@@ -106,7 +106,7 @@ class Driver:
 
     # -- shared parts --------------------------------------------------------------------
     def accept(self, sender: str, msg: State, not_before: float) -> bool:
-        """The acceptance rule at the wire (:mod:`agents.acceptance`); a refusal is counted."""
+        """The acceptance rule at the wire (:mod:`etswarm.agents.acceptance`); a refusal is counted."""
         config = self.core.config
         why = refuse_state(
             msg.seq, msg.x_hat, dimension=config.dimension, last_seq=self._wire_seq.get(sender, 0),

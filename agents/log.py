@@ -3,7 +3,7 @@
 Rules:
 
 1. Each line the agent logs during the run (a message it refused and why, the id it claimed)
-   is published as it is logged, packed by :func:`bus.wire.encode_log`: its sim time (None
+   is published as it is logged, packed by :func:`etswarm.bus.wire.encode_log`: its sim time (None
    before the start), its level (``info``, ``warning``, ``error``) and its text, cut to
    MAX_LOG_TEXT characters. What the process prints on stderr (its log file) is unchanged.
 2. At most MAX_LOG_LINES lines a run are sent; the ones past them are only counted, and
@@ -15,8 +15,8 @@ Rules:
 
 from __future__ import annotations
 
-from bus.transport import Bus
-from bus.wire import MAX_LOG_LINES, encode_log
+from etswarm.bus.transport import Bus
+from etswarm.bus.wire import MAX_LOG_LINES, encode_log
 
 
 class AgentLog:

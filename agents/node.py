@@ -1,6 +1,6 @@
-"""The agent shell's lifecycle, over any :class:`bus.transport.Bus`, whatever the clock; the
-clock driver (:mod:`agents.driver`: :mod:`agents.virtual` or :mod:`agents.realtime`) does the
-steps through one interface.
+"""The agent shell's lifecycle, over any :class:`etswarm.bus.transport.Bus`, whatever the clock; the
+clock driver (:mod:`etswarm.agents.driver`: :mod:`etswarm.agents.virtual` or
+:mod:`etswarm.agents.realtime`) does the steps through one interface.
 
 Rules (what the lifecycle does; the steps are the driver's, the law the core's):
 
@@ -19,9 +19,9 @@ Rules (what the lifecycle does; the steps are the driver's, the law the core's):
    too: nothing waits forever.
 4. After a crash report, on the coordinator's ``kill`` the driver says die
    (:attr:`AgentNode.kill`: SIGKILL).
-5. Time is injected (:class:`bus.clock.Clock`): a test drives a node without sleeping.
+5. Time is injected (:class:`etswarm.bus.clock.Clock`): a test drives a node without sleeping.
 6. Each line the agent logs during the run (each refusal, with its reason) is also published
-   on ``agent/<id>/log`` at its sim time, bounded (:mod:`agents.log`), for the recording.
+   on ``agent/<id>/log`` at its sim time, bounded (:mod:`etswarm.agents.log`), for the recording.
 """
 
 from __future__ import annotations
@@ -36,22 +36,22 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Final, NamedTuple
 
-from agents.config import AgentConfig
-from agents.core import AgentCore
-from agents.driver import AgentSetupError, Driver, DriverContext
-from agents.log import AgentLog
-from agents.realtime import RealtimeAgent
-from agents.report import AgentReport
-from agents.runtime import AgentRuntime
-from agents.summary import summary_fields
-from agents.virtual import VirtualAgent
-from bus.clock import Clock, ClockKind, SystemClock, Wake
-from bus.keys import RunKeys, check_chunk
-from bus.transport import Bus, ask
-from bus.wire import BadMessage, decode_control, decode_grant, decode_obj, decode_state, encode_obj
+from etswarm.agents.config import AgentConfig
+from etswarm.agents.core import AgentCore
+from etswarm.agents.driver import AgentSetupError, Driver, DriverContext
+from etswarm.agents.log import AgentLog
+from etswarm.agents.realtime import RealtimeAgent
+from etswarm.agents.report import AgentReport
+from etswarm.agents.runtime import AgentRuntime
+from etswarm.agents.summary import summary_fields
+from etswarm.agents.virtual import VirtualAgent
+from etswarm.bus.clock import Clock, ClockKind, SystemClock, Wake
+from etswarm.bus.keys import RunKeys, check_chunk
+from etswarm.bus.transport import Bus, ask
+from etswarm.bus.wire import BadMessage, decode_control, decode_grant, decode_obj, decode_state, encode_obj
 
 if TYPE_CHECKING:
-    from faults.plan import FaultPlan
+    from etswarm.faults.plan import FaultPlan
 
 DRIVERS: dict[ClockKind, type[Driver]] = {ClockKind.VIRTUAL: VirtualAgent, ClockKind.REALTIME: RealtimeAgent}
 
@@ -136,7 +136,7 @@ def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> JoinInf
         clock = ClockKind(name)
         faults = None
         if data.get("faults") is not None:
-            from faults.parse import parse_fault_plan
+            from etswarm.faults.parse import parse_fault_plan
 
             faults = parse_fault_plan(
                 data["faults"], agents=[str(a) for a in data["agents"]], horizon=config.t_end,

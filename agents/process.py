@@ -10,10 +10,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from agents.driver import AgentSetupError
-from agents.node import AgentNode, CoordinatorLost, claim_id
-from bus.keys import RunKeys
-from bus.options import add_member_options, error_line, member_of
+from etswarm.agents.driver import AgentSetupError
+from etswarm.agents.node import AgentNode, CoordinatorLost, claim_id
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.options import add_member_options, error_line, member_of
 
 
 def agent_main(
@@ -21,7 +21,7 @@ def agent_main(
 ) -> int:
     """Run one agent until the coordinator stops it; the exit status is returned. ``agent``
     None: claim an id from the coordinator first (``--claim``)."""
-    from security.member import join_as
+    from etswarm.security.member import join_as
 
     ids = {"run id": run_id} if agent is None else {"run id": run_id, "agent id": agent}
     bus = join_as(f"agent {agent or '(claiming)'}", connect, config_timeout, ids, credentials)
@@ -33,7 +33,7 @@ def agent_main(
             agent = claim_id(bus, RunKeys(run_id), config_timeout)
             print(f"agent {agent}: claimed from the coordinator", file=sys.stderr, flush=True)
         node = AgentNode(bus, run_id, agent, config_timeout=config_timeout)
-        if claimed:  # its log lines also go to the recording (agents.log)
+        if claimed:  # its log lines also go to the recording (etswarm.agents.log)
             node.log.line("info", "claimed from the coordinator")
         outcome = node.run()
     except AgentSetupError as exc:
@@ -65,7 +65,7 @@ def add_agent_options(p: argparse.ArgumentParser) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m agents.process --run-id R --id I --connect E``: the lean entry `run` uses."""
+    """``python -m etswarm.agents.process --run-id R --id I --connect E``: the lean entry `run` uses."""
     parser = argparse.ArgumentParser(prog="etswarm agent")
     add_agent_options(parser)
     args = parser.parse_args(argv)

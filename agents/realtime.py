@@ -20,7 +20,7 @@ Rules (docs/design.md, real time; section 7, faults):
 4. At its crash time the agent reports and waits for the coordinator's ``kill`` (bounded);
    then it dies. At the horizon it finishes and reports by itself (``control`` stop changes
    nothing): a run started completes without the coordinator.
-5. Every reading of time and every wait is the injected clock's (:mod:`bus.clock`).
+5. Every reading of time and every wait is the injected clock's (:mod:`etswarm.bus.clock`).
 """
 
 from __future__ import annotations
@@ -29,11 +29,11 @@ import contextlib
 import math
 import threading
 
-from agents.driver import AgentSetupError, Driver, DriverContext, Timing
-from agents.runtime import CopyOutcome
-from bus.clock import ClockKind, Wake
-from bus.plan import EventKind
-from bus.wire import Control, Grant, State
+from etswarm.agents.driver import AgentSetupError, Driver, DriverContext, Timing
+from etswarm.agents.runtime import CopyOutcome
+from etswarm.bus.clock import ClockKind, Wake
+from etswarm.bus.plan import EventKind
+from etswarm.bus.wire import Control, Grant, State
 
 KILL_WAIT_S = 5.0  # how long a crashed agent waits for the coordinator to hold its report
 

@@ -7,7 +7,7 @@ import bisect
 import itertools
 from typing import ClassVar
 
-from agents.config import Vector
+from etswarm.agents.config import Vector
 
 FlowPoint = tuple[float, Vector, Vector]  # (t, x, s = sat(u_hat)) at an input change
 

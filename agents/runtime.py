@@ -4,10 +4,10 @@ The exact clock (``simulate``) and the agent shells drive this same object, so t
 apply the same copies at the same times (docs/design.md); the core and the law never know
 about faults. Rules:
 
-1. A neighbour's copy goes through the inbox first (:mod:`faults.inbox`): dropped, held, or
+1. A neighbour's copy goes through the inbox first (:mod:`etswarm.faults.inbox`): dropped, held, or
    applied at once at the time the caller gives.
 2. The plan is the earliest of the core's own firing and the inbox's next held delivery, in
-   the sequencer's form :class:`bus.plan.Plan`; a delivery before a firing at one
+   the sequencer's form :class:`etswarm.bus.plan.Plan`; a delivery before a firing at one
    sim time.
 3. A granted delivery applies the held copy at its apply time, unless it is stale.
 4. A crash finishes the core at the crash time; the agent does nothing after.
@@ -18,10 +18,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from enum import StrEnum
 
-from agents.core import AgentCore, Broadcast
-from agents.report import AgentReport
-from bus.plan import EventKind, Plan, fire_plan
-from faults.inbox import Fates, HeldCopy, Inbox, LinkCounts
+from etswarm.agents.core import AgentCore, Broadcast
+from etswarm.agents.report import AgentReport
+from etswarm.bus.plan import EventKind, Plan, fire_plan
+from etswarm.faults.inbox import Fates, HeldCopy, Inbox, LinkCounts
 
 
 class CopyOutcome(StrEnum):

@@ -1,20 +1,20 @@
-"""The one mapping between an agent's report (:class:`agents.core.AgentReport`) and its summary
-message on the wire (:class:`bus.messages.SummaryMsg`): the report's fields travel by name.
+"""The one mapping between an agent's report (:class:`etswarm.agents.core.AgentReport`) and its summary
+message on the wire (:class:`etswarm.bus.messages.SummaryMsg`): the report's fields travel by name.
 
 The agent builds the message's fields without the model (an agent process imports no pydantic,
-:mod:`bus.wire`); the coordinator validates them as a ``SummaryMsg`` (a test holds
-:data:`bus.wire.SUMMARY_FIELDS` to the model's fields and defaults).
+:mod:`etswarm.bus.wire`); the coordinator validates them as a ``SummaryMsg`` (a test holds
+:data:`etswarm.bus.wire.SUMMARY_FIELDS` to the model's fields and defaults).
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from agents.report import AgentReport
-from bus.wire import REQUIRED, SUMMARY_FIELDS
+from etswarm.agents.report import AgentReport
+from etswarm.bus.wire import REQUIRED, SUMMARY_FIELDS
 
 if TYPE_CHECKING:
-    from bus.messages import SummaryMsg
+    from etswarm.bus.messages import SummaryMsg
 
 # Every field of the report but the agent, whose id is the summary's key, never a payload field.
 REPORT_FIELDS = tuple(name for name in AgentReport.FIELDS if name != "agent")

@@ -1,7 +1,7 @@
 """The agent's virtual-clock driver: state -> plan, grant -> fire, deliver or crash.
 
 Rules (what the driver does with each message of the steps; the law is in the core, the
-fault layer in :class:`agents.runtime.AgentRuntime`):
+fault layer in :class:`etswarm.agents.runtime.AgentRuntime`):
 
 1. At the start, broadcast x(0) (seq 1, t = 0). Once every neighbour's initial broadcast is
    in, begin and publish the first plan (cause ``start``).
@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import math
 
-from agents.driver import Driver, DriverContext
-from agents.runtime import CopyOutcome
-from bus.answers import encode_answer
-from bus.clock import ClockKind
-from bus.plan import Cause, EventKind
-from bus.wire import Control, Grant, State
+from etswarm.agents.driver import Driver, DriverContext
+from etswarm.agents.runtime import CopyOutcome
+from etswarm.bus.answers import encode_answer
+from etswarm.bus.clock import ClockKind
+from etswarm.bus.plan import Cause, EventKind
+from etswarm.bus.wire import Control, Grant, State
 
 
 class VirtualAgent(Driver):

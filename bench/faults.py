@@ -21,13 +21,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from coordinator.simulate import simulate  # noqa: E402
-from coordinator.summary import build_summary  # noqa: E402
-from faults.parse import build_plan  # noqa: E402
-from faults.plan import FaultPlan  # noqa: E402
+from etswarm.coordinator.simulate import simulate  # noqa: E402
+from etswarm.coordinator.summary import build_summary  # noqa: E402
+from etswarm.faults.parse import build_plan  # noqa: E402
+from etswarm.faults.plan import FaultPlan  # noqa: E402
+from etswarm.topology import Topology, load_topology  # noqa: E402
+from etswarm.topology.initial import initial_states  # noqa: E402
 from tests.procs import CliFailed, run_json  # noqa: E402
-from topology import Topology, load_topology  # noqa: E402
-from topology.initial import initial_states  # noqa: E402
 
 DROPS = (0.0, 0.1, 0.3, 0.5, 0.8)
 DELAYS = (0.0, 0.01, 0.05, 0.1)

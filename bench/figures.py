@@ -1,7 +1,7 @@
 """Benchmark of the figures: render time and pixel size of each at n = 10, 100 and 1000.
 
 For each size, one exact-clock run (random-N, short horizon) with its traces, then the figures'
-data (recorder.figure_data) and each figure drawn from it, best of ``--repeats`` (this machine is
+data (etswarm.recorder.figure_data) and each figure drawn from it, best of ``--repeats`` (this machine is
 shared: the slower rounds measure the neighbours). timing.png, which only real-time runs have, is
 drawn from synthetic samples, one per broadcast, so that "all figures" is all four. Targets:
 every image under 4 million pixels, all figures of n = 1000 (data included) under 10 s. Prints
@@ -22,13 +22,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
-from coordinator.simulate import simulate
-from coordinator.summary import build_summary
-from recorder import plots
-from recorder.figure_data import FigureData, figure_data
-from recorder.plots_base import MAX_PIXELS
-from topology import load_topology
-from topology.initial import initial_states
+from etswarm.coordinator.simulate import simulate
+from etswarm.coordinator.summary import build_summary
+from etswarm.recorder import plots
+from etswarm.recorder.figure_data import FigureData, figure_data
+from etswarm.recorder.plots_base import MAX_PIXELS
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 
 SIZES = ((10, 2.0), (100, 2.0), (1000, 1.0))
 TOTAL_TARGET_S = 10.0  # all figures at n = 1000, data included

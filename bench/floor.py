@@ -3,8 +3,8 @@
 A virtual-clock event is a grant to the agent that fires, its broadcast to its neighbours, and a
 plan from it and from each neighbour to the coordinator, the recorder taking a copy of every one.
 This benchmark sends exactly those messages, of the real messages' sizes, on the keys and
-through the zenoh settings of a run (`bus.session`, `bus.transport.ZenohBus`), between the same
-processes (a launcher embedding the router and the coordinator, one client process per agent, a
+through the zenoh settings of a run (`etswarm.bus.session`, `etswarm.bus.transport.ZenohBus`), between
+the same processes (a launcher embedding the router and the coordinator, one client process per agent, a
 recorder draining a FIFO every 5 ms), for the firings of the real run (``simulate`` of the same
 topology and x0, in order). The handlers only publish: no decoding, no law, no checks, no
 sequencer, no recording. What the swarm spends per event there is what zenoh, its binding and
@@ -41,9 +41,9 @@ sys.path.insert(0, str(ROOT))
 
 import msgpack  # noqa: E402
 
-from bus.session import free_tcp_endpoint, open_session  # noqa: E402
-from bus.transport import ZenohBus  # noqa: E402
-from bus.wire import encode_grant, encode_plan, encode_state  # noqa: E402
+from etswarm.bus.session import free_tcp_endpoint, open_session  # noqa: E402
+from etswarm.bus.transport import ZenohBus  # noqa: E402
+from etswarm.bus.wire import encode_grant, encode_plan, encode_state  # noqa: E402
 
 PREFIX = "etswarm/floor"
 WAIT_S = 120.0  # every wait is bounded
@@ -119,9 +119,9 @@ Sent = tuple[str, int, float]  # a broadcast of the exact run: agent, seq, t
 def exact_run(topology_name: str, t_end: float) -> tuple[list[str], list[list[str]], list[Sent]]:
     """The agents, their neighbours and the exact run's broadcasts in order, each (agent, seq, t)
     (``simulate``, x0 seed 0): the run both floors replay."""
-    from coordinator.simulate import simulate
-    from topology import load_topology
-    from topology.initial import initial_states
+    from etswarm.coordinator.simulate import simulate
+    from etswarm.topology import load_topology
+    from etswarm.topology.initial import initial_states
 
     topo = load_topology(topology_name, {"horizon": t_end})
     result = simulate(topo, initial_states(topo, 0))
@@ -248,7 +248,7 @@ def real_run(topology_name: str, t_end: float, *extra: str) -> dict[str, Any]:
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        argv = [sys.executable, "-m", "cli.main", "run", topology_name, "--x0-seed", "0",
+        argv = [sys.executable, "-m", "etswarm.cli.main", "run", topology_name, "--x0-seed", "0",
                 "--t-end", str(t_end), "--out", f"{tmp}/o", "--listen", free_tcp_endpoint(),
                 "--json", *extra]  # fmt: skip
         out = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=1800)
@@ -263,7 +263,7 @@ def _start_t0(recording: Path) -> float:
     """The wall time t0 of a recorded run's start message (0 on the virtual clock, which has none)."""
     from mcap.reader import make_reader
 
-    from recorder.topics import CONTROL
+    from etswarm.recorder.topics import CONTROL
 
     with recording.open("rb") as f:
         for _, _, message in make_reader(f).iter_messages(topics=[CONTROL]):

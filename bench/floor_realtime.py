@@ -19,9 +19,9 @@ from typing import Any
 import msgpack
 from floor import PREFIX, STATE, WAIT_S, FloorSwarm, exact_run, median_of, real_run, side_by_side
 
-from bus.clock import Wake
-from bus.session import open_session
-from bus.transport import ZenohBus
+from etswarm.bus.clock import Wake
+from etswarm.bus.session import open_session
+from etswarm.bus.transport import ZenohBus
 
 
 class BusySampler:
@@ -52,7 +52,7 @@ class BusySampler:
 
 def rt_agent(endpoint: str, me: str, neighbours: list[str], times_file: str) -> None:
     """Publish a broadcast at each of this agent's trigger times (speed 1); ignore every copy."""
-    from agents.realtime import lower_timer_slack
+    from etswarm.agents.realtime import lower_timer_slack
 
     lower_timer_slack()  # as a real-time agent does
     times = json.loads(Path(times_file).read_text())[me]

@@ -34,13 +34,16 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bus.session import free_tcp_endpoint  # noqa: E402
+from etswarm.bus.session import free_tcp_endpoint  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "bench"))
+from trees import cli, code_for  # noqa: E402
 
 SIMULATE = """
 import hashlib, json, sys, time, gc
-from coordinator.simulate import simulate
-from topology import load_topology
-from topology.initial import initial_states
+from etswarm.coordinator.simulate import simulate
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 t = load_topology("random-1000-1", {"horizon": 0.3})
 x0 = initial_states(t, 0)
 best = float("inf")
@@ -59,8 +62,8 @@ def _python(tree: Path, code: str, *args: str, pure: bool = False) -> dict[str, 
     env = {k: v for k, v in os.environ.items() if k != "ETSWARM_PURE"}
     if pure:
         env["ETSWARM_PURE"] = "1"
-    out = subprocess.run([sys.executable, "-c", code, *args], cwd=tree, env=env, capture_output=True,
-                         text=True, timeout=1800, check=True)  # fmt: skip
+    argv = [sys.executable, "-c", code_for(tree, code), *args]
+    out = subprocess.run(argv, cwd=tree, env=env, capture_output=True, text=True, timeout=1800, check=True)
     result: dict[str, Any] = json.loads(out.stdout)
     return result
 
@@ -93,7 +96,7 @@ def pingpong_figures(trees: dict[str, Path], count: int, repeats: int) -> dict[s
 
 def _run(tree: Path, name: str, *extra: str) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
-        argv = [sys.executable, "-m", "cli.main", "run", name, "--x0-seed", "0", "--out", f"{tmp}/o",
+        argv = [*cli(tree), "run", name, "--x0-seed", "0", "--out", f"{tmp}/o",
                 "--listen", free_tcp_endpoint(), "--json", *extra]  # fmt: skip
         out = subprocess.run(argv, cwd=tree, capture_output=True, text=True, timeout=1800)
         if out.returncode != 0:

@@ -18,8 +18,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bus.session import free_tcp_endpoint, open_session
-from bus.transport import ZenohBus
+from etswarm.bus.session import free_tcp_endpoint, open_session
+from etswarm.bus.transport import ZenohBus
 
 
 def pong(endpoint: str) -> None:

@@ -26,12 +26,12 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bus.session import free_tcp_endpoint  # noqa: E402
-from coordinator.simulate import simulate  # noqa: E402
-from coordinator.summary import build_summary  # noqa: E402
+from etswarm.bus.session import free_tcp_endpoint  # noqa: E402
+from etswarm.coordinator.simulate import simulate  # noqa: E402
+from etswarm.coordinator.summary import build_summary  # noqa: E402
+from etswarm.topology import load_topology  # noqa: E402
+from etswarm.topology.initial import initial_states  # noqa: E402
 from tests.procs import run_json  # noqa: E402
-from topology import load_topology  # noqa: E402
-from topology.initial import initial_states  # noqa: E402
 
 
 def run(name: str, out: Path, *extra: str) -> dict[str, Any]:
@@ -67,7 +67,7 @@ def idle_agent_cpu(tmp: Path) -> float:
     x0 = tmp / "zero.json"
     x0.write_text(json.dumps({a: [0.0, 0.0, 0.0] for a in "12345"}))
     run_id = f"idle{os.getpid()}"
-    argv = [sys.executable, "-m", "cli.main", "run", "paper-g1", "--clock", "realtime", "--x0",
+    argv = [sys.executable, "-m", "etswarm.cli.main", "run", "paper-g1", "--clock", "realtime", "--x0",
             str(x0), "--t-end", "12", "--run-id", run_id, "--out", str(tmp / "idle"),
             "--listen", free_tcp_endpoint()]  # fmt: skip
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -88,7 +88,7 @@ def _is_agent(pid: int, run_id: str) -> bool:
         cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
     except OSError:
         return False
-    return b"agents.process" in cmd and run_id.encode() in cmd
+    return b"etswarm.agents.process" in cmd and run_id.encode() in cmd
 
 
 def plot(results: dict[int, dict[str, Any]], out: Path) -> None:

@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from pingpong import ping  # noqa: E402
 
-from bus.session import free_tcp_endpoint  # noqa: E402
+from etswarm.bus.session import free_tcp_endpoint  # noqa: E402
 from tests.helpers import exact_trigger_times  # noqa: E402
 from tests.procs import run_json  # noqa: E402
 

@@ -41,10 +41,10 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bus.session import free_tcp_endpoint  # noqa: E402
+from etswarm.bus.session import free_tcp_endpoint  # noqa: E402
 from tests.helpers import exact_trigger_times  # noqa: E402
 
-CLI = [sys.executable, "-m", "cli.main"]
+CLI = [sys.executable, "-m", "etswarm.cli.main"]
 TARGET_JOIN_S, TARGET_PSS_GIB, TARGET_PRIVATE_MIB = 120.0, 12.0, 12.0
 
 
@@ -70,7 +70,7 @@ def memory_kb(pid: int) -> tuple[int, int, bool] | None:
             fields = {k: int(v.split()[0]) for k, v in (line.split(":", 1) for line in f if ":" in line)
                       if v.strip().endswith("kB")}  # fmt: skip
         with open(f"/proc/{pid}/cmdline", "rb") as f:
-            agent = b"agents.process" in f.read()
+            agent = b"etswarm.agents.process" in f.read()
     except (OSError, ValueError):
         return None
     return fields.get("Pss", 0), fields.get("Private_Clean", 0) + fields.get("Private_Dirty", 0), agent

@@ -12,11 +12,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bus.native import status
-from coordinator.simulate import simulate
+from etswarm.bus.native import status
+from etswarm.coordinator.simulate import simulate
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 from tests.test_simulate import _brute_force
-from topology import load_topology
-from topology.initial import initial_states
 
 
 def events_per_second(n: int, horizon: float, repeats: int) -> tuple[float, int, float]:

@@ -1,5 +1,5 @@
 """Key expressions, wire messages, zenoh session configuration and fault injection."""
 
-from bus.native import extend
+from etswarm.bus.native import extend
 
-extend(__path__, "bus")  # the compiled wire codec, keys and plans, when current (bus/native.py)
+extend(__path__, __name__)  # the compiled wire codec, keys and plans, when current (bus/native.py)

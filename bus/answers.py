@@ -1,6 +1,6 @@
-"""The plan's codec: :mod:`bus.plan`'s vocabulary on the wire, by id where the plan has ranks.
+"""The plan's codec: :mod:`etswarm.bus.plan`'s vocabulary on the wire, by id where the plan has ranks.
 
-An agent's answer (:func:`encode_answer`) is a ``PlanMsg`` of :mod:`bus.wire`; the coordinator
+An agent's answer (:func:`encode_answer`) is a ``PlanMsg`` of :mod:`etswarm.bus.wire`; the coordinator
 reads it back into a tag and a plan by rank (:func:`decode_answer`). Compiled with the kernel.
 """
 
@@ -9,8 +9,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Final
 
-from bus.plan import Cause, EventKind, Plan, Tag
-from bus.wire import Answer, encode_plan
+from etswarm.bus.plan import Cause, EventKind, Plan, Tag
+from etswarm.bus.wire import Answer, encode_plan
 
 # A tag and a plan are made per answer: tuple.__new__ skips NamedTuple's __new__, a Python frame.
 _new_tuple: Final = tuple.__new__

@@ -1,4 +1,4 @@
-"""What runs on zenoh's threads for every message a :class:`bus.transport.ZenohBus` receives.
+"""What runs on zenoh's threads for every message a :class:`etswarm.bus.transport.ZenohBus` receives.
 
 Compiled with the kernel (``bus/native.py``): one interpreted frame less per message in every
 process, and the recorder's drain loop in C (issue 17). zenoh's objects are typed ``Any`` here:
@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from bus.threadstate import pin_thread
+from etswarm.bus.threadstate import pin_thread
 
 Handler = Callable[[str, bytes], None]
 Received = tuple[str, bytes, int]  # key, payload, receive time (ns since the epoch)

@@ -14,8 +14,8 @@ from typing import Annotated, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from bus.answers import decode_answer, encode_answer
-from bus.wire import (
+from etswarm.bus.answers import decode_answer, encode_answer
+from etswarm.bus.wire import (
     MAX_COUNT,
     MAX_ID,
     MAX_LOG_LINES,
@@ -33,7 +33,7 @@ from bus.wire import (
     unpack_map,
 )
 
-__all__ = [  # the models, and what the rest of the project takes from bus.wire through here
+__all__ = [  # the models, and what the rest of the project takes from etswarm.bus.wire through here
     "MAX_ID", "MAX_LOG_LINES", "MAX_LOG_TEXT", "MAX_PAYLOAD", "MAX_SEQ", "MAX_VECTOR", "MAX_WALL",
     "AgentCheck", "BadMessage", "ControlMsg", "FaultMsg", "GrantMsg", "LogMsg", "PlanMsg", "ReportMsg",
     "StateMsg", "SummaryMsg", "WireMessage", "decode", "decode_answer", "decode_obj", "encode",
@@ -54,7 +54,7 @@ class WireMessage(BaseModel):
 
 class _Hot(WireMessage):
     # The hot messages are strict (an int is never a bool, a float or a string): the lean codec
-    # (bus.wire) decodes them to the same verdict without pydantic.
+    # (etswarm.bus.wire) decodes them to the same verdict without pydantic.
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
@@ -163,7 +163,7 @@ class _Strict(WireMessage):
 
 class LogMsg(_Strict):
     """A line of an agent's log on ``agent/<id>/log`` (the key names the agent): its sim time
-    (None: before the start), its level and its text (encoded by :func:`bus.wire.encode_log`)."""
+    (None: before the start), its level and its text (encoded by :func:`etswarm.bus.wire.encode_log`)."""
 
     t: float | None = Field(ge=0.0)
     level: Literal["info", "warning", "error"]

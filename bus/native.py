@@ -16,44 +16,46 @@ from functools import cache
 from pathlib import Path
 
 COMPILED = (
-    "agents.law",
-    "agents.vectors",
-    "agents.acceptance",
-    "agents.config",
-    "agents.report",
-    "agents.core",
-    "agents.runtime",
-    "agents.driver",
-    "agents.virtual",
-    "agents.realtime",
-    "agents.node",
-    "bus.clock",
-    "bus.delivery",
-    "bus.wire",
-    "bus.answers",
-    "bus.keys",
-    "bus.plan",
-    "faults.inbox",
-    "recorder.node",
-    "recorder.timeline",
-    "recorder.live",
-    "recorder.mcap_writer",
-    "recorder.topics",
-    "recorder.derived",
-    "coordinator.guard",
-    "coordinator.virtual",
-    "coordinator.sequencer",
-    "coordinator.simulate",
+    "etswarm.agents.law",
+    "etswarm.agents.vectors",
+    "etswarm.agents.acceptance",
+    "etswarm.agents.config",
+    "etswarm.agents.report",
+    "etswarm.agents.core",
+    "etswarm.agents.runtime",
+    "etswarm.agents.driver",
+    "etswarm.agents.virtual",
+    "etswarm.agents.realtime",
+    "etswarm.agents.node",
+    "etswarm.bus.clock",
+    "etswarm.bus.delivery",
+    "etswarm.bus.wire",
+    "etswarm.bus.answers",
+    "etswarm.bus.keys",
+    "etswarm.bus.plan",
+    "etswarm.faults.inbox",
+    "etswarm.recorder.node",
+    "etswarm.recorder.timeline",
+    "etswarm.recorder.live",
+    "etswarm.recorder.mcap_writer",
+    "etswarm.recorder.topics",
+    "etswarm.recorder.derived",
+    "etswarm.coordinator.guard",
+    "etswarm.coordinator.virtual",
+    "etswarm.coordinator.sequencer",
+    "etswarm.coordinator.simulate",
 )
 # Plain C extensions built beside them: module -> its C source (both kinds share the stamp)
-C_EXTENSIONS = {"bus._threadstate": "bus/threadstate.c"}
-ROOT = Path(__file__).resolve().parents[1]
+C_EXTENSIONS = {"etswarm.bus._threadstate": "etswarm/bus/threadstate.c"}
+# The folder holding the etswarm package (not resolved: in a checkout etswarm/bus is a link to bus/,
+# and the sources are named through the package, as mypyc names the modules).
+ROOT = Path(__file__).parents[2]
 NATIVE_DIR = ROOT / "native"
 STAMP_FILE = NATIVE_DIR / "sources.txt"
 
 
 def source_of(module: str) -> Path:
-    """The source file of a compiled module."""
+    """The source file of a compiled module (``etswarm.agents.law`` -> ``etswarm/agents/law.py``)."""
     return ROOT / (module.replace(".", "/") + ".py")
 
 
@@ -85,7 +87,8 @@ def status() -> str:
 
 
 def extend(path: list[str], package: str) -> None:
-    """Put ``native/<package>`` ahead of ``package``'s own folder in its ``__path__`` when current."""
-    folder = NATIVE_DIR / package
+    """Put ``native/<package as a path>`` ahead of ``package``'s own folder in its ``__path__`` when
+    current (``package`` is the package's ``__name__``, e.g. ``etswarm.agents``)."""
+    folder = NATIVE_DIR.joinpath(*package.split("."))
     if status() == "compiled" and folder.is_dir():
         path.insert(0, str(folder))

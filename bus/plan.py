@@ -1,8 +1,8 @@
 """The vocabulary of the next-event steps, shared by the agents and the sequencer, and its codec.
 
-Pure (no wire, no clock): the sequencer (:mod:`coordinator.sequencer`), every agent driver and
-the exact clock speak it; its wire form is :func:`bus.answers.encode_answer` and
-:func:`bus.answers.decode_answer`, nowhere else.
+Pure (no wire, no clock): the sequencer (:mod:`etswarm.coordinator.sequencer`), every agent driver and
+the exact clock speak it; its wire form is :func:`etswarm.bus.answers.encode_answer` and
+:func:`etswarm.bus.answers.decode_answer`, nowhere else.
 
 - An agent's **plan** is its next event: ``Plan(t, kind, sender, seq)``, a firing
   (``EventKind.FIRE``, sender -1, seq 0) or the delivery of a held copy

@@ -16,9 +16,9 @@ from typing import TYPE_CHECKING, Any, Literal
 if TYPE_CHECKING:
     import zenoh
 
-    from bus.transport import ZenohBus
+    from etswarm.bus.transport import ZenohBus
 
-Credentials = dict[str, Any]  # a credentials document as zenoh reads it (security.credentials)
+Credentials = dict[str, Any]  # a credentials document as zenoh reads it (etswarm.security.credentials)
 
 Mode = Literal["router", "peer", "client"]
 
@@ -36,7 +36,7 @@ def session_config(
     credentials: Credentials | None = None,
 ) -> zenoh.Config:
     """A ``zenoh.Config`` for ``mode`` with the given endpoints and scouting off; with
-    ``credentials`` (:mod:`security.credentials`: a member's user and password, or the router's user
+    ``credentials`` (:mod:`etswarm.security.credentials`: a member's user and password, or the router's user
     dictionary and access control)."""
     import zenoh
 
@@ -120,8 +120,8 @@ def zenoh_error_text(exc: BaseException) -> str:
 
 
 def connect_bus(connect: str, timeout_s: float, credentials: Credentials | None = None) -> ZenohBus:
-    """A :class:`bus.transport.ZenohBus` on a client session to the router at ``connect``."""
-    from bus.transport import ZenohBus
+    """A :class:`etswarm.bus.transport.ZenohBus` on a client session to the router at ``connect``."""
+    from etswarm.bus.transport import ZenohBus
 
     try:
         session = open_session(

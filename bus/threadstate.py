@@ -18,7 +18,7 @@ def _unpinned() -> None:
 
 def _pinner() -> Callable[[], None]:
     try:
-        from bus._threadstate import pin  # native/bus, only while the build is current
+        from etswarm.bus._threadstate import pin  # native/bus, only while the build is current
     except ImportError:
         return _unpinned
     return pin

@@ -2,7 +2,7 @@
 
 ``ZenohBus`` is the real one; ``MemoryBus`` delivers in-process with the same semantics (tests
 replace the network with it). Faults are not a bus: the receiver's inbox
-(:mod:`faults.inbox`) decides each copy's fate after the bus delivered it. Handlers run on the
+(:mod:`etswarm.faults.inbox`) decides each copy's fate after the bus delivered it. Handlers run on the
 bus's threads: they must be short (the shells take their own lock and never block there).
 """
 
@@ -14,9 +14,9 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Protocol
 
-from bus.delivery import Handler, Publishers, Received, drain_fifo, sample_callback
-from bus.keys import key_matches
-from bus.threadstate import pin_thread
+from etswarm.bus.delivery import Handler, Publishers, Received, drain_fifo, sample_callback
+from etswarm.bus.keys import key_matches
+from etswarm.bus.threadstate import pin_thread
 
 if TYPE_CHECKING:
     import zenoh
@@ -223,7 +223,7 @@ class MemoryNode:
 
 
 class ZenohBus:
-    """A :class:`Bus` over a zenoh session (opened by :func:`bus.session.open_session`)."""
+    """A :class:`Bus` over a zenoh session (opened by :func:`etswarm.bus.session.open_session`)."""
 
     def __init__(self, session: zenoh.Session) -> None:
         import zenoh

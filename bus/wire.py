@@ -5,7 +5,7 @@ broadcasts, plans, fault records, log lines and summary, and the coordinator dec
 this module is all they need of the wire, so that an agent process imports neither pydantic nor
 the models (about 11 MiB and 120 ms of start-up per process, measured in docs/architecture.md).
 
-The contract stays :mod:`bus.messages`' models (they also give the recording's schemas): the
+The contract stays :mod:`etswarm.bus.messages`' models (they also give the recording's schemas): the
 decoders here accept exactly what ``decode(StateMsg | PlanMsg | GrantMsg | ControlMsg, ...)``
 accepts, with the same values and the same one-line refusal, word for word
 (tests/test_wire_lean.py holds the two to one verdict, on drawn and on edge inputs).
@@ -30,7 +30,7 @@ from typing import Any, Final, NamedTuple
 import msgpack
 
 # Bounds at the edge. A seq fits the MCAP record's 32-bit sequence field; an x_hat has at most
-# the largest dimension a topology may have (topology.limits.MAX_DIMENSION).
+# the largest dimension a topology may have (etswarm.topology.limits.MAX_DIMENSION).
 MAX_SEQ = 2**32 - 1
 MAX_VECTOR = 64
 MAX_ID = 256
@@ -52,7 +52,7 @@ class BadMessage(ValueError):
 
 
 class State(NamedTuple):
-    """A decoded broadcast (:class:`bus.messages.StateMsg`)."""
+    """A decoded broadcast (:class:`etswarm.bus.messages.StateMsg`)."""
 
     seq: int
     t: float
@@ -61,7 +61,7 @@ class State(NamedTuple):
 
 
 class Grant(NamedTuple):
-    """A decoded grant (:class:`bus.messages.GrantMsg`)."""
+    """A decoded grant (:class:`etswarm.bus.messages.GrantMsg`)."""
 
     step: int
     agent: str
@@ -73,7 +73,7 @@ class Grant(NamedTuple):
 
 
 class Control(NamedTuple):
-    """A decoded control message (:class:`bus.messages.ControlMsg`)."""
+    """A decoded control message (:class:`etswarm.bus.messages.ControlMsg`)."""
 
     kind: str
     t_end: float
@@ -83,7 +83,7 @@ class Control(NamedTuple):
 
 
 class Answer(NamedTuple):
-    """A decoded plan (:class:`bus.messages.PlanMsg`)."""
+    """A decoded plan (:class:`etswarm.bus.messages.PlanMsg`)."""
 
     cause: str
     cause_agent: str | None
@@ -321,7 +321,8 @@ def decode_plan(payload: bytes) -> Answer:
 
 # -- the encoders: the models' fields, in their order, without building a model -------------------
 def encode_state(seq: int, t: float, x_hat: list[float], wall: float) -> bytes:
-    """msgpack of a :class:`bus.messages.StateMsg` from its fields: the hot path of every broadcast."""
+    """msgpack of a :class:`etswarm.bus.messages.StateMsg` from its fields: the hot path of every
+    broadcast."""
     out: bytes = _pack({"seq": seq, "t": t, "x_hat": x_hat, "wall": wall})
     return out
 
@@ -330,7 +331,7 @@ def encode_plan(
     cause: str, cause_agent: str | None, cause_seq: int, t_next: float | None, next_kind: str | None,
     next_sender: str | None, next_seq: int, wall: float,
 ) -> bytes:  # fmt: skip
-    """msgpack of a :class:`bus.messages.PlanMsg` from its fields (the hot path of every step)."""
+    """msgpack of a :class:`etswarm.bus.messages.PlanMsg` from its fields (the hot path of every step)."""
     out: bytes = _pack(
         {"cause": cause, "cause_agent": cause_agent, "cause_seq": cause_seq, "t_next": t_next,
          "next_kind": next_kind, "next_sender": next_sender, "next_seq": next_seq, "wall": wall}
@@ -341,7 +342,7 @@ def encode_plan(
 def encode_grant(
     step: int, agent: str, kind: str, t: float, seq: int, sender: str | None, wall: float
 ) -> bytes:
-    """msgpack of a :class:`bus.messages.GrantMsg` from its fields (the coordinator's hot path)."""
+    """msgpack of a :class:`etswarm.bus.messages.GrantMsg` from its fields (the coordinator's hot path)."""
     out: bytes = _pack(
         {"step": step, "agent": agent, "kind": kind, "t": t, "seq": seq, "sender": sender, "wall": wall}
     )
@@ -351,17 +352,17 @@ def encode_grant(
 def encode_fault(
     kind: str, sender: str | None, seq: int, t: float, t_apply: float | None, wall: float
 ) -> bytes:
-    """msgpack of a :class:`bus.messages.FaultMsg` from its fields."""
+    """msgpack of a :class:`etswarm.bus.messages.FaultMsg` from its fields."""
     return encode_obj({"kind": kind, "sender": sender, "seq": seq, "t": t, "t_apply": t_apply, "wall": wall})
 
 
 def encode_log(t: float | None, level: str, text: str) -> bytes:
-    """msgpack of a :class:`bus.messages.LogMsg` (a line of an agent's log), cut to MAX_LOG_TEXT."""
+    """msgpack of a :class:`etswarm.bus.messages.LogMsg` (a line of an agent's log), cut to MAX_LOG_TEXT."""
     return encode_obj({"t": t, "level": level, "text": text[:MAX_LOG_TEXT]})
 
 
-# Every field of a summary (:class:`bus.messages.SummaryMsg`), in its order, with its default
-# (REQUIRED: none); the agent fills them in (agents.summary), the coordinator validates the model.
+# Every field of a summary (:class:`etswarm.bus.messages.SummaryMsg`), in its order, with its default
+# (REQUIRED: none); the agent fills them in (etswarm.agents.summary), the coordinator validates the model.
 REQUIRED: Any = _MISSING
 SUMMARY_FIELDS: dict[str, Any] = {
     "pid": REQUIRED, "broadcasts": REQUIRED, "trigger_times": REQUIRED, "final_state": REQUIRED,

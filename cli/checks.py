@@ -1,5 +1,5 @@
 """Checks of command-line values that go into files, certificates and endpoints: each refuses
-with one line naming the value (a :class:`cli.options.UsageError`)."""
+with one line naming the value (a :class:`etswarm.cli.options.UsageError`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import re
 import socket
 from pathlib import Path
 
-from cli.options import UsageError
+from etswarm.cli.options import UsageError
 
 MAX_HOST = 253  # a DNS name, dots included
 _LABEL = re.compile(r"^(?!-)[A-Za-z0-9-]{1,63}(?<!-)$")
@@ -98,7 +98,7 @@ def listen_endpoint(option: str, endpoint: str) -> str:
 
 def check_wall(t_end: float, speed: float) -> None:
     """A real-time run's wall duration (t_end / speed) within the limit."""
-    from topology.limits import WALL_SECONDS
+    from etswarm.topology.limits import WALL_SECONDS
 
     limit = WALL_SECONDS.value()
     wall = t_end / speed

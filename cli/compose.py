@@ -1,5 +1,5 @@
 """`etswarm credentials ... --compose FILE`: the secure compose file of any topology
-(:mod:`security.compose` writes its text), with the paths in it relative to the file."""
+(:mod:`etswarm.security.compose` writes its text), with the paths in it relative to the file."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import shlex
 from collections.abc import Sequence
 from pathlib import Path
 
-from cli.options import UsageError
-from security.compose import MOUNT, compose_file, service_name_problem
+from etswarm.cli.options import UsageError
+from etswarm.security.compose import MOUNT, compose_file, service_name_problem
 
 
 def _relative(path: Path, base: Path) -> str:
@@ -24,7 +24,7 @@ def _relative(path: Path, base: Path) -> str:
 
 def compose_text(args: argparse.Namespace, agents: Sequence[str]) -> str:
     """The compose file for ``args`` (checked: one-line UsageError), before anything is written."""
-    from topology.load import is_builtin
+    from etswarm.topology.load import is_builtin
 
     where = f"--compose {args.compose}"
     if args.mount is not None and str(args.mount) != MOUNT:

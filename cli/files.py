@@ -25,10 +25,10 @@ from types import TracebackType
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from coordinator.summary import Summary
+    from etswarm.coordinator.summary import Summary
 
-from bus.data import JSONObject
-from cli.options import UsageError
+from etswarm.bus.data import JSONObject
+from etswarm.cli.options import UsageError
 
 # The files and folders a run leaves in its output folder (docs/design.md, Run summary).
 RUN_FILES = ("summary.json", "events.jsonl", "recording.mcap", "trajectories.png", "inputs.png",

@@ -17,11 +17,11 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from bus.data import JSONObject
+from etswarm.bus.data import JSONObject
 
 if TYPE_CHECKING:
-    from coordinator.summary import LinkRow
-    from recorder.mcap_io import Recording
+    from etswarm.coordinator.summary import LinkRow
+    from etswarm.recorder.mcap_io import Recording
 
 SMALL = 10  # up to this many agents, every topic and every agent's count
 BUSIEST = 5
@@ -30,8 +30,8 @@ _LEVELS = ("unknown", "debug", "info", "warning", "error", "fatal")  # foxglove.
 
 def recorded_links(rec: Recording) -> list[LinkRow] | None:
     """The links table as the agents' recorded summaries give it (None: not every summary)."""
-    from coordinator.simulate import link_rows
-    from topology.load import topology_from_document
+    from etswarm.coordinator.simulate import link_rows
+    from etswarm.topology.load import topology_from_document
 
     agents = rec.run["agents"]
     if not agents or any(a not in rec.summaries for a in agents):
@@ -44,7 +44,7 @@ def recorded_links(rec: Recording) -> list[LinkRow] | None:
 
 def recorded_timing(rec: Recording) -> JSONObject:
     """lateness_ms and delivery_delay_ms {p50, p99, max} from a real-time run's recorded summaries."""
-    from coordinator.summary import percentiles
+    from etswarm.coordinator.summary import percentiles
 
     if rec.run.get("clock") != "realtime":
         return {}
@@ -58,7 +58,7 @@ def recorded_timing(rec: Recording) -> JSONObject:
 def recount(rec: Recording) -> JSONObject:
     """The verification as the recorded messages give it: each agent's recorded seqs against
     the count in its recorded summary (the recorder's own proof, redone from the file)."""
-    from recorder.verify import verify_counts
+    from etswarm.recorder.verify import verify_counts
 
     agents = rec.run["agents"]
     seqs: dict[str, list[int]] = {a: [] for a in agents}
@@ -123,7 +123,7 @@ def _rows(rec: Recording, topics: dict[str, list[str]], duration: float) -> JSON
 
 def file_facts(rec: Recording) -> JSONObject:
     """What ``mcap info`` shows of the file, and which conventions it follows."""
-    from recorder.topics import group_of_topic
+    from etswarm.recorder.topics import group_of_topic
 
     first, last = rec.first_ns, rec.last_ns
     duration = (last - first) / 1e9 if first is not None and last is not None else 0.0

@@ -16,10 +16,10 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from bus.options import error_line
-from cli import members, network, recordings, run, simulate
-from cli.options import Failed, Parser, UsageError
-from topology.errors import TopologyError
+from etswarm.bus.options import error_line
+from etswarm.cli import members, network, recordings, run, simulate
+from etswarm.cli.options import Failed, Parser, UsageError
+from etswarm.topology.errors import TopologyError
 
 EXIT_USAGE = 2
 EXIT_FAILED = 1
@@ -39,7 +39,7 @@ def build_parser() -> Parser:
         ours = version("etswarm")
     except PackageNotFoundError:  # run from a source tree that was never installed
         ours = "unknown"
-    from bus.native import status
+    from etswarm.bus.native import status
 
     # The kernel's state says how fast the exact clock runs here (the results are the same).
     parser.add_argument("--version", action="version", version=f"etswarm {ours} (kernel: {status()})")

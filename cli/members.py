@@ -7,10 +7,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from agents.process import add_agent_options
-from bus.options import member_of
-from cli.options import UsageError, add_verbose
-from recorder.process import add_record_options
+from etswarm.agents.process import add_agent_options
+from etswarm.bus.options import member_of
+from etswarm.cli.options import UsageError, add_verbose
+from etswarm.recorder.process import add_record_options
 
 
 def add_parsers(sub: Any) -> None:
@@ -35,8 +35,8 @@ def add_parsers(sub: Any) -> None:
     )
     p.set_defaults(handler=cmd_router)
 
-    from coordinator.group import add_group_options
-    from recorder.live_server import add_live_options
+    from etswarm.coordinator.group import add_group_options
+    from etswarm.recorder.live_server import add_live_options
 
     p = sub.add_parser("agents", help="a group of agent processes on this host, started and ended together")
     add_group_options(p)
@@ -72,47 +72,47 @@ def add_parsers(sub: Any) -> None:
 
 
 def cmd_agent(args: argparse.Namespace) -> int:
-    from agents.process import agent_main
+    from etswarm.agents.process import agent_main
 
     m = member_of(args)
     return agent_main(m.run_id, args.id, m.connect, m.timeout, m.credentials)
 
 
 def cmd_agents(args: argparse.Namespace) -> int:
-    from cli.printing import GroupReport
-    from coordinator.group import group_main
+    from etswarm.cli.printing import GroupReport
+    from etswarm.coordinator.group import group_main
 
     if not args.rate > 0:
         raise UsageError(f"--rate {args.rate:g}: must be a positive number of starts a second")
     if args.count is not None and args.count < 1:
         raise UsageError(f"--count {args.count}: must be at least 1")
     spec = args.ids if args.count is None else args.count
-    return group_main(  # the report lines short at any size (cli.printing.GroupReport)
+    return group_main(  # the report lines short at any size (etswarm.cli.printing.GroupReport)
         args.run_id, args.connect, args.timeout, spec, args.logs, credentials=args.credentials,
         rate=args.rate, say=GroupReport(args.verbose),
     )  # fmt: skip
 
 
 def cmd_live(args: argparse.Namespace) -> int:
-    from recorder.live_server import live_main
+    from etswarm.recorder.live_server import live_main
 
     return live_main(args)
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from recorder.process import record_main
+    from etswarm.recorder.process import record_main
 
     m = member_of(args)
     return record_main(m.run_id, m.connect, args.out, m.timeout, m.credentials)
 
 
 def cmd_credentials(args: argparse.Namespace) -> int:
-    from cli.checks import check_mount, check_router_host, linked_hosts
-    from coordinator.launch import neighbour_ids
-    from security.credentials import CredentialsError, members
-    from security.ids import check_run_id
-    from security.write import write_credentials
-    from topology.load import load_topology
+    from etswarm.cli.checks import check_mount, check_router_host, linked_hosts
+    from etswarm.coordinator.launch import neighbour_ids
+    from etswarm.security.credentials import CredentialsError, members
+    from etswarm.security.ids import check_run_id
+    from etswarm.security.write import write_credentials
+    from etswarm.topology.load import load_topology
 
     try:
         check_run_id(args.run_id)
@@ -136,7 +136,7 @@ def cmd_credentials(args: argparse.Namespace) -> int:
     topology = load_topology(args.topology)
     compose = None
     if args.compose is not None:
-        from cli.compose import compose_text
+        from etswarm.cli.compose import compose_text
 
         compose = compose_text(args, topology.agents)
         mount = mount or Path("/run/secrets")
@@ -149,7 +149,7 @@ def cmd_credentials(args: argparse.Namespace) -> int:
     routers = "router.json5" if linked is None else f"router-1.json5 ... router-{len(linked)}.json5"
     print(f"wrote {args.out}/{routers} and the files of {count} members (mode 0600)")
     if compose is not None:
-        from cli.compose import write_compose
+        from etswarm.cli.compose import write_compose
 
         write_compose(args.compose, compose)
         print(f"wrote {args.compose}: {count} services and the router, each with only its own secrets")
@@ -160,9 +160,9 @@ def cmd_router(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from bus.session import open_session, zenoh_error_text
-    from cli.checks import listen_endpoint
-    from security.credentials import CredentialsError, loose_files, read_router
+    from etswarm.bus.session import open_session, zenoh_error_text
+    from etswarm.cli.checks import listen_endpoint
+    from etswarm.security.credentials import CredentialsError, loose_files, read_router
 
     listen = listen_endpoint("--listen", args.listen)
     try:
@@ -192,8 +192,8 @@ def cmd_router(args: argparse.Namespace) -> int:
 
 
 def router_count(text: str) -> int:
-    """An argparse type: a number of linked routers, from 2 to :data:`security.chain.MAX_ROUTERS`."""
-    from security.chain import MAX_ROUTERS
+    """An argparse type: a number of linked routers, from 2 to :data:`etswarm.security.chain.MAX_ROUTERS`."""
+    from etswarm.security.chain import MAX_ROUTERS
 
     if not (text.isdigit() and 2 <= int(text) <= MAX_ROUTERS):
         raise argparse.ArgumentTypeError(f"must be an integer from 2 to {MAX_ROUTERS}, got {text!r}")
@@ -202,8 +202,8 @@ def router_count(text: str) -> int:
 
 def check_links(path: Path, doc: dict[str, Any], connect: list[str]) -> None:
     """A secure router linked to others: only over TLS, with a linked router's file."""
-    from bus.session import kind_of
-    from security.chain import can_link
+    from etswarm.bus.session import kind_of
+    from etswarm.security.chain import can_link
 
     if kind_of(doc) != "tls":
         raise UsageError(
@@ -222,7 +222,7 @@ def check_links(path: Path, doc: dict[str, Any], connect: list[str]) -> None:
 
 def warn_loose(where: str, loose: list[str]) -> None:
     """One line on stderr if credentials files are readable or writable by others."""
-    from security.credentials import loose_warning
+    from etswarm.security.credentials import loose_warning
 
     line = loose_warning(where, loose)
     if line is not None:

@@ -7,10 +7,18 @@ import json
 from pathlib import Path
 from typing import Any
 
-from bus.options import seed
-from cli.files import write_atomic
-from cli.options import UsageError, add_json, add_topology, agent_count, degree, dimension, topology_of
-from cli.printing import print_check
+from etswarm.bus.options import seed
+from etswarm.cli.files import write_atomic
+from etswarm.cli.options import (
+    UsageError,
+    add_json,
+    add_topology,
+    agent_count,
+    degree,
+    dimension,
+    topology_of,
+)
+from etswarm.cli.printing import print_check
 
 
 def add_parsers(sub: Any) -> None:
@@ -29,7 +37,7 @@ def add_parsers(sub: Any) -> None:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from topology.report import check_report
+    from etswarm.topology.report import check_report
 
     rep = check_report(topology_of(args))
     if args.json:
@@ -42,8 +50,8 @@ def cmd_check(args: argparse.Namespace) -> int:
 def cmd_generate(args: argparse.Namespace) -> int:
     import yaml
 
-    from topology.generate import random_network_document
-    from topology.limits import VALUES
+    from etswarm.topology.generate import random_network_document
+    from etswarm.topology.limits import VALUES
 
     n, d = args.agents, args.dimension
     edges = min(round(args.degree * n / 2), n * (n - 1) // 2)

@@ -1,7 +1,7 @@
 """Option adders paired with translators that return typed objects (zenoh-python's habit).
 
 Each ``add_*`` puts a group of options on a parser; its translator turns the parsed arguments
-into what the library takes: a :class:`topology.model.Topology`, an (n, d) array of initial
+into what the library takes: a :class:`etswarm.topology.model.Topology`, an (n, d) array of initial
 states, a :class:`FaultOptions`. A bad value ends in one line through :class:`Parser`.
 """
 
@@ -13,15 +13,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
-from bus.clock import ClockKind
-from bus.data import JSONObject
-from bus.options import in_range, seed
-from topology.errors import TopologyError
-from topology.limits import MAX_DIMENSION
+from etswarm.bus.clock import ClockKind
+from etswarm.bus.data import JSONObject
+from etswarm.bus.options import in_range, seed
+from etswarm.topology.errors import TopologyError
+from etswarm.topology.limits import MAX_DIMENSION
 
 if TYPE_CHECKING:
-    from faults.plan import FaultPlan
-    from topology.model import Document, FloatArray, Topology
+    from etswarm.faults.plan import FaultPlan
+    from etswarm.topology.model import Document, FloatArray, Topology
 
 
 class UsageError(Exception):
@@ -54,7 +54,7 @@ silence = in_range(float, lambda v: 0 < v < math.inf, "a positive number of sim 
 
 def agent_count(text: str) -> int:
     """An argparse type: a number of agents from 2 to the agent limit."""
-    from topology.limits import AGENTS, max_agents
+    from etswarm.topology.limits import AGENTS, max_agents
 
     try:
         limit = max_agents()
@@ -95,14 +95,14 @@ def overrides(args: argparse.Namespace) -> JSONObject:
 
 
 def topology_of(args: argparse.Namespace) -> Topology:
-    from topology.load import load_topology
+    from etswarm.topology.load import load_topology
 
     return load_topology(args.topology, overrides(args))
 
 
 def topology_and_document(args: argparse.Namespace) -> tuple[Topology, Document]:
     """The topology and its effective document (what the recorder is given)."""
-    from topology.load import effective_document, load_document, topology_from_document
+    from etswarm.topology.load import effective_document, load_document, topology_from_document
 
     doc, label = load_document(args.topology)
     doc = effective_document(doc, overrides(args))
@@ -122,7 +122,7 @@ def add_initial_state(p: argparse.ArgumentParser) -> None:
 
 def initial_state_of(args: argparse.Namespace, topology: Topology) -> FloatArray:
     """Initial states of shape (n, d) from ``--x0 FILE`` or ``--x0-seed S`` (default seed 0)."""
-    from topology.initial import initial_states, load_initial_states
+    from etswarm.topology.initial import initial_states, load_initial_states
 
     if args.x0 is None:
         return initial_states(topology, 0 if args.x0_seed is None else args.x0_seed)
@@ -161,8 +161,8 @@ def add_faults(p: argparse.ArgumentParser) -> None:
 
 
 def faults_of(args: argparse.Namespace, topology: Topology, clock: ClockKind) -> FaultOptions:
-    from faults.parse import build_plan, load_fault_document
-    from faults.plan import FaultPlanError
+    from etswarm.faults.parse import build_plan, load_fault_document
+    from etswarm.faults.plan import FaultPlanError
 
     try:
         doc = None if args.faults is None else load_fault_document(args.faults)

@@ -12,12 +12,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from bus.data import JSONObject
+from etswarm.bus.data import JSONObject
 
 if TYPE_CHECKING:
     from rich.console import Console
 
-    from coordinator.summary import Summary
+    from etswarm.coordinator.summary import Summary
 
 SMALL = 10  # up to this many agents, a summary names each one
 BUSIEST = 5  # beyond, it names the busiest few

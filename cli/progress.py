@@ -74,7 +74,7 @@ class RunProgress:
 
     def step(self, t: float, broadcasts: int) -> None:
         """``progress(t, broadcasts)``: the sim time reached and the broadcasts so far (negative:
-        not known, ``coordinator.spec.BROADCASTS_UNSEEN``)."""
+        not known, ``etswarm.coordinator.spec.BROADCASTS_UNSEEN``)."""
         with self._lock:
             self._enter("steps")
             self._t, self._broadcasts = t, (broadcasts if broadcasts >= 0 else None)

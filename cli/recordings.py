@@ -1,6 +1,6 @@
 """`etswarm inspect` and `etswarm report`: what a recording holds, and its figures.
 
-A recording is read once, in bounded time and memory (:mod:`recorder.mcap_records`), and every
+A recording is read once, in bounded time and memory (:mod:`etswarm.recorder.mcap_records`), and every
 message the commands use is validated on reading with the wire's models. ``inspect`` recounts
 the broadcasts from the messages themselves and flags verification metadata that disagrees.
 """
@@ -11,12 +11,12 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from cli.files import Staging, check_out_dir
-from cli.options import Failed, UsageError, add_json, add_verbose
+from etswarm.cli.files import Staging, check_out_dir
+from etswarm.cli.options import Failed, UsageError, add_json, add_verbose
 
 if TYPE_CHECKING:
-    from faults.plan import FaultPlan
-    from recorder.mcap_io import Recording
+    from etswarm.faults.plan import FaultPlan
+    from etswarm.recorder.mcap_io import Recording
 
 def add_parsers(sub: Any) -> None:
     p = sub.add_parser("inspect", help="what a recording holds: topics, counts, faults, verification")
@@ -32,7 +32,7 @@ def add_parsers(sub: Any) -> None:
 
 
 def read_recording_or_fail(path: Path) -> Recording:
-    from recorder.mcap_io import RecordingError, read_recording
+    from etswarm.recorder.mcap_io import RecordingError, read_recording
 
     if not path.is_file():  # a FIFO or a device is never opened (a FIFO would block)
         raise UsageError(f"{path}: {'not a file' if path.exists() else 'no such file'}")
@@ -48,7 +48,7 @@ def read_recording_or_fail(path: Path) -> Recording:
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from cli.inspecting import inspect_info, json_text, print_inspect
+    from etswarm.cli.inspecting import inspect_info, json_text, print_inspect
 
     rec = read_recording_or_fail(args.recording)
     info, wrong = inspect_info(rec, args.recording)
@@ -66,7 +66,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from topology.limits import HORIZON
+    from etswarm.topology.limits import HORIZON
 
     check_out_dir(args.out)
     rec = read_recording_or_fail(args.recording)
@@ -87,8 +87,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def wrote_line(stage: Staging, out: Path) -> str:
     """``wrote A, B and C to OUT/``: exactly the files staged, in the order of a run's files."""
-    from cli.files import RUN_FILES
-    from cli.printing import and_list
+    from etswarm.cli.files import RUN_FILES
+    from etswarm.cli.printing import and_list
 
     names = sorted((p.name for p in stage.folder.iterdir()),
                    key=lambda n: (RUN_FILES.index(n) if n in RUN_FILES else len(RUN_FILES), n))  # fmt: skip
@@ -97,8 +97,8 @@ def wrote_line(stage: Staging, out: Path) -> str:
 
 def _recorded_plan(recording: Path, rec: Recording, agents: list[str], horizon: float) -> FaultPlan | None:
     """The run's fault plan as its recording holds it (for the windows the figures shade)."""
-    from faults.parse import parse_fault_plan
-    from faults.plan import FaultPlanError
+    from etswarm.faults.parse import parse_fault_plan
+    from etswarm.faults.plan import FaultPlanError
 
     doc = rec.run.get("faults")
     if doc is None:
@@ -113,11 +113,11 @@ def _recorded_plan(recording: Path, rec: Recording, agents: list[str], horizon: 
 def draw_from_recording(recording: Path, out: Path, rec: Recording | None = None) -> int:
     """Figures from the recording alone (``rec``: already read); the number of broadcasts the
     replay disagreed with."""
-    from agents.core import ProtocolViolation
-    from recorder.figure_data import figure_data
-    from recorder.plots import draw_figures, draw_timing
-    from recorder.replay import replay, replay_applied
-    from topology.load import topology_from_document
+    from etswarm.agents.core import ProtocolViolation
+    from etswarm.recorder.figure_data import figure_data
+    from etswarm.recorder.plots import draw_figures, draw_timing
+    from etswarm.recorder.replay import replay, replay_applied
+    from etswarm.topology.load import topology_from_document
 
     rec = rec if rec is not None else read_recording_or_fail(recording)
     topology = topology_from_document(rec.run["topology"], str(recording))

@@ -9,10 +9,10 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from bus.clock import ClockKind
-from bus.options import error_line, in_range, wait_seconds
-from cli.files import Staging, check_out_dir, clear_run, make_dirs, remove_dirs, stage_run_outputs
-from cli.options import (
+from etswarm.bus.clock import ClockKind
+from etswarm.bus.options import error_line, in_range, wait_seconds
+from etswarm.cli.files import Staging, check_out_dir, clear_run, make_dirs, remove_dirs, stage_run_outputs
+from etswarm.cli.options import (
     Failed,
     UsageError,
     add_faults,
@@ -26,11 +26,11 @@ from cli.options import (
     initial_state_of,
     topology_and_document,
 )
-from cli.printing import print_summary, wrote_line
-from cli.recordings import draw_from_recording
+from etswarm.cli.printing import print_summary, wrote_line
+from etswarm.cli.recordings import draw_from_recording
 
 if TYPE_CHECKING:
-    from cli.progress import RunProgress
+    from etswarm.cli.progress import RunProgress
 
 speed = in_range(
     float, lambda v: 0 < v <= 1000 and math.isfinite(v), "a number in (0, 1000]"
@@ -91,10 +91,10 @@ def _on_term(signum: int, frame: object) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     import uuid
 
-    from cli.checks import check_wall, listen_endpoint
-    from coordinator.launch import RunOptions, check_credentials, run_swarm
-    from coordinator.spec import RunFailed
-    from security.ids import check_run_id
+    from etswarm.cli.checks import check_wall, listen_endpoint
+    from etswarm.coordinator.launch import RunOptions, check_credentials, run_swarm
+    from etswarm.coordinator.spec import RunFailed
+    from etswarm.security.ids import check_run_id
 
     clock = ClockKind(args.clock)
     try:
@@ -207,12 +207,12 @@ def _undo(out: Path, made: list[Path], generated: bool) -> None:
 
 
 def _progress(t_end: float, n: int, clock: ClockKind, speed: float) -> RunProgress:
-    """The run's progress display on stderr (cli.progress)."""
-    from cli.progress import RunProgress
+    """The run's progress display on stderr (etswarm.cli.progress)."""
+    from etswarm.cli.progress import RunProgress
 
     if clock != ClockKind.REALTIME:
         return RunProgress(t_end)
-    from coordinator.realtime import start_lead
+    from etswarm.coordinator.realtime import start_lead
 
     return RunProgress(t_end, speed=speed, lead=start_lead(n))
 

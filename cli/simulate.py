@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from bus.clock import ClockKind
-from cli.files import Staging, check_out_dir, clear_run, stage_run_outputs
-from cli.options import (
+from etswarm.bus.clock import ClockKind
+from etswarm.cli.files import Staging, check_out_dir, clear_run, stage_run_outputs
+from etswarm.cli.options import (
     UsageError,
     add_faults,
     add_force,
@@ -20,7 +20,7 @@ from cli.options import (
     initial_state_of,
     topology_of,
 )
-from cli.printing import print_summary
+from etswarm.cli.printing import print_summary
 
 
 def add_parsers(sub: Any) -> None:
@@ -36,9 +36,9 @@ def add_parsers(sub: Any) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from coordinator.sequencer import MAX_EVENTS, EventBudgetExceeded
-    from coordinator.simulate import simulate
-    from coordinator.summary import build_summary
+    from etswarm.coordinator.sequencer import MAX_EVENTS, EventBudgetExceeded
+    from etswarm.coordinator.simulate import simulate
+    from etswarm.coordinator.summary import build_summary
 
     topology = topology_of(args)
     x0 = initial_state_of(args, topology)
@@ -56,9 +56,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary = build_summary(topology, ClockKind.EXACT, result.t_end, result.reports, links=result.links)
     print_summary(summary, as_json=args.json, verbose=args.verbose, faults=faults.shown)
     if args.out is not None:
-        from cli.recordings import wrote_line
-        from recorder.figure_data import figure_data
-        from recorder.plots import draw_figures
+        from etswarm.cli.recordings import wrote_line
+        from etswarm.recorder.figure_data import figure_data
+        from etswarm.recorder.plots import draw_figures
 
         events = [
             {"t": b.t, "agent": b.agent, "seq": b.seq, "x_hat": list(b.x_hat)} for b in result.broadcasts

@@ -3,13 +3,13 @@
 Rules:
 
 1. Which agents: ``--count K`` claims K ids from the coordinator (``claim``: the ids nobody
-   has, :mod:`coordinator.claims`); else ``select_ids(spec, agents)`` with ``agents`` the
+   has, :mod:`etswarm.coordinator.claims`); else ``select_ids(spec, agents)`` with ``agents`` the
    run's ids in topology order (from the coordinator's ``run`` queryable). A spec is a
    comma-separated list of ids and ranges ``A..B`` (every agent from A to B in topology
    order, both included), or a shard ``k/m`` (the k-th of m contiguous blocks of nearly equal
    size, k from 1). Unknown ids, an empty selection, an id named twice or a bad shard are
    one-line errors.
-2. One OS process per agent (``python -m agents.process``), all in one process group of their
+2. One OS process per agent (``python -m etswarm.agents.process``), all in one process group of their
    own led by the first, started at most ``rate`` per second (so a thousand interpreters do
    not import at once).
 3. The group is supervised until every process has exited: each exit is reported as it
@@ -30,7 +30,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from coordinator.processes import ProcessGroup
+from etswarm.coordinator.processes import ProcessGroup
 
 
 class SelectionError(ValueError):
@@ -83,7 +83,7 @@ def select_ids(spec: str, agents: Sequence[str]) -> list[str]:
 @dataclass
 class AgentGroup:
     """One process per agent in one process group (rules 2 to 4), on the launcher's
-    :class:`coordinator.processes.ProcessGroup` (logs ``agent-<id>.log``)."""
+    :class:`etswarm.coordinator.processes.ProcessGroup` (logs ``agent-<id>.log``)."""
 
     logs: Path
     say: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True)
@@ -153,12 +153,12 @@ def group_main(
     """Start the agents ``spec`` selects of run ``run_id`` (an int: that many ids claimed from
     the coordinator) and supervise them (rules 1 to 4). ``say`` takes the group's report lines
     (:attr:`AgentGroup.say`; None: each on stderr)."""
-    from agents.driver import AgentSetupError
-    from agents.node import claim_id
-    from bus.keys import RunKeys
-    from bus.options import error_line
-    from recorder.node import RecorderSetupError, fetch_run
-    from security.member import join_as
+    from etswarm.agents.driver import AgentSetupError
+    from etswarm.agents.node import claim_id
+    from etswarm.bus.keys import RunKeys
+    from etswarm.bus.options import error_line
+    from etswarm.recorder.node import RecorderSetupError, fetch_run
+    from etswarm.security.member import join_as
 
     if credentials is not None:
         # A secure run's access control lets agent i ask only for its own row: the group cannot
@@ -192,7 +192,7 @@ def _start_and_supervise(
     run_id: str, connect: str, timeout: float, ids: list[str], logs: Path, credentials: Path | None,
     rate: float, say: Callable[[str], None] | None = None,
 ) -> int:  # fmt: skip
-    from bus.options import error_line
+    from etswarm.bus.options import error_line
 
     if credentials is not None:
         missing = [a for a in ids if not (credentials / f"agent-{a}.json5").is_file()]
@@ -201,8 +201,8 @@ def _start_and_supervise(
             return 2
     argvs = {}
     for a in ids:
-        argv = [sys.executable, "-m", "agents.process", "--run-id", run_id, "--id", a, "--connect", connect]
-        argv += ["--timeout", f"{timeout:g}"]
+        argv = [sys.executable, "-m", "etswarm.agents.process", "--run-id", run_id, "--id", a]
+        argv += ["--connect", connect, "--timeout", f"{timeout:g}"]
         if credentials is not None:
             argv += ["--credentials", str(credentials / f"agent-{a}.json5")]
         argvs[a] = argv
@@ -224,7 +224,7 @@ def _start_and_supervise(
 
 def add_group_options(p: argparse.ArgumentParser) -> None:
     """The options of ``etswarm agents`` (and of this module's entry point)."""
-    from bus.options import wait_seconds
+    from etswarm.bus.options import wait_seconds
 
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument(
@@ -249,7 +249,7 @@ def add_group_options(p: argparse.ArgumentParser) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m coordinator.group --run-id R --connect E --ids SPEC``."""
+    """``python -m etswarm.coordinator.group --run-id R --connect E --ids SPEC``."""
     parser = argparse.ArgumentParser(prog="etswarm agents")
     add_group_options(parser)
     args = parser.parse_args(argv)

@@ -7,8 +7,8 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-from bus.clock import Waitable
-from coordinator.spec import RunFailed
+from etswarm.bus.clock import Waitable
+from etswarm.coordinator.spec import RunFailed
 
 Handler = Callable[[str, Any], None]
 

@@ -1,6 +1,6 @@
 """`etswarm run`: an embedded router, the recorder and one OS process per agent, on the
 virtual or the real-time clock. The process shell around the run's coordinator
-(:mod:`coordinator.virtual`, :mod:`coordinator.realtime`).
+(:mod:`etswarm.coordinator.virtual`, :mod:`etswarm.coordinator.realtime`).
 
 Every process it starts is in one process group of its own (the first child leads it) and is
 ended by that group's id on any exit path: success, failure, Ctrl-C or SIGTERM.
@@ -16,24 +16,24 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from bus.clock import ClockKind
-from bus.data import JSONObject
-from bus.keys import RunKeys, check_chunk
-from bus.session import kind_of
-from bus.transport import Bus
-from coordinator.lifecycle import Phase, RunCoordinator
-from coordinator.processes import Pauses, ProcessGroup
-from coordinator.realtime import RealtimeClock, RealtimeCoordinator
-from coordinator.sequencer import MAX_EVENTS
-from coordinator.simulate import link_rows
-from coordinator.spec import CoordinatorOutcome, RunFailed, RunSpec, Waits, plan_document
-from coordinator.summary import LinkRow, Summary, build_summary, percentiles
-from coordinator.virtual import VirtualCoordinator
-from faults.plan import FaultPlan
-from security.chain import run_router_file
-from security.credentials import read_member, read_router
-from security.ids import check_run_id
-from topology.model import Document, FloatArray, Topology
+from etswarm.bus.clock import ClockKind
+from etswarm.bus.data import JSONObject
+from etswarm.bus.keys import RunKeys, check_chunk
+from etswarm.bus.session import kind_of
+from etswarm.bus.transport import Bus
+from etswarm.coordinator.lifecycle import Phase, RunCoordinator
+from etswarm.coordinator.processes import Pauses, ProcessGroup
+from etswarm.coordinator.realtime import RealtimeClock, RealtimeCoordinator
+from etswarm.coordinator.sequencer import MAX_EVENTS
+from etswarm.coordinator.simulate import link_rows
+from etswarm.coordinator.spec import CoordinatorOutcome, RunFailed, RunSpec, Waits, plan_document
+from etswarm.coordinator.summary import LinkRow, Summary, build_summary, percentiles
+from etswarm.coordinator.virtual import VirtualCoordinator
+from etswarm.faults.plan import FaultPlan
+from etswarm.security.chain import run_router_file
+from etswarm.security.credentials import read_member, read_router
+from etswarm.security.ids import check_run_id
+from etswarm.topology.model import Document, FloatArray, Topology
 
 
 def _member(folder: Path | None, member: str) -> list[str]:
@@ -49,7 +49,7 @@ def neighbour_ids(topology: Topology) -> dict[str, list[str]]:
 def check_credentials(opts: RunOptions, run_id: str, topology: Topology) -> None:
     """A given credentials folder, checked (made for this run id and topology: ValueError
     otherwise) before anything is written; a warning on stderr if others may read it."""
-    from security.credentials import CredentialsError, check_folder, loose_files, loose_warning
+    from etswarm.security.credentials import CredentialsError, check_folder, loose_files, loose_warning
 
     if opts.credentials is None:
         return
@@ -71,8 +71,8 @@ def check_credentials(opts: RunOptions, run_id: str, topology: Topology) -> None
 def secure_folder(opts: RunOptions, run_id: str, topology: Topology) -> Path:
     """The run's credentials: the given folder (:func:`check_credentials`) or a new one in
     OUT/credentials."""
-    from security.credentials import CredentialsError
-    from security.write import write_credentials
+    from etswarm.security.credentials import CredentialsError
+    from etswarm.security.write import write_credentials
 
     if opts.credentials is not None:
         if not opts.credentials_checked:
@@ -204,8 +204,14 @@ def run_swarm(
     topology: Topology, x0: FloatArray, t_end: float, document: Document, opts: RunOptions
 ) -> Summary:
     """Launch and run one swarm on its clock; the run summary (docs/design.md)."""
-    from bus.session import RouterUnreachable, connect_bus, free_tcp_endpoint, open_session, zenoh_error_text
-    from bus.transport import ZenohBus
+    from etswarm.bus.session import (
+        RouterUnreachable,
+        connect_bus,
+        free_tcp_endpoint,
+        open_session,
+        zenoh_error_text,
+    )
+    from etswarm.bus.transport import ZenohBus
 
     run_id = check_run_id(opts.run_id or uuid.uuid4().hex[:8])
     for a in topology.agents:
@@ -266,8 +272,8 @@ def run_swarm(
         if opts.live is not None:
             start_live(group, bus, coordinator.keys, connect_to, opts.live, join_timeout)
         if not opts.external:
-            record = [sys.executable, "-m", "recorder.process", "--run-id", run_id, "--connect", connect_to]
-            record += ["--out", str(recording), "--timeout", f"{join_timeout:g}"]
+            record = [sys.executable, "-m", "etswarm.recorder.process", "--run-id", run_id]
+            record += ["--connect", connect_to, "--out", str(recording), "--timeout", f"{join_timeout:g}"]
             record += _member(folder, "recorder")
             group.start("recorder", record)
             shown = opts.phase_progress or (lambda _phase, _done, _total: None)
@@ -275,8 +281,8 @@ def run_swarm(
             window = spawn_window()
             for k, a in enumerate(topology.agents, 1):
                 wait_for_joins(coordinator, group, k - 1 - window, join_timeout)
-                # agents.process is the lean entry point: no YAML, schema or plotting imported.
-                argv = [sys.executable, "-m", "agents.process", "--run-id", run_id, "--id", a]
+                # etswarm.agents.process is the lean entry point: no YAML, schema or plotting imported.
+                argv = [sys.executable, "-m", "etswarm.agents.process", "--run-id", run_id, "--id", a]
                 argv += ["--connect", connect_to, "--timeout", f"{join_timeout:g}"]
                 argv += _member(folder, f"agent-{a}")
                 proc = group.start(f"agent-{a}", argv)
@@ -346,10 +352,10 @@ LIVE_START_S = 30.0  # how long the live view may take to join before the run gi
 
 
 def start_live(group: ProcessGroup, bus: Bus, keys: RunKeys, connect: str, port: int, timeout: float) -> None:
-    """Start the live view (:mod:`recorder.live_server`) in the run's group and wait until it
+    """Start the live view (:mod:`etswarm.recorder.live_server`) in the run's group and wait until it
     listens to the run (its token), so that it sees the run from its first broadcast."""
-    argv = [sys.executable, "-m", "recorder.live_server", "--run-id", keys.run_id, "--connect", connect]
-    argv += ["--port", str(port), "--timeout", f"{timeout:g}"]
+    argv = [sys.executable, "-m", "etswarm.recorder.live_server", "--run-id", keys.run_id]
+    argv += ["--connect", connect, "--port", str(port), "--timeout", f"{timeout:g}"]
     proc = group.start("live", argv)
     deadline = time.monotonic() + LIVE_START_S
     while not bus.live_tokens(keys.alive("live", keys.run_id), 0.2):  # it listens once its token is up

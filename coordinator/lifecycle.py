@@ -10,7 +10,7 @@ Rules:
 3. When the driver says the steps are over, publish ``control`` stop, collect every agent's
    summary (and the recorder's report), and publish ``control`` done: only then may agents
    and recorder close their sessions.
-4. A summary is taken by :func:`agents.acceptance.refuse_summary`, the recorder's rule too:
+4. A summary is taken by :func:`etswarm.agents.acceptance.refuse_summary`, the recorder's rule too:
    once per agent, in the network's dimension, after the stop (on the real-time clock, from
    the horizon on), or earlier the crash summary of an agent the fault plan crashes, once its
    crash is due. An agent that crashed by the fault plan is an expected absence: its summary
@@ -38,17 +38,17 @@ from collections.abc import Callable
 from enum import StrEnum
 from typing import Any, Protocol
 
-from agents.acceptance import come, refuse_summary
-from agents.summary import report_of
-from bus.clock import Clock, SystemClock, Wake
-from bus.data import JSONObject
-from bus.keys import RunKeys
-from bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
-from bus.transport import Bus
-from coordinator.claims import Claims
-from coordinator.guard import guard
-from coordinator.spec import CoordinatorOutcome, Progress, RunFailed, RunSpec, Waits, config_document
-from coordinator.summary import cross_check
+from etswarm.agents.acceptance import come, refuse_summary
+from etswarm.agents.summary import report_of
+from etswarm.bus.clock import Clock, SystemClock, Wake
+from etswarm.bus.data import JSONObject
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
+from etswarm.bus.transport import Bus
+from etswarm.coordinator.claims import Claims
+from etswarm.coordinator.guard import guard
+from etswarm.coordinator.spec import CoordinatorOutcome, Progress, RunFailed, RunSpec, Waits, config_document
+from etswarm.coordinator.summary import cross_check
 
 CLAIM_LEASE_S = 30.0  # a claimed id not joined within it may be claimed again
 RECORDER_GRACE_S = 1.0  # how long a vanished recorder's last words may take to arrive
@@ -75,7 +75,7 @@ TRANSITIONS: dict[Phase, Phase] = {
 
 
 class ClockDriver(Protocol):
-    """What the lifecycle needs of a clock driver (:mod:`coordinator.virtual`)."""
+    """What the lifecycle needs of a clock driver (:mod:`etswarm.coordinator.virtual`)."""
 
     plans: int
     step_walls: list[float]
@@ -182,7 +182,7 @@ class RunCoordinator:
         return True, encode_obj(config_document(self.spec, i, self.driver.clock_name, self.driver.speed))
 
     def _claim_reply(self, key: str) -> tuple[bool, bytes]:
-        """An agent id for a process that does not know its own (:mod:`coordinator.claims`)."""
+        """An agent id for a process that does not know its own (:mod:`etswarm.coordinator.claims`)."""
         with self.lock:
             agent = self.claims.claim(self.clock.monotonic()) if self.phase == Phase.JOIN else None
         if agent is None:

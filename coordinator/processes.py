@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from coordinator.lifecycle import LEASE_S
-from coordinator.spec import RunFailed
+from etswarm.coordinator.lifecycle import LEASE_S
+from etswarm.coordinator.spec import RunFailed
 
 
 @dataclass

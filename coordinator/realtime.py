@@ -1,6 +1,6 @@
 """The real-time clock: nobody sequences anything (docs/design.md, real time).
 
-The clock driver of :class:`coordinator.lifecycle.RunCoordinator`. Rules:
+The clock driver of :class:`etswarm.coordinator.lifecycle.RunCoordinator`. Rules:
 
 1. The start message carries ``t0``, a little ahead of now (so that no agent starts late),
    and the speed: sim time = speed (wall - t0) on every host.
@@ -19,12 +19,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from bus.data import JSONObject
-from bus.messages import GrantMsg, encode
-from bus.transport import Bus
-from coordinator.lifecycle import RunCoordinator
-from coordinator.spec import BROADCASTS_UNSEEN, RunSpec, crashes_of
-from topology.model import Topology
+from etswarm.bus.data import JSONObject
+from etswarm.bus.messages import GrantMsg, encode
+from etswarm.bus.transport import Bus
+from etswarm.coordinator.lifecycle import RunCoordinator
+from etswarm.coordinator.spec import BROADCASTS_UNSEEN, RunSpec, crashes_of
+from etswarm.topology.model import Topology
 
 PROGRESS_EVERY_S = 0.1  # the progress is said at most ten times a second
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Final, NamedTuple
 
-from bus.plan import START_TAG, Cause, EventKind, Plan, Tag
+from etswarm.bus.plan import START_TAG, Cause, EventKind, Plan, Tag
 
 CRASH, DELIVER, FIRE = EventKind.CRASH, EventKind.DELIVER, EventKind.FIRE
 _STATE, _CRASH_CAUSE, _DELIVER_CAUSE = Cause.STATE, Cause.CRASH, Cause.DELIVER

@@ -8,15 +8,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agents.config import agent_configs
-from agents.core import AgentCore, Broadcast, TracePoint
-from agents.report import AgentReport
-from agents.runtime import AgentRuntime, CopyOutcome
-from bus.plan import Cause, EventKind, Tag
-from coordinator.sequencer import MAX_EVENTS, Sequencer
-from coordinator.summary import LinkRow
-from faults.inbox import Fates
-from topology.model import FloatArray, Topology
+from etswarm.agents.config import agent_configs
+from etswarm.agents.core import AgentCore, Broadcast, TracePoint
+from etswarm.agents.report import AgentReport
+from etswarm.agents.runtime import AgentRuntime, CopyOutcome
+from etswarm.bus.plan import Cause, EventKind, Tag
+from etswarm.coordinator.sequencer import MAX_EVENTS, Sequencer
+from etswarm.coordinator.summary import LinkRow
+from etswarm.faults.inbox import Fates
+from etswarm.topology.model import FloatArray, Topology
 
 _CRASH, _DELIVER = EventKind.CRASH, EventKind.DELIVER  # read once, not per event
 
@@ -93,13 +93,13 @@ def simulate(
     trace : bool
         Keep each agent's ``(t, x, u_hat)`` at every input change (for the figures).
     faults : FaultPlan, optional
-        The fate of every copy at its receiver (:class:`faults.plan.FaultPlan`).
+        The fate of every copy at its receiver (:class:`etswarm.faults.plan.FaultPlan`).
     crashes : tuple of (agent, t)
         Agents killed at sim time t.
     max_silence : float, optional
         Keepalive: an agent also broadcasts when it has not for this long.
     max_events : int
-        The event budget (:class:`coordinator.sequencer.EventBudgetExceeded` past it).
+        The event budget (:class:`etswarm.coordinator.sequencer.EventBudgetExceeded` past it).
     """
     horizon = topology.horizon if t_end is None else float(t_end)
     # The run makes no reference cycles (refcounting frees all it drops), and with a thousand

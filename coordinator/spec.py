@@ -7,13 +7,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from agents.report import AgentReport
-from bus.data import JSONObject
-from bus.messages import SummaryMsg
-from topology.model import FloatArray, Topology
+from etswarm.agents.report import AgentReport
+from etswarm.bus.data import JSONObject
+from etswarm.bus.messages import SummaryMsg
+from etswarm.topology.model import FloatArray, Topology
 
 if TYPE_CHECKING:
-    from faults.plan import FaultPlan
+    from etswarm.faults.plan import FaultPlan
 
 Progress = Callable[[float, int], None]  # (sim time, broadcasts so far), on the terminal
 BROADCASTS_UNSEEN = -1  # a Progress's broadcasts when they are not known (the real-time clock)
@@ -76,7 +76,7 @@ class CoordinatorOutcome:
 def config_document(spec: RunSpec, i: int, clock: str, speed: float) -> JSONObject:
     """What ``config/<id>`` serves agent ``i``: its row of the topology, x0, its neighbours'
     ranks, the agents, the fault plan, the keepalive and the clock."""
-    from agents.config import agent_config
+    from etswarm.agents.config import agent_config
 
     topology = spec.topology
     cfg = agent_config(topology, i, spec.t_end)

@@ -7,9 +7,9 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from agents.report import AgentReport, state_at
-from bus.data import JSONObject
-from topology.model import FloatArray, Topology
+from etswarm.agents.report import AgentReport, state_at
+from etswarm.bus.data import JSONObject
+from etswarm.topology.model import FloatArray, Topology
 
 # The run summary as JSON-ready data: its keys are the contract of docs/design.md.
 Summary = dict[str, Any]

@@ -1,11 +1,11 @@
 """The virtual clock over a bus: the coordinator as time authority (docs/design.md).
 
-The clock driver of :class:`coordinator.lifecycle.RunCoordinator`. Rules:
+The clock driver of :class:`etswarm.coordinator.lifecycle.RunCoordinator`. Rules:
 
 1. After the start, wait for every agent's initial plan.
 2. Then, as long as the sequencer has an event at or before the horizon: grant it on
    ``clock/<agent>`` (fire, deliver or crash) and wait for the answers the sequencer says
-   the event awaits (:mod:`coordinator.sequencer`, rule 3). A plan with another tag is
+   the event awaits (:mod:`etswarm.coordinator.sequencer`, rule 3). A plan with another tag is
    stale or foreign and ignored; an undecodable one is counted.
 3. A crash step awaits the crashed agent's summary; the coordinator then tells it ``kill``
    and goes on without it.
@@ -17,15 +17,15 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from bus.answers import decode_answer
-from bus.data import JSONObject
-from bus.plan import Cause, EventKind, Tag
-from bus.transport import Bus
-from bus.wire import BadMessage, decode_plan, encode_grant
-from coordinator.lifecycle import Phase, RunCoordinator
-from coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
-from coordinator.spec import RunFailed, RunSpec, crashes_of
-from topology.model import Topology
+from etswarm.bus.answers import decode_answer
+from etswarm.bus.data import JSONObject
+from etswarm.bus.plan import Cause, EventKind, Tag
+from etswarm.bus.transport import Bus
+from etswarm.bus.wire import BadMessage, decode_plan, encode_grant
+from etswarm.coordinator.lifecycle import Phase, RunCoordinator
+from etswarm.coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
+from etswarm.coordinator.spec import RunFailed, RunSpec, crashes_of
+from etswarm.topology.model import Topology
 
 _KINDS = {EventKind.FIRE: "fire", EventKind.DELIVER: "deliver", EventKind.CRASH: "crash"}
 

@@ -20,7 +20,7 @@ from typing import NamedTuple, Protocol
 
 
 class Fates(Protocol):
-    """What the inbox needs of a fault plan (:class:`faults.plan.FaultPlan`)."""
+    """What the inbox needs of a fault plan (:class:`etswarm.faults.plan.FaultPlan`)."""
 
     def fate(self, sender: str, receiver: str, seq: int, t: float) -> float | None:
         """None: dropped; 0.0: delivered at once; > 0: the delay in sim seconds."""

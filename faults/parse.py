@@ -1,6 +1,6 @@
 """Reading and checking a fault plan document (YAML file, flags, or the coordinator's copy).
 
-Every failure is one :class:`faults.plan.FaultPlanError` line naming the offending item.
+Every failure is one :class:`etswarm.faults.plan.FaultPlanError` line naming the offending item.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from typing import Any
 
 import yaml
 
-from bus.data import JSONObject
-from faults.plan import Delay, FaultPlan, FaultPlanError, LinkRule
+from etswarm.bus.data import JSONObject
+from etswarm.faults.plan import Delay, FaultPlan, FaultPlanError, LinkRule
 
 CLOCKS = ("exact", "virtual", "realtime")
 MAX_FILE_BYTES = 1 << 20  # a plan is a few rules; anything larger is a mistake, not a plan
@@ -42,7 +42,7 @@ def load_fault_document(path: Path) -> JSONObject:
     pipe is never opened for a blocking read, a device never read), is larger than 1 MiB (told
     before reading), is not YAML, or is not a mapping at the top level.
     """
-    from topology.limits import FileRefused, read_regular
+    from etswarm.topology.limits import FileRefused, read_regular
 
     label = str(path)
     try:

@@ -13,7 +13,7 @@ copy by copy, for the copy's fate. The rules, which every clock shares:
 
 Crashes and pauses are carried here as data; acting on them is the clocks' business.
 This module is pure (standard library): the shells and the exact clock import it alike; reading
-and checking a plan document is :mod:`faults.parse`.
+and checking a plan document is :mod:`etswarm.faults.parse`.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from bus.data import JSONObject
+from etswarm.bus.data import JSONObject
 
 # The largest double below 1: uniform_draw can round up to exactly 1.0 (chance 2**-54), where
 # log1p(-u) has no value; the exponential draw uses this instead.
@@ -153,7 +153,8 @@ class FaultPlan:
     def to_dict(self) -> JSONObject:
         """The plan's YAML document, normalised; plain data (JSON and msgpack safe).
 
-        Crash entries come before pause entries; :func:`faults.parse.parse_fault_plan` gives this plan back.
+        Crash entries come before pause entries; :func:`etswarm.faults.parse.parse_fault_plan` gives
+        this plan back.
         """
         agents: list[JSONObject] = [{"agent": a, "crash": t} for a, t in self.crashes]
         agents += [{"agent": a, "pause": [at, d]} for a, at, d in self.pauses]

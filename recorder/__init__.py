@@ -1,5 +1,5 @@
 """Subscribes to a run, writes the recording, verifies counts, inspects, plots."""
 
-from bus.native import extend
+from etswarm.bus.native import extend
 
-extend(__path__, "recorder")  # the compiled recorder node, timeline and live view (bus/native.py)
+extend(__path__, __name__)  # the compiled recorder node, timeline and live view (bus/native.py)

@@ -2,9 +2,9 @@
 
 Between two events that touch agent i its input is constant, so x_i is piecewise linear and its
 breakpoints are those events. Replaying the recorded broadcasts through the law
-(:mod:`recorder.replay`, each receiver applying what its fault records say it applied; on the
+(:mod:`etswarm.recorder.replay`, each receiver applying what its fault records say it applied; on the
 real-time clock each agent's own log of applied copies) gives x_i exactly there: the same
-floats as ``coordinator.simulate``'s traces on the exact and virtual clocks. The recorder writes
+floats as ``etswarm.coordinator.simulate``'s traces on the exact and virtual clocks. The recorder writes
 them at the end of the run on ``/agent/<id>/x`` (``etswarm.DerivedX``): one record per input
 change and one at the agent's end (its crash or the horizon), so a player that draws straight
 lines between records draws x(t) exactly.
@@ -21,11 +21,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from agents.core import ProtocolViolation
-from bus.data import JSONObject
-from bus.messages import SummaryMsg
-from recorder.replay import Replay, replay, replay_applied
-from topology.model import Topology
+from etswarm.agents.core import ProtocolViolation
+from etswarm.bus.data import JSONObject
+from etswarm.bus.messages import SummaryMsg
+from etswarm.recorder.replay import Replay, replay, replay_applied
+from etswarm.topology.model import Topology
 
 MAX_X_RECORDS = 100_000
 

@@ -1,5 +1,5 @@
 """The numbers behind the figures, apart from any drawing (the python-control habit: numerics
-return a data object, :mod:`recorder.plots` only draws it).
+return a data object, :mod:`etswarm.recorder.plots` only draws it).
 
 Each agent's state is piecewise linear and its hat input piecewise constant between the instants
 its input changes, so the traces ``(t, x, u_hat)`` give ``x_i(t) = x_i(t_k) + sat_D(u_hat_i(t_k))
@@ -18,9 +18,9 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from agents.core import TracePoint
-from faults.plan import FaultPlan
-from topology.model import FloatArray, Topology
+from etswarm.agents.core import TracePoint
+from etswarm.faults.plan import FaultPlan
+from etswarm.topology.model import FloatArray, Topology
 
 Trace = Sequence[TracePoint]
 IntArray = npt.NDArray[np.intp]

@@ -1,14 +1,14 @@
 """The live view's core: what a running swarm shows a player, from the messages of the run.
 
-Sans-io (the shell is :mod:`recorder.live_server`): fed the decoded messages the bus delivers,
+Sans-io (the shell is :mod:`etswarm.recorder.live_server`): fed the decoded messages the bus delivers,
 it answers with :class:`Frame` s, each a message for one Foxglove channel at a sim time. Rules:
 
 1. Every accepted broadcast of agent i gives a frame on ``/agent/<i>/state`` (its seq, stamp,
    x_hat, wall and the gauge-transformed sigma_i x_hat, the quantity that reaches consensus: the
-   recording's message on that topic, :mod:`recorder.topics`) and one on
+   recording's message on that topic, :mod:`etswarm.recorder.topics`) and one on
    ``/swarm`` (broadcasts so far, and the consensus error of the last broadcasts:
    max_i ||sigma_i x_hat_i - mean_j sigma_j x_hat_j||, or - w0 with a leader; docs/design.md).
-2. A broadcast is accepted by the receivers' own rule (:func:`agents.acceptance.refuse_state`):
+2. A broadcast is accepted by the receivers' own rule (:func:`etswarm.agents.acceptance.refuse_state`):
    a seq not above the agent's last, a wrong dimension, a stamp before its last or past the
    horizon is counted in ``/swarm``'s ``rejected`` and shown nowhere else.
 3. Every fault record (a receiver's claim about its own inbox) adds to ``/faults``: copies
@@ -26,12 +26,12 @@ from typing import Any, Final
 
 import numpy as np
 
-from agents.acceptance import refuse_state
-from bus.data import JSONObject
-from bus.messages import FaultMsg, SummaryMsg
-from bus.wire import State
-from recorder.schemas import SCHEMAS
-from topology.model import Topology
+from etswarm.agents.acceptance import refuse_state
+from etswarm.bus.data import JSONObject
+from etswarm.bus.messages import FaultMsg, SummaryMsg
+from etswarm.bus.wire import State
+from etswarm.recorder.schemas import SCHEMAS
+from etswarm.topology.model import Topology
 
 _add, _maximum = np.add, np.maximum
 _FAULT_FIELD = {"drop": "dropped", "delay": "delayed", "stale": "stale", "crash": "crashed"}
@@ -63,7 +63,7 @@ def schema_of(topic: str) -> JSONObject:
 
 
 def kind_of(topic: str) -> str:
-    """The kind of a live channel (its schema's key in :data:`recorder.schemas.SCHEMAS`)."""
+    """The kind of a live channel (its schema's key in :data:`etswarm.recorder.schemas.SCHEMAS`)."""
     if topic == "/swarm":
         return "swarm"
     if topic == "/faults":

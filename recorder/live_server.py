@@ -1,13 +1,13 @@
 """`etswarm live`: the live view of a running swarm, served over the Foxglove WebSocket protocol.
 
-The shell around :class:`recorder.live.LiveView`. It joins the run like the recorder (the run
+The shell around :class:`etswarm.recorder.live.LiveView`. It joins the run like the recorder (the run
 description from the coordinator's ``run`` queryable), listens to every agent's state, fault and
 summary keys, and logs each frame to a Foxglove channel of the same topic, at sim time, with a
 JSON schema (foxglove-sdk's server; subprotocol ``foxglove.sdk.v1``): the recording's topics and
-schemas (:mod:`recorder.topics`, :mod:`recorder.schemas`), so one layout serves both. A player connects to
-``ws://HOST:PORT`` (Foxglove: "Open connection", Foxglove WebSocket). It serves until the run is
+schemas (:mod:`etswarm.recorder.topics`, :mod:`etswarm.recorder.schemas`), so one layout serves both. A player
+connects to ``ws://HOST:PORT`` (Foxglove: "Open connection", Foxglove WebSocket). It serves until the run is
 done or its coordinator has gone, then ``linger`` seconds more (so a player can still look),
-and stops; every wait is bounded. ``python -m recorder.live_server`` is its entry point.
+and stops; every wait is bounded. ``python -m etswarm.recorder.live_server`` is its entry point.
 
 It listens only once every channel of the run exists: a client connected while channels were
 still being made could have one advertised that the server then did not know ("attempted to
@@ -25,15 +25,15 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-from bus.clock import Clock, SystemClock
-from bus.keys import RunKeys
-from bus.messages import BadMessage, FaultMsg, SummaryMsg
-from bus.options import add_member_options, error_line, member_of, wait_seconds
-from bus.transport import Bus
-from bus.wire import State, decode_control
-from recorder.decoding import DECODERS
-from recorder.live import Frame, LiveView, schema_of
-from recorder.node import RecorderSetupError, fetch_run
+from etswarm.bus.clock import Clock, SystemClock
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.messages import BadMessage, FaultMsg, SummaryMsg
+from etswarm.bus.options import add_member_options, error_line, member_of, wait_seconds
+from etswarm.bus.transport import Bus
+from etswarm.bus.wire import State, decode_control
+from etswarm.recorder.decoding import DECODERS
+from etswarm.recorder.live import Frame, LiveView, schema_of
+from etswarm.recorder.node import RecorderSetupError, fetch_run
 
 _KINDS = ("state", "fault", "summary")  # of agent/<id>/<kind>, decoded as the recorder does
 
@@ -85,7 +85,7 @@ class LiveServer:
     def run(self, listening: Callable[[int], None] | None = None) -> int:
         """Serve until the run is over (and ``linger`` after); the frames served. ``listening``
         is told the port once the server listens, with every channel made."""
-        from topology.load import topology_from_document
+        from etswarm.topology.load import topology_from_document
 
         try:
             run = fetch_run(self.bus, self.keys, self.run_timeout)
@@ -182,7 +182,7 @@ def add_live_options(p: argparse.ArgumentParser) -> None:
 
 
 def live_main(args: argparse.Namespace) -> int:
-    from security.member import join_as
+    from etswarm.security.member import join_as
 
     m = member_of(args)
     if not 0 <= args.port <= 65535:

@@ -1,4 +1,4 @@
-"""Checks on what a recording holds, as :func:`recorder.mcap_io.read_recording` reads it: the run
+"""Checks on what a recording holds, as :func:`etswarm.recorder.mcap_io.read_recording` reads it: the run
 description, the verification, and every counted message with the wire's models."""
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ from typing import Any
 from mcap.records import Channel, Metadata
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from bus.data import JSONObject
-from bus.keys import check_chunk
-from bus.messages import MAX_ID, FaultMsg, StateMsg
-from recorder.mcap_records import Msg
-from recorder.topics import agent_of_topic
+from etswarm.bus.data import JSONObject
+from etswarm.bus.keys import check_chunk
+from etswarm.bus.messages import MAX_ID, FaultMsg, StateMsg
+from etswarm.recorder.mcap_records import Msg
+from etswarm.recorder.topics import agent_of_topic
 
 
 class RecordingError(ValueError):
@@ -23,7 +23,7 @@ class RecordingError(ValueError):
 
 
 class RecordingTooLarge(RecordingError):
-    """A recording over a reading limit (``topology.limits``: ETSWARM_MAX_RECORDING_BYTES,
+    """A recording over a reading limit (``etswarm.topology.limits``: ETSWARM_MAX_RECORDING_BYTES,
     ETSWARM_MAX_MESSAGES, or 256 MiB for one chunk)."""
 
 

@@ -1,6 +1,6 @@
-"""The recording as an MCAP file, read back (the writer is :mod:`recorder.mcap_writer`).
+"""The recording as an MCAP file, read back (the writer is :mod:`etswarm.recorder.mcap_writer`).
 
-Topics are stable (:mod:`recorder.topics`), log time = sim time, publish time = the recorder's
+Topics are stable (:mod:`etswarm.recorder.topics`), log time = sim time, publish time = the recorder's
 receive time, sequence = seq (broadcasts). The run description (topology document, x0, horizon,
 clock) is stored as metadata, so a recording is self-contained; the recorder's verification is
 stored as metadata at the end. Recordings made before the stable topics (run id in every topic,
@@ -17,9 +17,9 @@ from typing import NamedTuple
 
 from mcap.records import Channel, Footer, Metadata, Schema
 
-from bus.data import JSONObject
-from bus.messages import SummaryMsg
-from recorder.mcap_checks import (
+from etswarm.bus.data import JSONObject
+from etswarm.bus.messages import SummaryMsg
+from etswarm.recorder.mcap_checks import (
     RUN_STRINGS,
     RecordingError,
     RecordingTooLarge,
@@ -31,9 +31,9 @@ from recorder.mcap_checks import (
     state_message,
     verification_of,
 )
-from recorder.mcap_records import ChunkInfo, Msg, RecordingFormatError, records
-from recorder.mcap_records import RecordingTooLarge as _TooLarge
-from recorder.mcap_writer import (
+from etswarm.recorder.mcap_records import ChunkInfo, Msg, RecordingFormatError, records
+from etswarm.recorder.mcap_records import RecordingTooLarge as _TooLarge
+from etswarm.recorder.mcap_writer import (
     RECORDING_FORMAT,
     RECORDING_METADATA,
     RUN_METADATA,
@@ -41,7 +41,7 @@ from recorder.mcap_writer import (
     RecordingWriter,
     metadata_text,
 )
-from recorder.schemas import DERIVED_KINDS
+from etswarm.recorder.schemas import DERIVED_KINDS
 
 __all__ = [
     "RECORDING_FORMAT", "RECORDING_METADATA", "RUN_METADATA", "VERIFICATION_METADATA", "ChannelInfo",
@@ -168,7 +168,7 @@ def read_recording(path: Path) -> Recording:
     its first records). A file that does not start with the MCAP magic, or whose run description,
     verification or messages are not what the recorder writes (states, summaries and fault
     records are validated with the wire's models), raises :class:`RecordingError`; a file over a
-    reading limit (:mod:`recorder.mcap_records`) raises :class:`RecordingTooLarge`.
+    reading limit (:mod:`etswarm.recorder.mcap_records`) raises :class:`RecordingTooLarge`.
     """
     reading = _Reading()
     rec = reading.rec

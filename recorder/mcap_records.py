@@ -1,4 +1,4 @@
-"""The records of an MCAP file, read in one bounded pass (what :mod:`recorder.mcap_io` reads).
+"""The records of an MCAP file, read in one bounded pass (what :mod:`etswarm.recorder.mcap_io` reads).
 
 Bounds, so that a small file cannot cost unbounded time or memory:
 
@@ -30,8 +30,8 @@ from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Footer, McapRecord, Metadata, Schema
 
-from topology.errors import TopologyError
-from topology.limits import MAX_CHUNK_BYTES, RECORDING_BYTES, RECORDING_RECORDS, size_text
+from etswarm.topology.errors import TopologyError
+from etswarm.topology.limits import MAX_CHUNK_BYTES, RECORDING_BYTES, RECORDING_RECORDS, size_text
 
 MAGIC = b"\x89MCAP0\r\n"
 _HEAD = struct.Struct("<BQ")  # opcode, length

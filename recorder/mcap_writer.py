@@ -29,7 +29,7 @@ from typing import IO, Any
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
-from recorder.schemas import schema_of
+from etswarm.recorder.schemas import schema_of
 
 ZSTD = CompressionType.ZSTD
 

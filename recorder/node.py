@@ -5,25 +5,25 @@ Rules:
 1. Fetch the run description from ``run`` (retrying until a timeout), open the file, write
    the description as metadata, subscribe to ``etswarm/<run>/**``, declare
    ``alive/recorder/<run>``.
-2. Every message is written on its key's stable topic, at its sim time (:mod:`recorder.timeline`,
-   :mod:`recorder.topics`). A message refused is written to ``<topic>/rejected`` with the reason
+2. Every message is written on its key's stable topic, at its sim time (:mod:`etswarm.recorder.timeline`,
+   :mod:`etswarm.recorder.topics`). A message refused is written to ``<topic>/rejected`` with the reason
    and counted, never as a broadcast: one that fails its schema (a ``wall`` outside [0, 1e10] s,
    so every MCAP time fits its 64 bits), a state a receiver would refuse
-   (:func:`agents.acceptance.refuse_state`, within the horizon and not before the sender's last),
-   a summary the coordinator would refuse (:func:`agents.acceptance.refuse_summary`: before the
+   (:func:`etswarm.agents.acceptance.refuse_state`, within the horizon and not before the sender's last),
+   a summary the coordinator would refuse (:func:`etswarm.agents.acceptance.refuse_summary`: before the
    stop, a second one, the wrong dimension), a fault record beyond what its receiver can claim
-   (:class:`recorder.verify.FaultClaims`), an agent's log line past MAX_LOG_LINES + 1. Fault
+   (:class:`etswarm.recorder.verify.FaultClaims`), an agent's log line past MAX_LOG_LINES + 1. Fault
    records go on one ``/fault_records`` channel, each with the receiver named; one naming a
    broadcast not recorded yet is held until it is (bounded), and refused if it never is. An
    agent's log lines (``agent/<id>/log``) go on ``/log``, named ``agent/<id>``.
 3. The file is flushed at least every ``flush_interval`` seconds: a crash loses at most the
-   messages held for the chunk in progress (:mod:`recorder.mcap_writer`).
+   messages held for the chunk in progress (:mod:`etswarm.recorder.mcap_writer`).
 4. After ``control`` stop, once every agent's summary is in (or ``finish_timeout`` passed),
    verify per agent that the recorded broadcasts equal its sent count with seqs 1..N, write
    the verification as metadata and publish it on ``recorder/report``; then go on recording
    until ``control`` done (bounded), so that the file holds every message of the run and
    closing the session cannot lose the report. Then write the derived x(t) channels
-   (:mod:`recorder.derived`, bounded) and close the file.
+   (:mod:`etswarm.recorder.derived`, bounded) and close the file.
 5. If the coordinator's token vanishes before ``done`` (its process was killed), close the
    file with what it holds and fail naming the cause: the recorder never waits forever.
 6. A write that fails (a full disk) ends the recording with the cause and the file named, in
@@ -39,10 +39,10 @@ from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
-from agents.acceptance import come, refuse_state, refuse_summary
-from bus.data import JSONObject
-from bus.keys import KeyParts, RunKeys
-from bus.messages import (
+from etswarm.agents.acceptance import come, refuse_state, refuse_summary
+from etswarm.bus.data import JSONObject
+from etswarm.bus.keys import KeyParts, RunKeys
+from etswarm.bus.messages import (
     BadMessage,
     FaultMsg,
     LogMsg,
@@ -51,10 +51,10 @@ from bus.messages import (
     decode_obj,
     encode,
 )
-from bus.transport import Bus, ask
-from bus.wire import MAX_LOG_LINES, Answer, Control, Grant, State, as_dict
-from recorder.decoding import DECODERS
-from recorder.mcap_writer import (
+from etswarm.bus.transport import Bus, ask
+from etswarm.bus.wire import MAX_LOG_LINES, Answer, Control, Grant, State, as_dict
+from etswarm.recorder.decoding import DECODERS
+from etswarm.recorder.mcap_writer import (
     RECORDING_FORMAT,
     RECORDING_METADATA,
     RUN_METADATA,
@@ -62,9 +62,9 @@ from recorder.mcap_writer import (
     RecordingWriter,
     metadata_text,
 )
-from recorder.schemas import ERROR
-from recorder.timeline import Timeline, fault_data, topology_of
-from recorder.verify import FAULT_NOTE, FaultClaims, crashes_of, neighbours_of, verify_counts
+from etswarm.recorder.schemas import ERROR
+from etswarm.recorder.timeline import Timeline, fault_data, topology_of
+from etswarm.recorder.verify import FAULT_NOTE, FaultClaims, crashes_of, neighbours_of, verify_counts
 
 MAX_NS = 2**64 - 1  # MCAP's times are unsigned 64-bit nanoseconds
 MAX_HELD = 16  # fault records held per (receiver, sender) until the broadcast they name is recorded
@@ -275,7 +275,8 @@ class RecorderNode:
         return ahead
 
     def _check_log(self, agent: str) -> None:
-        """An agent's log line: of an agent of the run, and within what an agent sends (agents.log)."""
+        """An agent's log line: of an agent of the run, and within what an agent sends
+        (etswarm.agents.log)."""
         if agent not in self.claims.neighbours:
             raise BadMessage(f"a log line of '{agent}', not an agent of the run")
         if self._log_lines[agent] > MAX_LOG_LINES:

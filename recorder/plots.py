@@ -1,10 +1,10 @@
 """The figures of a run (the paper's Figures 2 to 7 and their large-swarm views), drawn from data.
 
-Numerics and drawing live apart, as in python-control: :func:`recorder.figure_data.figure_data`
-builds a :class:`~recorder.figure_data.FigureData` from a run's traces, and the functions here
+Numerics and drawing live apart, as in python-control: :func:`etswarm.recorder.figure_data.figure_data`
+builds a :class:`~etswarm.recorder.figure_data.FigureData` from a run's traces, and the functions here
 only draw it. Up to PAPER_MAX_AGENTS agents the figures are the paper's, one curve per agent
-(:mod:`recorder.plots_paper`); beyond, views that stay readable at 1000 agents
-(:mod:`recorder.plots_swarm`). Either way the files are trajectories.png, inputs.png and
+(:mod:`etswarm.recorder.plots_paper`); beyond, views that stay readable at 1000 agents
+(:mod:`etswarm.recorder.plots_swarm`). Either way the files are trajectories.png, inputs.png and
 triggers.png, each under 4 million pixels.
 """
 
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from recorder import plots_paper, plots_swarm
-from recorder.figure_data import FigureData
-from recorder.plots_base import figure, save
+from etswarm.recorder import plots_paper, plots_swarm
+from etswarm.recorder.figure_data import FigureData
+from etswarm.recorder.plots_base import figure, save
 
 FIGURES = ("trajectories.png", "inputs.png", "triggers.png")
 

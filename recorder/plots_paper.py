@@ -1,6 +1,6 @@
 """The paper's figures (Figures 2 to 7), one curve per agent: for up to PAPER_MAX_AGENTS agents.
 
-Drawn from a :class:`recorder.figure_data.FigureData` only. A crashed agent's curves end at its
+Drawn from a :class:`etswarm.recorder.figure_data.FigureData` only. A crashed agent's curves end at its
 crash time with a cross; fault windows are shaded.
 """
 
@@ -10,8 +10,16 @@ from pathlib import Path
 
 import numpy as np
 
-from recorder.figure_data import FigureData
-from recorder.plots_base import CRASH_STYLE, component_note, figure, legend_extras, mark_t_sf, save, shade
+from etswarm.recorder.figure_data import FigureData
+from etswarm.recorder.plots_base import (
+    CRASH_STYLE,
+    component_note,
+    figure,
+    legend_extras,
+    mark_t_sf,
+    save,
+    shade,
+)
 
 _COLORS = [f"C{k}" for k in range(10)]  # tab10, the paper figures' colours
 

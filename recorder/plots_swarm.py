@@ -1,6 +1,6 @@
 """The figures of a large swarm (more than PAPER_MAX_AGENTS agents), readable at 1000 agents.
 
-Drawn from a :class:`recorder.figure_data.FigureData` only, each in a fixed size whatever n:
+Drawn from a :class:`etswarm.recorder.figure_data.FigureData` only, each in a fixed size whatever n:
 
 - trajectories.png: the gauge-transformed states sigma_i x_i as quantile bands (5-95%, 25-75%,
   the median) with a few named agents, and the consensus error on a log axis;
@@ -24,8 +24,8 @@ from matplotlib.colors import LogNorm
 from matplotlib.patheffects import withStroke
 from matplotlib.ticker import FuncFormatter, NullFormatter
 
-from recorder.figure_data import FigureData
-from recorder.plots_base import (
+from etswarm.recorder.figure_data import FigureData
+from etswarm.recorder.plots_base import (
     CRASH_STYLE,
     component_note,
     figure,

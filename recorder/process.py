@@ -1,6 +1,6 @@
 """`etswarm record`: the recorder as its own OS process (a thin shell over RecorderNode).
 
-``python -m recorder.process`` is the entry point `run` starts.
+``python -m etswarm.recorder.process`` is the entry point `run` starts.
 """
 
 from __future__ import annotations
@@ -9,12 +9,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from bus.options import add_member_options, error_line, member_of
-from recorder.node import RecorderFailed, RecorderNode, RecorderSetupError
+from etswarm.bus.options import add_member_options, error_line, member_of
+from etswarm.recorder.node import RecorderFailed, RecorderNode, RecorderSetupError
 
 
 def record_main(run_id: str, connect: str, out: Path, timeout: float, credentials: Path | None = None) -> int:
-    from security.member import join_as
+    from etswarm.security.member import join_as
 
     why = _unwritable(out)
     if why is not None:
@@ -70,7 +70,7 @@ def add_record_options(p: argparse.ArgumentParser) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m recorder.process --run-id R --connect E --out FILE``: the entry `run` uses."""
+    """``python -m etswarm.recorder.process --run-id R --connect E --out FILE``: the entry `run` uses."""
     parser = argparse.ArgumentParser(prog="etswarm record")
     add_record_options(parser)
     args = parser.parse_args(argv)

@@ -18,11 +18,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from agents.config import agent_config
-from agents.core import AgentCore, TracePoint
-from agents.report import AgentReport
-from bus.data import JSONObject
-from topology.model import Topology
+from etswarm.agents.config import agent_config
+from etswarm.agents.core import AgentCore, TracePoint
+from etswarm.agents.report import AgentReport
+from etswarm.bus.data import JSONObject
+from etswarm.topology.model import Topology
 
 
 @dataclass

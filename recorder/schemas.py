@@ -2,7 +2,7 @@
 
 Every channel is JSON (``json``) with a JSON schema (``jsonschema``), which Foxglove and
 PlotJuggler plot without configuration. Recorded messages use the wire's models
-(:mod:`bus.messages`), with the fields the recorder adds from the key or the topology
+(:mod:`etswarm.bus.messages`), with the fields the recorder adds from the key or the topology
 (``receiver``, ``to``, ``sigma_x_hat``); the derived channels say so in their descriptions;
 ``/log`` is Foxglove's well-known ``foxglove.Log``.
 """
@@ -12,8 +12,8 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-from bus.data import JSONObject
-from bus.messages import ControlMsg, FaultMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg
+from etswarm.bus.data import JSONObject
+from etswarm.bus.messages import ControlMsg, FaultMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg
 
 _NUMBERS: JSONObject = {"type": "array", "items": {"type": "number"}}
 _DERIVED = "DERIVED (computed by the recorder from the recorded messages, never received): "

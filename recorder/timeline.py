@@ -1,6 +1,6 @@
 """What the recorder writes for each message it takes, and when (the node decides what it takes).
 
-- **Topics** are stable (:mod:`recorder.topics`).
+- **Topics** are stable (:mod:`etswarm.recorder.topics`).
 - **Log time** is the message's sim time in ns (MCAP's "when it happened"): a state's and a
   fault record's stamp (a stale copy: its apply time), a grant's time, a summary's end (its
   crash or the horizon), 0 for ``start`` and the horizon for ``stop`` and ``done``. A message
@@ -10,9 +10,9 @@
 - **Publish time** is the recorder's receive time (the router's stamp), ns since the epoch; the
   sender's wall time stays in the message's ``wall``.
 - **Derived channels**, computed here from what was taken: ``/swarm``, ``/faults`` and
-  ``/agent/<id>/timing`` as the live view shows them (:class:`recorder.live.LiveView`, fed the
+  ``/agent/<id>/timing`` as the live view shows them (:class:`etswarm.recorder.live.LiveView`, fed the
   same messages), ``sigma_x_hat`` in each state, and at the end ``/agent/<id>/x``
-  (:mod:`recorder.derived`).
+  (:mod:`etswarm.recorder.derived`).
 - **/log** (``foxglove.Log``): the start, each refusal (the first ``MAX_LOGGED_REFUSALS``;
   every one is on its ``<topic>/rejected`` channel), each agent's end-of-run line from its
   summary (the facts the agent prints in its own log), the verification, the fault records
@@ -25,16 +25,16 @@ from __future__ import annotations
 
 import time
 
-from bus.data import JSONObject
-from bus.keys import KeyParts
-from bus.messages import FaultMsg, LogMsg, SummaryMsg
-from bus.wire import Control, Grant, State, as_dict
-from recorder.derived import XInputs
-from recorder.live import LiveView, fault_time
-from recorder.mcap_writer import RecordingWriter
-from recorder.schemas import ERROR, INFO, WARNING
-from recorder.topics import CONTROL, FAULT_RECORDS, GRANTS, LOG, agent_topic, rejected_topic, sim_ns
-from topology.model import Topology
+from etswarm.bus.data import JSONObject
+from etswarm.bus.keys import KeyParts
+from etswarm.bus.messages import FaultMsg, LogMsg, SummaryMsg
+from etswarm.bus.wire import Control, Grant, State, as_dict
+from etswarm.recorder.derived import XInputs
+from etswarm.recorder.live import LiveView, fault_time
+from etswarm.recorder.mcap_writer import RecordingWriter
+from etswarm.recorder.schemas import ERROR, INFO, WARNING
+from etswarm.recorder.topics import CONTROL, FAULT_RECORDS, GRANTS, LOG, agent_topic, rejected_topic, sim_ns
+from etswarm.topology.model import Topology
 
 MAX_LOGGED_REFUSALS = 100
 _DERIVED = {"derived": "computed by the recorder from the recorded messages, as the live view shows them"}
@@ -165,7 +165,7 @@ class Timeline:
             self.log(WARNING, f"fault records unlike the summary: {line}", self.t_end)
 
     def derive(self, max_silence: float | None) -> None:
-        """The x(t) channels (:mod:`recorder.derived`) and their /log line."""
+        """The x(t) channels (:mod:`etswarm.recorder.derived`) and their /log line."""
         if self.inputs is None:
             return
         result = self.inputs.derive(self.t_end, max_silence)
@@ -177,7 +177,7 @@ class Timeline:
 
 def topology_of(run: JSONObject) -> tuple[Topology | None, str]:
     """The run's topology, for the derived channels (None and why, if it does not load)."""
-    from topology.load import topology_from_document
+    from etswarm.topology.load import topology_from_document
 
     document = run.get("topology")
     if not isinstance(document, dict):

@@ -23,7 +23,7 @@ Recordings made before these names (``etswarm/<run-id>/agent/<id>/state``) are s
 
 from __future__ import annotations
 
-from bus.keys import PREFIX, KeyParts
+from etswarm.bus.keys import PREFIX, KeyParts
 
 GRANTS = "/coordinator/grant"
 CONTROL = "/coordinator/control"

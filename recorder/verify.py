@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 
-from bus.data import JSONObject
+from etswarm.bus.data import JSONObject
 
 SHOWN_MISSING = 20  # missing seqs listed per agent (all of them are counted)
 SHOWN_AGENTS = 5  # members named in the one-line disagreement

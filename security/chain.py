@@ -9,7 +9,7 @@ certificate's common name, the side that listens by the *client* certificate's (
 ``zenoh-link-tls``). So with ``etswarm credentials --tls --routers K`` every router gets its own
 certificate of the run CA, common name ``router-<n>`` (n = 1..K), which it presents both when it
 listens and when it connects, and the same access control: the members' least-privilege rules
-of :func:`security.credentials.access_control`, unchanged (a member is held to them whichever
+of :func:`etswarm.security.credentials.access_control`, unchanged (a member is held to them whichever
 router it joins), and one more subject, the K routers' common names, whose policy lets them pass
 everything of the run (``etswarm/<run>/**``, every message, both ways). A member holds no
 router's key, so it cannot pass as one.
@@ -24,7 +24,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from bus.keys import RunKeys
+from etswarm.bus.keys import RunKeys
 
 MAX_ROUTERS = 100  # a certificate and an access control file each; a chain is a handful
 ROUTERS_SUBJECT = "routers"  # never a member's id: those are coordinator, recorder, agent-<id>
@@ -97,7 +97,7 @@ def linked_router_tls(folder: Path, name: str) -> dict[str, Any]:
 def linked_files(folder: Path) -> list[Path]:
     """The folder's ``router-<n>.json5``, n = 1..K without a gap (K = 0: none); a gap, or a
     router file beside them, is a CredentialsError naming it."""
-    from security.credentials import CredentialsError
+    from etswarm.security.credentials import CredentialsError
 
     try:
         found = {int(m.group(1)) for p in folder.iterdir() if (m := _LINKED_FILE.match(p.name))}

@@ -14,7 +14,7 @@ import json
 import re
 from collections.abc import Sequence
 
-from security.credentials import ROUTER_FILE, USERS_FILE, members
+from etswarm.security.credentials import ROUTER_FILE, USERS_FILE, members
 
 MOUNT = "/run/secrets"  # where compose mounts a service's secrets
 ROUTER_IMAGE = "eclipse/zenoh:1.10.2"  # the zenoh this project is built and tested with

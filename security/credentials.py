@@ -8,12 +8,12 @@ expects them:
 
 * ``DIR/router.json5``: the router's auth (a ``dictionary_file``, ``DIR/users.txt``) and its
   access control; for routers linked over TLS, ``DIR/router-<n>.json5`` each instead
-  (:mod:`security.chain`);
+  (:mod:`etswarm.security.chain`);
 * ``DIR/<member>.json5``: the config fragment each member joins with (its user and password),
   loadable with ``zenoh.Config.from_file``. Members: ``coordinator``, ``recorder``,
   ``agent-<id>``.
 
-Folder 0700, files 0600, written by :mod:`security.write` (never through a link); a password is
+Folder 0700, files 0600, written by :mod:`etswarm.security.write` (never through a link); a password is
 never on a command line, in a log, a recording or a summary. Files are read only if they are
 regular files within their size limit (a FIFO or ``/dev/zero`` is refused, never read), and a
 folder is checked against the run it is used for: its access control must be the one this
@@ -41,8 +41,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from bus.keys import RunKeys
-from bus.session import kind_of
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.session import kind_of
 
 ROUTER_FILE = "router.json5"
 USERS_FILE = "users.txt"
@@ -182,7 +182,7 @@ def router_file_bytes() -> int:
     """The limit of a router's file (and its user dictionary), which grows with the network (its
     access control has rules per agent: 17 MB for random-10000): 64 MiB per 10,000 agents the
     agent limit allows (64 MiB at the default limit)."""
-    from topology.limits import max_agents
+    from etswarm.topology.limits import max_agents
 
     return (64 << 20) * max(1, -(-max_agents() // 10_000))
 
@@ -236,7 +236,7 @@ def read_router(path: Path) -> dict[str, Any]:
 def _readable(source: Path, path: Path, limit: int) -> None:
     """A file zenoh will read (a key, a certificate, the user dictionary): a regular file within
     ``limit`` that we may read (zenoh would block on a FIFO, or read /dev/zero for ever)."""
-    from topology.limits import not_regular, size_text
+    from etswarm.topology.limits import not_regular, size_text
 
     try:
         st = os.stat(path)
@@ -253,7 +253,7 @@ def _readable(source: Path, path: Path, limit: int) -> None:
 
 def _read(path: Path, limit: int) -> Any:
     """A credentials file's JSON: only a regular file, its size checked before it is read."""
-    from topology.limits import FileRefused, read_regular
+    from etswarm.topology.limits import FileRefused, read_regular
 
     try:
         data = read_regular(path, limit)
@@ -288,11 +288,11 @@ def _canonical(acl: Any) -> Any:
 
 def check_folder(folder: Path, run_id: str, neighbours: Mapping[str, Sequence[str]]) -> list[str]:
     """CredentialsError unless ``folder`` holds the router's (or each linked router's,
-    :mod:`security.chain`) and every member's file, made for this run id *and this topology*:
+    :mod:`etswarm.security.chain`) and every member's file, made for this run id *and this topology*:
     its access control must be the one :func:`access_control` derives from them (the agents and
     each one's neighbours), so credentials made for another network are refused, not run until
     they stall. Returns the files that others may read or write (to warn about)."""
-    from security.chain import add_routers, linked_files, linked_names, router_names
+    from etswarm.security.chain import add_routers, linked_files, linked_names, router_names
 
     if not folder.is_dir():
         raise CredentialsError(f"--credentials {folder}: not a folder (make one with `etswarm credentials`)")

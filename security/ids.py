@@ -3,7 +3,7 @@
 
 A run id becomes a key-expression chunk (``etswarm/<run-id>/...``), the name of the default
 output folder (``out/<run-id>``) and the subject of a secure run's access control, so beyond
-``bus.keys.check_chunk`` (letters, digits and ``_ . - + = : @ % ~``) it must:
+``etswarm.bus.keys.check_chunk`` (letters, digits and ``_ . - + = : @ % ~``) it must:
 
 - not start with ``@``: zenoh reads such a chunk as *verbatim*, which no ``*`` or ``**``
   matches, so the members watching ``alive/coordinator/*`` would never see the run's
@@ -14,7 +14,7 @@ output folder (``out/<run-id>``) and the subject of a secure run's access contro
 
 from __future__ import annotations
 
-from bus.keys import check_chunk
+from etswarm.bus.keys import check_chunk
 
 MAX_RUN_ID = 64
 
@@ -42,7 +42,7 @@ def check_run_id(value: str, what: str = "run id") -> str:
 
 def check_agent_id(value: str, what: str = "agent id") -> str:
     """An agent id given on a command line (``agent --id``): a key chunk of bounded length,
-    not verbatim (the topology's own rule is ``topology.checks``)."""
+    not verbatim (the topology's own rule is ``etswarm.topology.checks``)."""
     if len(value) > 256:
         raise ValueError(f"{what} {_shown(value)} has {len(value)} characters, over the limit of 256")
     check_chunk(what, value)

@@ -6,11 +6,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bus.options import error_line
-from bus.session import RouterUnreachable, connect_bus, exit_on_sigterm
-from bus.transport import ZenohBus
-from security.credentials import CredentialsError, loose_files, loose_warning, read_member
-from security.ids import check_agent_id, check_run_id
+from etswarm.bus.options import error_line
+from etswarm.bus.session import RouterUnreachable, connect_bus, exit_on_sigterm
+from etswarm.bus.transport import ZenohBus
+from etswarm.security.credentials import CredentialsError, loose_files, loose_warning, read_member
+from etswarm.security.ids import check_agent_id, check_run_id
 
 
 def join_as(
@@ -19,7 +19,7 @@ def join_as(
     """The start of a process shell: check the ids that go into keys, exit on SIGTERM, join.
 
     Returns the bus, or None after a one-line error on stderr (the shell then exits 2).
-    ``credentials``: the path of the member's credentials file (:mod:`security.credentials`).
+    ``credentials``: the path of the member's credentials file (:mod:`etswarm.security.credentials`).
     """
     try:
         for what, value in ids.items():

@@ -7,7 +7,7 @@ names and addresses the members will connect to as subject alternative names; or
 routers, ``router-<n>`` for each, on both sides of its links). The router's
 access control then names members by their certificates' common names; no password is used.
 Files: ``ca.pem``, ``<member>.pem``, ``<member>.key``, returned as bytes for
-:mod:`security.write` to write (mode 0600, never through a link).
+:mod:`etswarm.security.write` to write (mode 0600, never through a link).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ def certificates(
     members: Sequence[str], router_hosts: Sequence[str], linked: Mapping[str, Sequence[str]] | None = None
 ) -> dict[str, bytes]:
     """``ca.pem`` and a key and certificate per member and for the router, by file name; with
-    ``linked`` (router name -> its hosts, :mod:`security.chain`) one for each of those routers
+    ``linked`` (router name -> its hosts, :mod:`etswarm.security.chain`) one for each of those routers
     instead, naming its own hosts only."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization

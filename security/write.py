@@ -1,4 +1,4 @@
-"""Writing a run's credentials folder (:mod:`security.credentials` says what is in it).
+"""Writing a run's credentials folder (:mod:`etswarm.security.credentials` says what is in it).
 
 Secrets are never written through a link: every file is first written under a fresh name
 (``O_CREAT | O_EXCL | O_NOFOLLOW``, mode 0600 from the start) and then renamed over its final
@@ -17,7 +17,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from security.credentials import ROUTER_FILE, USERS_FILE, CredentialsError, access_control, members
+from etswarm.security.credentials import ROUTER_FILE, USERS_FILE, CredentialsError, access_control, members
 
 
 def _write_new(folder: Path, name: str, data: bytes) -> Path:
@@ -59,12 +59,12 @@ def write_credentials(
 ) -> Path:
     """Make a run's credentials folder; ``neighbours``: agent -> its neighbours.
 
-    With ``tls`` every member is a certificate of a run CA (:mod:`security.tls`) instead of a user
+    With ``tls`` every member is a certificate of a run CA (:mod:`etswarm.security.tls`) instead of a user
     and password, and the access control names members by their certificates' common names;
     ``router_hosts`` are the names and addresses the members reach the router by. ``mount``
     is where the members will find these files, if not here (a container's ``/run/secrets``).
     ``linked`` (with ``tls`` only): linked routers instead of one, each given by its hosts
-    (:mod:`security.chain`: ``router-<n>.json5``, ``.pem`` and ``.key`` for each).
+    (:mod:`etswarm.security.chain`: ``router-<n>.json5``, ``.pem`` and ``.key`` for each).
     """
     if out.is_symlink():
         raise CredentialsError(f"{out}: is a symbolic link; credentials are never written through one")
@@ -95,7 +95,7 @@ def _documents(
     acl = access_control(run_id, neighbours, "cert_common_names" if tls else "usernames")
     files: dict[str, bytes] = {}
     if tls:
-        from security.tls import certificates
+        from etswarm.security.tls import certificates
 
         ca = str(folder / "ca.pem")
         router_tls = {
@@ -105,7 +105,7 @@ def _documents(
             "enable_mtls": True,
         }
         if linked is not None:
-            from security.chain import add_routers, linked_router_tls, router_names
+            from etswarm.security.chain import add_routers, linked_router_tls, router_names
 
             names = router_names(len(linked))
             files.update(certificates(everyone, (), dict(zip(names, linked, strict=True))))

@@ -38,7 +38,7 @@ import pytest
 import zenoh
 from hypothesis import settings
 
-from bus import native
+from etswarm.bus import native
 from tests.procs import fresh_endpoint
 
 LAYERS = ("pure", "threads", "processes")

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from topology.load import load_document
+from etswarm.topology.load import load_document
 
 if TYPE_CHECKING:
     import pytest
@@ -61,7 +61,7 @@ def assert_one_line_error(
         out, err = None, result
     assert "Traceback" not in err, err
     assert out is None or out == "", f"stdout is not empty: {out!r}"
-    # a long run's plain progress lines (cli.progress, "etswarm: [12 s] ...") may come before it
+    # a long run's plain progress lines (etswarm.cli.progress, "etswarm: [12 s] ...") may come before it
     err = "".join(line for line in err.splitlines(keepends=True) if not PROGRESS_LINE.match(line))
     assert err.endswith("\n") and err.count("\n") == 1, f"stderr is not one line: {err!r}"
     line = err[:-1]
@@ -72,7 +72,7 @@ def assert_one_line_error(
 
 def main_error(capsys: pytest.CaptureFixture[str], argv: Sequence[str], needle: str | None = None) -> str:
     """``etswarm argv`` in-process exits 2 with one line on stderr and nothing on stdout: the line."""
-    from cli.main import main
+    from etswarm.cli.main import main
 
     assert main(list(argv)) == 2
     return assert_one_line_error(capsys.readouterr(), needle)
@@ -80,7 +80,7 @@ def main_error(capsys: pytest.CaptureFixture[str], argv: Sequence[str], needle: 
 
 def main_json(capsys: pytest.CaptureFixture[str], argv: Sequence[str]) -> dict[str, Any]:
     """``etswarm argv`` in-process (``--json`` among them) exits 0: what it printed, parsed."""
-    from cli.main import main
+    from etswarm.cli.main import main
 
     assert main(list(argv)) == 0
     doc = json.loads(capsys.readouterr().out)
@@ -90,9 +90,9 @@ def main_json(capsys: pytest.CaptureFixture[str], argv: Sequence[str]) -> dict[s
 
 def exact_trigger_times(name: str, t_end: float | None = None) -> dict[str, list[float]]:
     """Each agent's trigger times on the exact clock from x0 seed 0 (horizon ``t_end``, if given)."""
-    from coordinator.simulate import simulate
-    from topology import load_topology
-    from topology.initial import initial_states
+    from etswarm.coordinator.simulate import simulate
+    from etswarm.topology import load_topology
+    from etswarm.topology.initial import initial_states
 
     t = load_topology(name, {"horizon": t_end} if t_end is not None else None)
     return {r.agent: r.trigger_times for r in simulate(t, initial_states(t, 0)).reports}

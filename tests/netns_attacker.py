@@ -20,10 +20,10 @@ from typing import Any
 
 import msgpack
 
-from bus.keys import RunKeys
-from bus.messages import ControlMsg, GrantMsg, encode
-from bus.session import RouterUnreachable, connect_bus
-from security.credentials import read_member
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.messages import ControlMsg, GrantMsg, encode
+from etswarm.bus.session import RouterUnreachable, connect_bus
+from etswarm.security.credentials import read_member
 from tests.test_security import FORGED, _started
 
 

@@ -16,9 +16,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from bus.session import free_tcp_endpoint
+from etswarm.bus.session import free_tcp_endpoint
 
-CLI = [sys.executable, "-m", "cli.main"]
+CLI = [sys.executable, "-m", "etswarm.cli.main"]
 
 
 class CliFailed(AssertionError):
@@ -78,7 +78,7 @@ def pid_of_agent(run_id: str, agent: str) -> int | None:
         except OSError:
             continue
         if (
-            b"agents.process" in cmd
+            b"etswarm.agents.process" in cmd
             and agent.encode() in cmd[cmd.index(b"--id") + 1 : cmd.index(b"--id") + 2]
         ):
             return pid

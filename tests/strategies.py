@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 from hypothesis import strategies as st
 
-from agents.law import Interval
+from etswarm.agents.law import Interval
 
 finite = {"allow_nan": False, "allow_infinity": False}
 
@@ -65,7 +65,7 @@ def humped_intervals(draw: st.DrawFn) -> Interval:
 @st.composite
 def balanced_documents(draw: st.DrawFn, max_agents: int = 8) -> dict[str, object]:
     """A random structurally balanced topology document (the generator, random seed and size)."""
-    from topology.generate import random_network_document
+    from etswarm.topology.generate import random_network_document
 
     n = draw(st.integers(2, max_agents))
     seed = draw(st.integers(0, 2**31 - 1))
@@ -141,7 +141,7 @@ def crossing_intervals(draw: st.DrawFn) -> Interval:
                     gain=gain, theta=theta, beta=beta, delta=delta)  # fmt: skip
 
 
-# Values at and around every bound and type of the hot messages (bus.wire, bus.messages).
+# Values at and around every bound and type of the hot messages (etswarm.bus.wire, etswarm.bus.messages).
 WIRE_EDGES: tuple[object, ...] = (
     None, True, False, 0, 1, -1, 2, 2**32 - 1, 2**32, 2**63 - 1, 2**63, 2**64 - 1, -(2**63),
     0.0, -0.0, 1.0, 2.5, -1.0, 5e-324, -5e-324, 1e10, 1.0000000000000002e10, 1e300,

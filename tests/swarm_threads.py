@@ -6,15 +6,15 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from agents.node import AgentNode, AgentOutcome, CoordinatorLost
-from bus.transport import MemoryBus
-from coordinator.launch import make_run_document
-from coordinator.spec import CoordinatorOutcome, RunSpec, Waits
-from coordinator.virtual import VirtualCoordinator
-from recorder.node import RecorderNode
-from topology import Topology
-from topology.load import effective_document, load_document
-from topology.model import FloatArray
+from etswarm.agents.node import AgentNode, AgentOutcome, CoordinatorLost
+from etswarm.bus.transport import MemoryBus
+from etswarm.coordinator.launch import make_run_document
+from etswarm.coordinator.spec import CoordinatorOutcome, RunSpec, Waits
+from etswarm.coordinator.virtual import VirtualCoordinator
+from etswarm.recorder.node import RecorderNode
+from etswarm.topology import Topology
+from etswarm.topology.load import effective_document, load_document
+from etswarm.topology.model import FloatArray
 
 
 def run_in_threads(

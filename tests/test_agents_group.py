@@ -17,7 +17,7 @@ from tests.procs import CLI, end_group, fresh_endpoint, processes_of_run
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
-GROUP = [sys.executable, "-m", "coordinator.group"]
+GROUP = [sys.executable, "-m", "etswarm.coordinator.group"]
 
 
 class Host:
@@ -69,7 +69,7 @@ def test_two_hosts_each_start_a_shard_and_the_run_matches_simulate(tmp_path: Pat
     try:
         run = _coordinator(host, endpoint, run_id)
         member = ["--run-id", run_id, "--connect", endpoint]
-        host.start("recorder", [sys.executable, "-m", "recorder.process", *member,
+        host.start("recorder", [sys.executable, "-m", "etswarm.recorder.process", *member,
                                 "--out", str(tmp_path / "out" / "recording.mcap")])  # fmt: skip
         first = _group(host, "host-1", endpoint, run_id, "1/2")
         second = _group(host, "host-2", endpoint, run_id, "2/2")
@@ -93,7 +93,7 @@ def test_an_agent_killed_in_a_group_is_reported_with_its_signal_and_fails_the_gr
     try:
         run = _coordinator(host, endpoint, run_id, "--clock", "realtime", "--t-end", "20")
         member = ["--run-id", run_id, "--connect", endpoint]
-        host.start("recorder", [sys.executable, "-m", "recorder.process", *member,
+        host.start("recorder", [sys.executable, "-m", "etswarm.recorder.process", *member,
                                 "--out", str(tmp_path / "out" / "recording.mcap")])  # fmt: skip
         group = _group(host, "host", endpoint, run_id, "1..5")
         wait_until(lambda: all(_pids_of(run_id, a) for a in "12345"), 60, "every agent process up")
@@ -118,7 +118,7 @@ def _pids_of(run_id: str, agent: str) -> list[int]:
             cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        if b"agents.process" in cmd and cmd[cmd.index(b"--id") + 1] == agent.encode():
+        if b"etswarm.agents.process" in cmd and cmd[cmd.index(b"--id") + 1] == agent.encode():
             found.append(pid)
     return found
 
@@ -158,7 +158,7 @@ def test_a_group_joins_a_secure_run_with_each_agent_on_its_own_credentials(tmp_p
         member = ["--run-id", run_id, "--connect", endpoint]
         recorder = ["--credentials", str(creds / "recorder.json5")]
         recorder += ["--out", str(tmp_path / "out" / "recording.mcap")]
-        host.start("recorder", [sys.executable, "-m", "recorder.process", *member, *recorder])
+        host.start("recorder", [sys.executable, "-m", "etswarm.recorder.process", *member, *recorder])
         refused = subprocess.run([*GROUP, *member, "--ids", "1..5", "--credentials", str(creds)],
                                  capture_output=True, text=True, timeout=60)  # fmt: skip
         assert refused.returncode == 2 and "plain list of --ids" in refused.stderr

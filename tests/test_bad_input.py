@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from cli.main import main
+from etswarm.cli.main import main
 from tests.helpers import assert_one_line_error, dump, main_error, paper_doc
 
 pytestmark = pytest.mark.processes
@@ -32,7 +32,7 @@ TIME_LIMIT_S = 30.0
 WRAPPER = (
     "import resource, sys; "
     f"resource.setrlimit(resource.RLIMIT_AS, ({MEMORY_LIMIT}, {MEMORY_LIMIT})); "
-    "from cli.main import main; sys.exit(main(sys.argv[1:]))"
+    "from etswarm.cli.main import main; sys.exit(main(sys.argv[1:]))"
 )
 
 Make = Callable[[Path], list[str]]
@@ -154,9 +154,9 @@ def _generate(*args: str) -> Make:
 
 
 def _run_document(t_end: float = 1.0) -> dict[str, Any]:
-    from coordinator.launch import make_run_document
-    from topology.initial import initial_states
-    from topology.load import load_document, load_topology
+    from etswarm.coordinator.launch import make_run_document
+    from etswarm.topology.initial import initial_states
+    from etswarm.topology.load import load_document, load_topology
 
     t = load_topology("paper-g1")
     document, _ = load_document("paper-g1")
@@ -179,7 +179,7 @@ def _recording(
     """A recording written by the recorder's writer, with the given (bad) parts."""
 
     def make(tmp: Path) -> list[str]:
-        from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
+        from etswarm.recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
 
         path = tmp / "rec.mcap"
         writer = RecordingWriter(path)
@@ -501,10 +501,10 @@ def test_the_table_covers_sixty_distinct_bad_inputs(tmp_path: Path) -> None:
 
 def _full_recording(path: Path) -> None:
     """A recording of paper-g1 to t = 1 in small chunks, flushed every 25 broadcasts."""
-    from coordinator.simulate import simulate
-    from recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
-    from topology.initial import initial_states
-    from topology.load import load_topology
+    from etswarm.coordinator.simulate import simulate
+    from etswarm.recorder.mcap_io import RUN_METADATA, VERIFICATION_METADATA, RecordingWriter
+    from etswarm.topology.initial import initial_states
+    from etswarm.topology.load import load_topology
 
     t = load_topology("paper-g1")
     result = simulate(t, initial_states(t, 0), 1.0)
@@ -527,7 +527,7 @@ def test_a_recording_cut_at_any_byte_reads_a_prefix_or_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Cut at any byte, a recording reads a prefix of its messages, or (cut in its run metadata) exits 2."""
-    from recorder.mcap_io import RecordingError, read_recording
+    from etswarm.recorder.mcap_io import RecordingError, read_recording
 
     full_path = tmp_path / "full.mcap"
     _full_recording(full_path)

@@ -9,15 +9,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from agents.acceptance import refuse_state, state_acceptable
-from agents.config import agent_config
-from agents.core import AgentCore
-from agents.law import Interval, _crossing, _settle, first_crossing, trigger_time
-from bus.plan import Cause, EventKind, Tag
-from coordinator.sequencer import EventBudgetExceeded, Sequencer
+from etswarm.agents.acceptance import refuse_state, state_acceptable
+from etswarm.agents.config import agent_config
+from etswarm.agents.core import AgentCore
+from etswarm.agents.law import Interval, _crossing, _settle, first_crossing, trigger_time
+from etswarm.bus.plan import Cause, EventKind, Tag
+from etswarm.coordinator.sequencer import EventBudgetExceeded, Sequencer
+from etswarm.topology import TopologyError
+from etswarm.topology.load import topology_from_document
 from tests.helpers import paper_doc
-from topology import TopologyError
-from topology.load import topology_from_document
 
 pytestmark = pytest.mark.pure
 

@@ -9,8 +9,17 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from bus.keys import RunKeys, check_chunk, key_matches
-from bus.messages import BadMessage, ControlMsg, GrantMsg, PlanMsg, ReportMsg, StateMsg, decode, encode
+from etswarm.bus.keys import RunKeys, check_chunk, key_matches
+from etswarm.bus.messages import (
+    BadMessage,
+    ControlMsg,
+    GrantMsg,
+    PlanMsg,
+    ReportMsg,
+    StateMsg,
+    decode,
+    encode,
+)
 
 pytestmark = pytest.mark.pure
 
@@ -126,7 +135,7 @@ def test_a_recorder_report_is_taken_only_in_its_schema() -> None:
 
 def test_the_hot_path_encoders_write_what_the_models_read() -> None:
     """encode_state, encode_plan and encode_grant skip the model on the way out: they must decode."""
-    from bus.messages import encode_grant, encode_plan, encode_state
+    from etswarm.bus.messages import encode_grant, encode_plan, encode_state
 
     assert decode(StateMsg, encode_state(3, 0.5, [1.0, -2.0], 9.0)) == StateMsg(
         seq=3, t=0.5, x_hat=[1.0, -2.0], wall=9.0

@@ -14,7 +14,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
-from bus.transport import Bus, MemoryBus, Received, ask
+from etswarm.bus.transport import Bus, MemoryBus, Received, ask
 from tests.helpers import wait_until
 
 PROBE = b"probe"
@@ -58,7 +58,7 @@ def network(request: pytest.FixtureRequest) -> Iterator[Network]:
         finally:
             net.close_all()
         return
-    from bus.session import connect_bus, open_session
+    from etswarm.bus.session import connect_bus, open_session
 
     endpoint: str = request.getfixturevalue("endpoint")
     router = open_session("router", listen=[endpoint])

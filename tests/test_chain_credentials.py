@@ -1,4 +1,4 @@
-"""Linked routers' credentials (security.chain, `etswarm credentials --tls --routers K`), without
+"""Linked routers' credentials (etswarm.security.chain, `etswarm credentials --tls --routers K`), without
 processes: each router's certificate and access control, the folder check, and bad input.
 tests/test_netns_secure.py runs them as a chain of routers and attacks it."""
 
@@ -12,12 +12,12 @@ from typing import Any
 import pytest
 from cryptography import x509
 
-from cli.main import main
-from coordinator.launch import neighbour_ids
-from security.chain import add_routers, linked_files, run_router_file
-from security.credentials import CredentialsError, access_control, check_folder
+from etswarm.cli.main import main
+from etswarm.coordinator.launch import neighbour_ids
+from etswarm.security.chain import add_routers, linked_files, run_router_file
+from etswarm.security.credentials import CredentialsError, access_control, check_folder
+from etswarm.topology.load import load_topology
 from tests.helpers import main_error
-from topology.load import load_topology
 
 pytestmark = pytest.mark.pure
 

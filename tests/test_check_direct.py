@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
+from etswarm.topology import TopologyError
+from etswarm.topology.checks import build_topology
+from etswarm.topology.schema import TopologySpec
 from tests.helpers import paper_doc
-from topology import TopologyError
-from topology.checks import build_topology
-from topology.schema import TopologySpec
 
 pytestmark = pytest.mark.pure
 

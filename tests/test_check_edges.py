@@ -7,9 +7,9 @@ from typing import Any
 
 import pytest
 
-from topology import TopologyError
-from topology.checks import _check_weight
-from topology.load import topology_from_document
+from etswarm.topology import TopologyError
+from etswarm.topology.checks import _check_weight
+from etswarm.topology.load import topology_from_document
 
 pytestmark = pytest.mark.pure
 

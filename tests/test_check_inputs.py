@@ -7,9 +7,9 @@ from typing import Any
 
 import pytest
 
+from etswarm.topology import TopologyError
+from etswarm.topology.load import topology_from_document
 from tests.helpers import paper_doc
-from topology import TopologyError
-from topology.load import topology_from_document
 
 pytestmark = pytest.mark.pure
 

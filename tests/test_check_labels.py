@@ -8,11 +8,11 @@ from typing import Any
 
 import pytest
 
+from etswarm.topology import TopologyError
+from etswarm.topology.checks import build_topology
+from etswarm.topology.load import topology_from_document
+from etswarm.topology.schema import TopologySpec
 from tests.helpers import paper_doc
-from topology import TopologyError
-from topology.checks import build_topology
-from topology.load import topology_from_document
-from topology.schema import TopologySpec
 
 pytestmark = pytest.mark.pure
 

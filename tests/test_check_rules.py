@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from etswarm.topology import TopologyError
+from etswarm.topology.checks import _balance, _check_weight, _cycle, _reachable, gauged_laplacian
+from etswarm.topology.load import topology_from_document
 from tests.helpers import paper_doc
-from topology import TopologyError
-from topology.checks import _balance, _check_weight, _cycle, _reachable, gauged_laplacian
-from topology.load import topology_from_document
 
 pytestmark = pytest.mark.pure
 
@@ -207,7 +207,7 @@ def test_semi_definite_edges_that_still_pin_the_kernel_pass_assumption_1() -> No
 
 def test_the_dense_check_is_limited_to_4096_states(monkeypatch: pytest.MonkeyPatch) -> None:
     """Semi-definite weights and n d over MAX_DENSE_STATES: refused naming the limit (at it: checked)."""
-    import topology.checks as checks
+    import etswarm.topology.checks as checks
 
     doc = _pair([[1.0, 0.0], [0.0, 0.0]])
     monkeypatch.setattr(checks, "MAX_DENSE_STATES", 3)

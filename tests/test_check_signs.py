@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from topology import TopologyError
-from topology.checks import _check_weight
+from etswarm.topology import TopologyError
+from etswarm.topology.checks import _check_weight
 
 pytestmark = pytest.mark.pure
 

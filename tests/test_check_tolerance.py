@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from topology import TopologyError
-from topology.checks import gauged_laplacian
-from topology.load import topology_from_document
+from etswarm.topology import TopologyError
+from etswarm.topology.checks import gauged_laplacian
+from etswarm.topology.load import topology_from_document
 
 pytestmark = pytest.mark.pure
 

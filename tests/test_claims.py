@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from coordinator.claims import Claims
+from etswarm.coordinator.claims import Claims
 
 pytestmark = pytest.mark.pure
 

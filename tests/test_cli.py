@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from cli.main import main
+from etswarm.cli.main import main
 from tests.helpers import assert_one_line_error, dump, main_error, main_json, paper_doc
 from tests.procs import run_cli
 

@@ -1,4 +1,4 @@
-"""The secure compose file's generator (security.compose, cli.compose), without processes:
+"""The secure compose file's generator (etswarm.security.compose, etswarm.cli.compose), without processes:
 the committed docker-compose.secure.yml is its output, and each service holds only its own files."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from typing import Any
 import pytest
 import yaml
 
-from cli.compose import compose_text
-from cli.options import UsageError
+from etswarm.cli.compose import compose_text
+from etswarm.cli.options import UsageError
 
 pytestmark = pytest.mark.pure
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from agents.config import AgentConfig, agent_config
-from agents.core import AgentCore, Broadcast, ProtocolViolation
-from topology import load_topology
+from etswarm.agents.config import AgentConfig, agent_config
+from etswarm.agents.core import AgentCore, Broadcast, ProtocolViolation
+from etswarm.topology import load_topology
 
 pytestmark = pytest.mark.pure
 
@@ -24,7 +24,7 @@ TWO = {
 
 
 def _pair() -> tuple[AgentCore, AgentCore]:
-    from topology.load import topology_from_document
+    from etswarm.topology.load import topology_from_document
 
     t = topology_from_document(TWO, "pair")
     return AgentCore(agent_config(t, 0)), AgentCore(agent_config(t, 1))
@@ -155,7 +155,7 @@ def test_config_round_trips_exactly() -> None:
 
 def test_broadcasts_compare_by_value() -> None:
     """Two broadcasts are equal (and hash equal) exactly when agent, seq, t and x_hat are."""
-    from agents.core import Broadcast
+    from etswarm.agents.core import Broadcast
 
     b = Broadcast("1", 2, 0.5, (1.0, 2.0))
     assert b == Broadcast("1", 2, 0.5, (1.0, 2.0)) and hash(b) == hash(Broadcast("1", 2, 0.5, (1.0, 2.0)))
@@ -169,7 +169,7 @@ def test_broadcasts_compare_by_value() -> None:
 @pytest.mark.parametrize("name", ["paper-g1", "paper-g1-leader", "random-50-1"])
 def test_agent_configs_are_each_agents_own(name: str) -> None:
     """agent_configs (every weight converted once) gives each agent exactly its agent_config."""
-    from agents.config import agent_configs
+    from etswarm.agents.config import agent_configs
 
     t = load_topology(name)
     assert agent_configs(t, 1.5) == [agent_config(t, i, 1.5) for i in range(t.n)]

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from agents.config import agent_config
-from agents.core import AgentCore
-from topology import load_topology
+from etswarm.agents.config import agent_config
+from etswarm.agents.core import AgentCore
+from etswarm.topology import load_topology
 
 pytestmark = pytest.mark.pure
 

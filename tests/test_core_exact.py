@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from agents.config import AgentConfig, agent_config
-from agents.core import AgentCore, ProtocolViolation
-from agents.law import trigger_time
-from agents.report import AgentReport, state_at
-from topology import load_topology
+from etswarm.agents.config import AgentConfig, agent_config
+from etswarm.agents.core import AgentCore, ProtocolViolation
+from etswarm.agents.law import trigger_time
+from etswarm.agents.report import AgentReport, state_at
+from etswarm.topology import load_topology
 
 pytestmark = pytest.mark.pure
 
@@ -246,8 +246,8 @@ def test_a_keepalive_before_the_law_is_counted_once_per_firing() -> None:
 
 def test_the_input_sums_every_input_edge_of_an_agent() -> None:
     """An agent with two leader inputs: its u_hat has both -|B_il| (x_hat_i - sgn_l w_l) terms."""
+    from etswarm.topology.load import topology_from_document
     from tests.helpers import paper_doc
-    from topology.load import topology_from_document
 
     doc = paper_doc(leader=True)
     doc["input_edges"].append(

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from agents.law import Interval, first_crossing, trigger_time
+from etswarm.agents.law import Interval, first_crossing, trigger_time
 
 pytestmark = pytest.mark.pure
 

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from agents.law import Interval, first_crossing
+from etswarm.agents.law import Interval, first_crossing
 
 pytestmark = pytest.mark.pure
 

@@ -10,13 +10,13 @@ import math
 
 import pytest
 
-from agents.law import Interval, _crossing, _quadratic_step, _settle, first_crossing, trigger_time
-from coordinator.simulate import SimulationResult, simulate
-from coordinator.summary import build_summary, gauge_drift
-from faults.plan import FaultPlan
+from etswarm.agents.law import Interval, _crossing, _quadratic_step, _settle, first_crossing, trigger_time
+from etswarm.coordinator.simulate import SimulationResult, simulate
+from etswarm.coordinator.summary import build_summary, gauge_drift
+from etswarm.faults.plan import FaultPlan
+from etswarm.topology import Topology, load_topology
+from etswarm.topology.initial import initial_states
 from tests.test_boundaries import _tangent
-from topology import Topology, load_topology
-from topology.initial import initial_states
 
 pytestmark = pytest.mark.pure
 
@@ -78,7 +78,7 @@ def test_settling_that_reaches_the_horizon_itself_without_f_positive_is_no_event
 
 
 def _all_crashed() -> SimulationResult:
-    """paper-g1 with every agent crashed before t = 2 (faults.parse refuses such a plan on the command
+    """paper-g1 with every agent crashed before t = 2 (etswarm.faults.parse refuses such a plan on the command
     line; the exact clock and the summary functions take it)."""
     plan = FaultPlan(crashes=tuple((a, 0.5 + 0.125 * k) for k, a in enumerate(PAPER.agents)))
     return _run(PAPER, 2.0, faults=plan, crashes=plan.crashes)

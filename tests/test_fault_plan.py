@@ -12,8 +12,8 @@ from typing import Any
 
 import pytest
 
-from faults.parse import build_plan, load_fault_document, parse_fault_plan, shorthand_rule
-from faults.plan import Delay, FaultPlan, FaultPlanError, LinkRule, uniform_draw
+from etswarm.faults.parse import build_plan, load_fault_document, parse_fault_plan, shorthand_rule
+from etswarm.faults.plan import Delay, FaultPlan, FaultPlanError, LinkRule, uniform_draw
 
 pytestmark = pytest.mark.pure
 

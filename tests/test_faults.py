@@ -11,17 +11,17 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from coordinator.simulate import SimulationResult, simulate
-from coordinator.summary import build_summary, consensus_error
-from faults.parse import parse_fault_plan
-from faults.plan import FaultPlan
-from recorder.mcap_io import read_recording
-from recorder.replay import replay
+from etswarm.coordinator.simulate import SimulationResult, simulate
+from etswarm.coordinator.summary import build_summary, consensus_error
+from etswarm.faults.parse import parse_fault_plan
+from etswarm.faults.plan import FaultPlan
+from etswarm.recorder.mcap_io import read_recording
+from etswarm.recorder.replay import replay
+from etswarm.topology import Topology, load_topology
+from etswarm.topology.initial import initial_states
 from tests.helpers import main_error
 from tests.strategies import idle_fault_plans
 from tests.swarm_threads import run_in_threads
-from topology import Topology, load_topology
-from topology.initial import initial_states
 
 pytestmark = pytest.mark.threads
 
@@ -48,7 +48,7 @@ def _virtual(t: Topology, plan: FaultPlan, t_end: float, tmp_path: Path, **kw: A
     outcome, _, verification = run_in_threads(
         t, initial_states(t, 0), t_end, tmp_path / "rec.mcap", faults=plan, **kw
     )
-    from coordinator.launch import links_of
+    from etswarm.coordinator.launch import links_of
 
     assert verification is not None and verification["ok"]
     return build_summary(t, "virtual", t_end, outcome.reports, links=links_of(t, outcome))
@@ -229,7 +229,7 @@ def test_bad_fault_plans_are_one_line_and_exit_2(
 
 def test_the_fault_line_says_what_happened(capsys: pytest.CaptureFixture[str]) -> None:
     """simulate with a plan prints dropped, delayed, stale and crashed counts on one line."""
-    from cli.main import main
+    from etswarm.cli.main import main
 
     assert main(["simulate", "paper-g1", "--drop", "0.2", "--delay", "0.01", "--t-end", "2"]) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("faults:"))

@@ -8,12 +8,12 @@ from typing import Any
 
 import pytest
 
-from coordinator.simulate import simulate
-from coordinator.summary import build_summary
-from faults.parse import parse_fault_plan
+from etswarm.coordinator.simulate import simulate
+from etswarm.coordinator.summary import build_summary
+from etswarm.faults.parse import parse_fault_plan
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 from tests.procs import fresh_endpoint, processes_of_run, run_json
-from topology import load_topology
-from topology.initial import initial_states
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 

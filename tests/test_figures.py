@@ -1,5 +1,5 @@
-"""The figures' data (recorder.figure_data) against numpy computed independently, and the
-figures drawn from it at any size (recorder.plots): the paper's three up to ten agents, views
+"""The figures' data (etswarm.recorder.figure_data) against numpy computed independently, and the
+figures drawn from it at any size (etswarm.recorder.plots): the paper's three up to ten agents, views
 under 4 million pixels beyond, crashes truncated, fault windows shaded."""
 
 from __future__ import annotations
@@ -14,17 +14,17 @@ from typing import Any
 import numpy as np
 import pytest
 
-from coordinator.simulate import simulate
-from coordinator.summary import build_summary
-from faults.plan import Delay, FaultPlan, LinkRule
-from recorder import plots
-from recorder.figure_data import QUANTILES, FaultWindow, FigureData, fault_windows, figure_data
-from recorder.plots_base import MAX_PIXELS, figure, save
-from topology import load_topology
-from topology.generate import random_network_document
-from topology.initial import initial_states
-from topology.load import topology_from_document
-from topology.model import Topology
+from etswarm.coordinator.simulate import simulate
+from etswarm.coordinator.summary import build_summary
+from etswarm.faults.plan import Delay, FaultPlan, LinkRule
+from etswarm.recorder import plots
+from etswarm.recorder.figure_data import QUANTILES, FaultWindow, FigureData, fault_windows, figure_data
+from etswarm.recorder.plots_base import MAX_PIXELS, figure, save
+from etswarm.topology import load_topology
+from etswarm.topology.generate import random_network_document
+from etswarm.topology.initial import initial_states
+from etswarm.topology.load import topology_from_document
+from etswarm.topology.model import Topology
 
 pytestmark = pytest.mark.pure
 
@@ -251,8 +251,8 @@ def test_degenerate_runs_draw_without_warnings(tmp_path: Path) -> None:
 def test_report_draws_a_crash_from_the_recording(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """draw_from_recording: the crash the recording holds ends that agent's curve, and the
     recorded plan's windows are passed to the figures."""
-    from cli.recordings import draw_from_recording
-    from topology.load import load_document
+    from etswarm.cli.recordings import draw_from_recording
+    from etswarm.topology.load import load_document
 
     top = load_topology("paper-g1", {"horizon": 2.0})
     plan = FaultPlan(crashes=(("3", 1.0),))
@@ -275,8 +275,8 @@ def test_report_draws_a_crash_from_the_recording(tmp_path: Path, monkeypatch: py
 
 def test_wrote_line_names_exactly_the_staged_files(tmp_path: Path) -> None:
     """The "wrote ..." line lists the files staged, in a run's order: four for a real-time report."""
-    from cli.files import Staging
-    from cli.recordings import wrote_line
+    from etswarm.cli.files import Staging
+    from etswarm.cli.recordings import wrote_line
 
     with Staging(tmp_path / "out") as stage:
         for name in ("timing.png", "triggers.png", "trajectories.png", "inputs.png"):
@@ -290,7 +290,7 @@ def test_simulate_prints_the_summary_before_drawing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """`simulate --out` has printed its summary when the figures start, and names every file after."""
-    from cli.main import main
+    from etswarm.cli.main import main
 
     printed: list[str] = []
     draw = plots.draw_figures

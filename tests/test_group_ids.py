@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from coordinator.group import SelectionError, select_ids
+from etswarm.coordinator.group import SelectionError, select_ids
 
 pytestmark = pytest.mark.pure
 

@@ -33,7 +33,7 @@ TIME_LIMIT_S = 30.0
 WRAPPER = (
     "import resource, sys; "
     f"resource.setrlimit(resource.RLIMIT_AS, ({MEMORY_LIMIT}, {MEMORY_LIMIT})); "
-    "from cli.main import main; sys.exit(main(sys.argv[1:]))"
+    "from etswarm.cli.main import main; sys.exit(main(sys.argv[1:]))"
 )
 
 Make = Callable[[Path], list[str]]
@@ -95,7 +95,7 @@ def _credentials(tmp: Path, name: str = "creds", topology: str = "paper-g1", *ex
     folder = tmp / name
     argv = ["credentials", topology, "--run-id", "r", "--out", str(folder), *extra]
     proc = subprocess.run(
-        [sys.executable, "-m", "cli.main", *argv], capture_output=True, text=True, timeout=60
+        [sys.executable, "-m", "etswarm.cli.main", *argv], capture_output=True, text=True, timeout=60
     )
     assert proc.returncode == 0, proc.stderr
     return folder
@@ -498,7 +498,7 @@ def test_a_closed_pipe_ends_quietly(argv: list[str], tmp_path: Path) -> None:
     """`etswarm ... --json | head -c 1`: no BrokenPipeError traceback, nothing on stderr, 141."""
     rec = recording(tmp_path / "rec.mcap", states=INITIAL * 1, many_topics=3000)
     args = [a.replace("{rec}", str(rec)) for a in argv]
-    proc = subprocess.Popen([sys.executable, "-m", "cli.main", *args], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "etswarm.cli.main", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)  # fmt: skip
     assert proc.stdout is not None and proc.stderr is not None
     assert proc.stdout.read(1) == b"{"

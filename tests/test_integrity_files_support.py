@@ -17,9 +17,9 @@ RUN_ID = "r"
 
 
 def _run_document() -> dict[str, Any]:
-    from coordinator.launch import make_run_document
-    from topology.initial import initial_states
-    from topology.load import load_document, load_topology
+    from etswarm.coordinator.launch import make_run_document
+    from etswarm.topology.initial import initial_states
+    from etswarm.topology.load import load_document, load_topology
 
     t = load_topology("paper-g1")
     document, _ = load_document("paper-g1")
@@ -55,7 +55,7 @@ def recording(
 ) -> Path:
     """A recording written by the recorder's own writer, on the recorder's topics, with the given
     parts (as they are; log time k ns for the k-th state, 1 ms for the rest)."""
-    from recorder import mcap_io as io
+    from etswarm.recorder import mcap_io as io
 
 
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -19,22 +19,22 @@ import msgpack
 import pytest
 from mcap.reader import make_reader
 
-from agents.node import AgentNode, CoordinatorLost
-from bus.keys import RunKeys
-from bus.transport import MemoryBus
-from coordinator.launch import make_run_document
-from coordinator.realtime import RealtimeCoordinator
-from coordinator.simulate import simulate
-from coordinator.spec import CoordinatorOutcome, RunSpec, Waits
-from coordinator.virtual import VirtualCoordinator
-from faults.plan import FaultPlan
-from recorder.mcap_io import Recording, read_recording
-from recorder.node import RecorderNode
-from recorder.replay import replay
-from recorder.topics import rejected_topic
-from topology import load_topology
-from topology.initial import initial_states
-from topology.load import effective_document, load_document
+from etswarm.agents.node import AgentNode, CoordinatorLost
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.transport import MemoryBus
+from etswarm.coordinator.launch import make_run_document
+from etswarm.coordinator.realtime import RealtimeCoordinator
+from etswarm.coordinator.simulate import simulate
+from etswarm.coordinator.spec import CoordinatorOutcome, RunSpec, Waits
+from etswarm.coordinator.virtual import VirtualCoordinator
+from etswarm.faults.plan import FaultPlan
+from etswarm.recorder.mcap_io import Recording, read_recording
+from etswarm.recorder.node import RecorderNode
+from etswarm.recorder.replay import replay
+from etswarm.recorder.topics import rejected_topic
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
+from etswarm.topology.load import effective_document, load_document
 
 pytestmark = pytest.mark.threads
 
@@ -287,7 +287,7 @@ def test_an_honest_run_with_faults_keeps_every_fault_record_and_they_agree_with_
     tmp_path: Path,
 ) -> None:
     """Drops, delays (some overtaken: stale) and a crash: no record refused, none held back."""
-    from faults.parse import parse_fault_plan
+    from etswarm.faults.parse import parse_fault_plan
 
     doc = {"seed": 4, "links": [{"from": "*", "to": "*", "drop": 0.2, "delay": {"uniform": [0.0, 0.1]}}],
            "agents": [{"agent": "4", "crash": 0.6}]}  # fmt: skip

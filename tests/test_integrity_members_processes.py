@@ -16,9 +16,9 @@ from typing import Any
 import msgpack
 import pytest
 
-from bus.keys import RunKeys
-from bus.session import connect_bus
-from security.credentials import read_member
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.session import connect_bus
+from etswarm.security.credentials import read_member
 from tests.helpers import exact_trigger_times, wait_until
 from tests.procs import fresh_endpoint, run_json, start_run
 

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from agents.law import Interval, _settle, first_crossing, sat, trigger_time
+from etswarm.agents.law import Interval, _settle, first_crossing, sat, trigger_time
 from tests.strategies import crossing_intervals, humped_intervals, intervals
 
 pytestmark = pytest.mark.pure

@@ -14,10 +14,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from recorder.mcap_io import read_recording
+from etswarm.recorder.mcap_io import read_recording
+from etswarm.topology import load_topology
 from tests.helpers import wait_until
 from tests.procs import CLI, end_group, fresh_endpoint
-from topology import load_topology
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
@@ -74,7 +74,8 @@ def _live_run(clock: str, tmp_path: Path, node_modules: Path) -> tuple[dict[str,
             stdout=subprocess.PIPE, stderr=log("run.log"),
         )  # fmt: skip
         live = start(
-            [sys.executable, "-m", "recorder.live_server", *member, "--port", str(port), "--linger", "1"],
+            [sys.executable, "-m", "etswarm.recorder.live_server", *member, "--port", str(port),
+             "--linger", "1"],
             stdout=subprocess.DEVNULL, stderr=log("live.log"),
         )  # fmt: skip
         client_err = logs / "client.log"
@@ -85,10 +86,11 @@ def _live_run(clock: str, tmp_path: Path, node_modules: Path) -> tuple[dict[str,
         channels = 2 + 2 * PAPER.n  # /swarm, /faults, and each agent's state and timing
         subscribed = lambda: client_err.read_text().count("subscribed ") >= channels  # noqa: E731
         wait_until(subscribed, 60, "the client subscribed to every channel")
-        start([sys.executable, "-m", "recorder.process", *member, "--out", str(out / "recording.mcap")],
+        start([sys.executable, "-m", "etswarm.recorder.process", *member,
+               "--out", str(out / "recording.mcap")],
               stderr=log("recorder.log"))  # fmt: skip
         for a in PAPER.agents:
-            start([sys.executable, "-m", "agents.process", *member, "--id", a],
+            start([sys.executable, "-m", "etswarm.agents.process", *member, "--id", a],
                   stderr=log(f"agent-{a}.log"))  # fmt: skip
         summary_text, _ = coordinator.communicate(timeout=120)
         assert coordinator.returncode == 0, (logs / "run.log").read_text()[-2000:]
@@ -179,8 +181,8 @@ def test_run_live_serves_the_whole_run_and_says_where(tmp_path: Path) -> None:
 def test_the_consensus_error_is_the_largest_norm_exactly(name: str) -> None:
     """/swarm's consensus error is max_i ||sigma_i x_hat_i - centre|| to the last bit, both
     while agents are still unheard and once all are (states spread over 16 decades)."""
-    from bus.wire import State
-    from recorder.live import LiveView
+    from etswarm.bus.wire import State
+    from etswarm.recorder.live import LiveView
 
     topology = load_topology(name, {"horizon": 1.0})
     view = LiveView(topology, 1.0)
@@ -203,7 +205,7 @@ def test_a_port_already_taken_is_refused_at_once_in_one_line(endpoint: str) -> N
     any wait for the run (no coordinator ever comes here)."""
     import socket
 
-    from bus.session import open_session
+    from etswarm.bus.session import open_session
 
     router = open_session("router", listen=[endpoint])
     try:

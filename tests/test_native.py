@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from bus import native
+from etswarm.bus import native
 
 pytestmark = pytest.mark.processes
 
@@ -35,11 +35,11 @@ CASES = [
 # Prints, for each case, every broadcast and every report's floats in hex (exact) as JSON.
 FINGERPRINT = """
 import json, sys
-from bus import native
-from coordinator.simulate import simulate
-from faults.parse import parse_fault_plan
-from topology import load_topology
-from topology.initial import initial_states
+from etswarm.bus import native
+from etswarm.coordinator.simulate import simulate
+from etswarm.faults.parse import parse_fault_plan
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 
 def fingerprint(name, horizon, doc):
     t = load_topology(name, {"horizon": horizon})

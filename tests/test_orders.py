@@ -7,9 +7,9 @@ import itertools
 
 import pytest
 
-from bus.plan import Cause, EventKind, Plan, Tag
-from coordinator.sequencer import Event, Sequencer
-from faults.inbox import HeldCopy, Inbox
+from etswarm.bus.plan import Cause, EventKind, Plan, Tag
+from etswarm.coordinator.sequencer import Event, Sequencer
+from etswarm.faults.inbox import HeldCopy, Inbox
 
 pytestmark = pytest.mark.pure
 

@@ -12,14 +12,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agents.law import Interval, _phi3_series, _quadratic_step
-from agents.report import state_at
-from coordinator.simulate import SimulationResult, simulate
-from coordinator.summary import build_summary, consensus_error, gauge_average, gauge_drift, percentiles
-from faults.plan import FaultPlan, LinkRule
+from etswarm.agents.law import Interval, _phi3_series, _quadratic_step
+from etswarm.agents.report import state_at
+from etswarm.coordinator.simulate import SimulationResult, simulate
+from etswarm.coordinator.summary import (
+    build_summary,
+    consensus_error,
+    gauge_average,
+    gauge_drift,
+    percentiles,
+)
+from etswarm.faults.plan import FaultPlan, LinkRule
+from etswarm.topology import Topology, load_topology
+from etswarm.topology.initial import initial_states
 from tests.strategies import intervals
-from topology import Topology, load_topology
-from topology.initial import initial_states
 
 pytestmark = pytest.mark.pure
 
@@ -334,11 +340,11 @@ def test_the_quadratic_step_is_the_smallest_positive_root(
 def test_a_plan_costs_a_few_evaluations_of_psi(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """architecture.md: "most plans cost about five evaluations of psi" (Halley from the Taylor
     parabola, then the settling step). Over two seconds: at most 4.5 on average, never above 8."""
-    import agents.core
+    import etswarm.agents.core
 
     calls = [0]
     per_plan: list[int] = []
-    psi, plan = Interval.psi, agents.core.trigger_time
+    psi, plan = Interval.psi, etswarm.agents.core.trigger_time
 
     def counting_psi(self: Interval, tau: float) -> float:
         calls[0] += 1
@@ -351,7 +357,7 @@ def test_a_plan_costs_a_few_evaluations_of_psi(name: str, monkeypatch: pytest.Mo
         return out
 
     monkeypatch.setattr(Interval, "psi", counting_psi)
-    monkeypatch.setattr(agents.core, "trigger_time", counting_plan)
+    monkeypatch.setattr(etswarm.agents.core, "trigger_time", counting_plan)
     t = load_topology(name)
     simulate(t, initial_states(t, 0), 2.0)
     assert len(per_plan) > 500

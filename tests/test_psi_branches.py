@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from agents.law import Interval
+from etswarm.agents.law import Interval
 from tests.test_law import _exact_psi
 
 pytestmark = pytest.mark.pure

@@ -8,12 +8,12 @@ from typing import Any
 
 import pytest
 
-from coordinator.simulate import simulate
-from coordinator.summary import build_summary
+from etswarm.coordinator.simulate import simulate
+from etswarm.coordinator.summary import build_summary
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 from tests.helpers import assert_one_line_error, wait_until
 from tests.procs import CLI, end_group, fresh_endpoint, processes_of_run, run_cli, run_json
-from topology import load_topology
-from topology.initial import initial_states
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
@@ -93,9 +93,9 @@ def test_a_started_realtime_run_completes_without_its_coordinator(tmp_path: Path
 
     import msgpack
 
-    from bus.keys import RunKeys
-    from bus.session import open_session
-    from bus.transport import ZenohBus
+    from etswarm.bus.keys import RunKeys
+    from etswarm.bus.session import open_session
+    from etswarm.bus.transport import ZenohBus
 
     endpoint, run_id = fresh_endpoint(), "headless1"
     router = subprocess.Popen([*CLI, "router", "--listen", endpoint], stderr=subprocess.DEVNULL,

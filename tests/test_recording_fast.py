@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from mcap.reader import make_reader
 
-from recorder.mcap_writer import RecordingWriter
+from etswarm.recorder.mcap_writer import RecordingWriter
 from tests.strategies import recording_batches
 
 pytestmark = pytest.mark.pure

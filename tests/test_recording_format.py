@@ -11,14 +11,14 @@ from typing import Any
 import pytest
 from mcap.reader import make_reader
 
-from coordinator.simulate import simulate
-from faults.parse import parse_fault_plan
-from recorder.live import fault_time
-from recorder.topics import sim_ns
+from etswarm.coordinator.simulate import simulate
+from etswarm.faults.parse import parse_fault_plan
+from etswarm.recorder.live import fault_time
+from etswarm.recorder.topics import sim_ns
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 from tests.jsonschema_check import errors
 from tests.swarm_threads import run_in_threads
-from topology import load_topology
-from topology.initial import initial_states
 
 pytestmark = pytest.mark.threads
 
@@ -126,7 +126,7 @@ def test_one_foxglove_layout_reads_the_live_view_and_the_recording(faulty: tuple
     """The layout is the tool's output; its swarm tab reads topics live and file share, x(t) the file's."""
     import sys
 
-    from recorder.live import LiveView
+    from etswarm.recorder.live import LiveView
 
     root = Path(__file__).resolve().parent.parent
     sys.path.insert(0, str(root / "tools"))
@@ -160,7 +160,7 @@ def test_an_agents_refusal_is_on_log_as_its_own_line_with_its_reason(tmp_path: P
     """A state of the wrong dimension forged on agent 1's key mid-run: its neighbours 2 and 5
     refuse it, and each one's reason is on /log as its own line (name agent/<id>, WARNING, at its
     sim time, received then), as its log file has it; nobody else logs a line of its own."""
-    from recorder.schemas import WARNING
+    from etswarm.recorder.schemas import WARNING
     from tests.test_integrity_members import KEYS, run_attacked
 
     forged = {"seq": 4, "t": 0.5, "x_hat": [9.0], "wall": 1.0}
@@ -181,7 +181,7 @@ def test_an_agent_sends_at_most_its_bound_of_lines_and_then_how_many_it_did_not(
     each one's lines and one "50 more lines not sent"; a forger's own flood on agent 1's log key
     is taken up to 201 lines, and a line of an agent not of the run, or out of its schema, is
     refused: all counted, nothing crashes."""
-    from bus.wire import MAX_LOG_LINES
+    from etswarm.bus.wire import MAX_LOG_LINES
     from tests.test_integrity_members import KEYS, run_attacked
 
     def flood(publish: Any) -> None:

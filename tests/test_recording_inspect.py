@@ -12,11 +12,11 @@ from typing import Any
 import pytest
 from mcap.reader import make_reader
 
-from bus.keys import KeyParts
-from bus.messages import PlanMsg, SummaryMsg
-from bus.wire import Grant, State
-from recorder.derived import XInputs
-from recorder.mcap_io import (
+from etswarm.bus.keys import KeyParts
+from etswarm.bus.messages import PlanMsg, SummaryMsg
+from etswarm.bus.wire import Grant, State
+from etswarm.recorder.derived import XInputs
+from etswarm.recorder.mcap_io import (
     RECORDING_FORMAT,
     RECORDING_METADATA,
     RUN_METADATA,
@@ -25,9 +25,9 @@ from recorder.mcap_io import (
     metadata_text,
     read_recording,
 )
-from recorder.mcap_records import Msg, records
-from recorder.timeline import Timeline
-from recorder.verify import verify_counts
+from etswarm.recorder.mcap_records import Msg, records
+from etswarm.recorder.timeline import Timeline
+from etswarm.recorder.verify import verify_counts
 from tests.helpers import main_json
 
 pytestmark = pytest.mark.pure
@@ -39,9 +39,9 @@ OLD_KEYS = {"recording", "run_id", "topology", "clock", "t_end", "duration_s", "
 
 
 def _run_document(name: str, t_end: float = 1.0) -> tuple[Any, dict[str, Any]]:
-    from coordinator.launch import make_run_document
-    from topology.initial import initial_states
-    from topology.load import load_document, load_topology
+    from etswarm.coordinator.launch import make_run_document
+    from etswarm.topology.initial import initial_states
+    from etswarm.topology.load import load_document, load_topology
 
     t = load_topology(name)
     document, _ = load_document(name)
@@ -93,7 +93,7 @@ def test_inspect_of_a_thousand_agents_is_short_with_the_verification_first(
     big: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """At n = 1000: under 40 lines, the verification first, per-agent topics grouped; --verbose lists all."""
-    from cli.main import main
+    from etswarm.cli.main import main
 
     assert main(["inspect", str(big)]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -178,7 +178,7 @@ def test_refusals_on_the_log_are_bounded_and_each_is_on_its_channel(tmp_path: Pa
 
 def test_x_t_is_bounded_and_the_log_says_why_when_it_is_not_written() -> None:
     """Past its limit the replay's inputs are dropped and no x(t) is derived; one line says why."""
-    from topology import load_topology
+    from etswarm.topology import load_topology
 
     inputs = XInputs(load_topology("paper-g1"), realtime=False, limit=10)
     for seq in range(1, 12):
@@ -210,7 +210,7 @@ def test_a_recording_made_before_the_stable_topics_still_reads(
     info = main_json(capsys, ["inspect", str(path), "--json"])
     assert info["verification_agrees"] and info["total_broadcasts"] == 5 and info["faults"]["crash"] == 1
     assert not info["stable_topics"] and info["sim_start_s"] is None and info["duration_s"] == 10**9
-    from cli.main import main
+    from etswarm.cli.main import main
 
     assert main(["inspect", str(path)]) == 0
     out = capsys.readouterr().out

@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 from hypothesis import given
 
-from recorder.mcap_writer import _to_json
+from etswarm.recorder.mcap_writer import _to_json
 from tests.strategies import json_data
 
 pytestmark = pytest.mark.pure

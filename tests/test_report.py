@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from agents.report import AgentReport
-from faults.inbox import HeldCopy, LinkCounts
+from etswarm.agents.report import AgentReport
+from etswarm.faults.inbox import HeldCopy, LinkCounts
 
 pytestmark = pytest.mark.pure
 

@@ -10,9 +10,9 @@ from typing import Any
 
 import pytest
 
-from agents.acceptance import refuse_summary
-from coordinator.summary import cross_check, percentiles
-from faults.plan import Delay, FaultPlan, LinkRule, uniform_draw
+from etswarm.agents.acceptance import refuse_summary
+from etswarm.coordinator.summary import cross_check, percentiles
+from etswarm.faults.plan import Delay, FaultPlan, LinkRule, uniform_draw
 
 pytestmark = pytest.mark.pure
 
@@ -115,8 +115,8 @@ def test_a_drop_probability_equal_to_the_draw_delivers() -> None:
 
 def test_a_delivery_plan_without_a_sender_names_no_agent() -> None:
     """A deliver plan whose next_sender is missing is refused whatever the agents are called."""
-    from bus.answers import decode_answer
-    from bus.wire import Answer
+    from etswarm.bus.answers import decode_answer
+    from etswarm.bus.wire import Answer
 
     msg = Answer(cause="state", cause_agent="a", cause_seq=2, t_next=1.0, next_kind="deliver",
                  next_sender=None, next_seq=3, wall=0.0)  # fmt: skip

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from bus.session import free_tcp_endpoint, open_session
-from coordinator.launch import spawn_window
+from etswarm.bus.session import free_tcp_endpoint, open_session
+from etswarm.coordinator.launch import spawn_window
 from tests.helpers import exact_trigger_times
 from tests.procs import run_json
 

@@ -17,10 +17,10 @@ from typing import Any
 import msgpack
 import pytest
 
-from bus.keys import RunKeys
-from bus.messages import ControlMsg, GrantMsg, StateMsg, encode
-from bus.session import RouterUnreachable, connect_bus
-from security.credentials import read_member
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.messages import ControlMsg, GrantMsg, StateMsg, encode
+from etswarm.bus.session import RouterUnreachable, connect_bus
+from etswarm.security.credentials import read_member
 from tests.helpers import assert_one_line_error, exact_trigger_times, wait_until
 from tests.procs import CLI, end_group, fresh_endpoint, run_cli, start_run
 

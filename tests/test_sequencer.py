@@ -10,20 +10,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agents.config import agent_config
-from agents.core import AgentCore
-from agents.driver import DriverContext
-from agents.runtime import AgentRuntime
-from agents.virtual import VirtualAgent
-from bus.clock import ManualClock
-from bus.keys import RunKeys
-from bus.plan import Cause, EventKind, Tag
-from bus.wire import Control, State
-from coordinator.sequencer import Sequencer
-from faults.parse import parse_fault_plan
+from etswarm.agents.config import agent_config
+from etswarm.agents.core import AgentCore
+from etswarm.agents.driver import DriverContext
+from etswarm.agents.runtime import AgentRuntime
+from etswarm.agents.virtual import VirtualAgent
+from etswarm.bus.clock import ManualClock
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.plan import Cause, EventKind, Tag
+from etswarm.bus.wire import Control, State
+from etswarm.coordinator.sequencer import Sequencer
+from etswarm.faults.parse import parse_fault_plan
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 from tests.strategies import sequencer_plans
-from topology import load_topology
-from topology.initial import initial_states
 
 pytestmark = pytest.mark.pure
 

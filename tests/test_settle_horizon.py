@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from agents.law import _crossing, trigger_time
+from etswarm.agents.law import _crossing, trigger_time
 from tests.test_boundaries import _tangent
 
 pytestmark = pytest.mark.pure

@@ -8,16 +8,16 @@ from pathlib import Path
 
 import pytest
 
-from agents.node import AgentNode, AgentOutcome
-from bus.clock import ManualClock
-from bus.keys import RunKeys
-from bus.messages import ControlMsg, encode
-from bus.transport import MemoryBus
-from coordinator.spec import RunFailed, RunSpec, Waits
-from coordinator.virtual import VirtualCoordinator
+from etswarm.agents.node import AgentNode, AgentOutcome
+from etswarm.bus.clock import ManualClock
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.messages import ControlMsg, encode
+from etswarm.bus.transport import MemoryBus
+from etswarm.coordinator.spec import RunFailed, RunSpec, Waits
+from etswarm.coordinator.virtual import VirtualCoordinator
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 from tests.helpers import wait_until
-from topology import load_topology
-from topology.initial import initial_states
 
 pytestmark = pytest.mark.threads
 
@@ -58,13 +58,13 @@ def test_an_agent_whose_coordinator_never_says_done_leaves_after_its_release_tim
 
 def test_a_recorder_whose_coordinator_vanishes_closes_its_file_and_says_so(tmp_path: Path) -> None:
     """The coordinator killed mid-run: the recorder stops waiting, writes the footer, names the cause."""
-    from recorder.mcap_io import read_recording
-    from recorder.node import RecorderFailed, RecorderNode
+    from etswarm.recorder.mcap_io import read_recording
+    from etswarm.recorder.node import RecorderFailed, RecorderNode
 
     broker = MemoryBus()
     coord_node = broker.node()
-    from coordinator.launch import make_run_document
-    from topology.load import load_document
+    from etswarm.coordinator.launch import make_run_document
+    from etswarm.topology.load import load_document
 
     x0 = initial_states(PAPER, 0)
     document = make_run_document("r", load_document("paper-g1")[0], PAPER, x0, 1.0)
@@ -90,7 +90,7 @@ def test_a_recorder_whose_coordinator_vanishes_closes_its_file_and_says_so(tmp_p
 
 def test_a_full_disk_under_the_recording_fails_the_run_naming_the_disk_and_the_file() -> None:
     """Recording onto /dev/full (ENOSPC): the run fails with 'No space left on device' and the path."""
-    from recorder.node import RecorderFailed
+    from etswarm.recorder.node import RecorderFailed
     from tests.swarm_threads import run_in_threads
 
     with pytest.raises(RecorderFailed, match=r"cannot write /dev/full: No space left on device"):

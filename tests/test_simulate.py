@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.config import agent_config
-from agents.core import ProtocolViolation
-from agents.law import sat
-from coordinator.simulate import SimulationResult, simulate
-from coordinator.summary import build_summary, consensus_error, gauge_average
-from topology import Topology, load_topology
-from topology.initial import initial_states
+from etswarm.agents.config import agent_config
+from etswarm.agents.core import ProtocolViolation
+from etswarm.agents.law import sat
+from etswarm.coordinator.simulate import SimulationResult, simulate
+from etswarm.coordinator.summary import build_summary, consensus_error, gauge_average
+from etswarm.topology import Topology, load_topology
+from etswarm.topology.initial import initial_states
 
 pytestmark = pytest.mark.pure
 

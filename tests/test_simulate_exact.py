@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coordinator.sequencer import EventBudgetExceeded
-from coordinator.simulate import link_rows, simulate
-from faults.plan import Delay, FaultPlan, LinkRule
-from topology import load_topology
-from topology.initial import initial_states
+from etswarm.coordinator.sequencer import EventBudgetExceeded
+from etswarm.coordinator.simulate import link_rows, simulate
+from etswarm.faults.plan import Delay, FaultPlan, LinkRule
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 
 pytestmark = pytest.mark.pure
 

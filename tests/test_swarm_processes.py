@@ -13,15 +13,15 @@ from pathlib import Path
 import msgpack
 import pytest
 
-from bus.keys import RunKeys
-from bus.session import open_session
-from bus.transport import ZenohBus
-from coordinator.simulate import simulate
-from coordinator.summary import build_summary
+from etswarm.bus.keys import RunKeys
+from etswarm.bus.session import open_session
+from etswarm.bus.transport import ZenohBus
+from etswarm.coordinator.simulate import simulate
+from etswarm.coordinator.summary import build_summary
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 from tests.helpers import assert_one_line_error, exact_trigger_times, wait_until
 from tests.procs import CLI, fresh_endpoint, pid_of_agent, processes_of_run, run_cli, run_json, start_run
-from topology import load_topology
-from topology.initial import initial_states
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 

@@ -16,10 +16,17 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from cli.main import main
-from cli.printing import GroupReport, print_faults, print_realtime, print_run, print_verification, wrote_line
-from cli.progress import RunProgress
-from cli.run import _written
+from etswarm.cli.main import main
+from etswarm.cli.printing import (
+    GroupReport,
+    print_faults,
+    print_realtime,
+    print_run,
+    print_verification,
+    wrote_line,
+)
+from etswarm.cli.progress import RunProgress
+from etswarm.cli.run import _written
 from tests.procs import run_cli
 
 LINE_LIMIT = 100
@@ -251,7 +258,7 @@ def test_the_group_says_its_exits_through_the_report_it_is_given(
     all exit 1, the first 10 exits, one tally line, then the group's own last line."""
     import signal
 
-    from coordinator import group
+    from etswarm.coordinator import group
 
     credentials = tmp_path / "credentials"  # a secure run's list of ids: no router asked
     credentials.mkdir()
@@ -277,7 +284,7 @@ def test_the_group_says_its_exits_through_the_report_it_is_given(
 @pytest.mark.parametrize("verbose", [False, True])
 def test_etswarm_agents_gives_the_group_its_report(verbose: bool, monkeypatch: pytest.MonkeyPatch) -> None:
     """`etswarm agents` calls group_main with a GroupReport as its ``say`` (--verbose: every exit)."""
-    from coordinator import group
+    from etswarm.coordinator import group
 
     seen: dict[str, Any] = {}
     monkeypatch.setattr(group, "group_main", lambda *args, **kw: seen.update(kw) or 0)
@@ -313,10 +320,10 @@ def test_the_real_time_coordinator_says_its_sim_time_at_most_ten_times_a_second(
     """The real-time clock driver's tick (the watchdog's, here 40 a second) says progress(t,
     BROADCASTS_UNSEEN) at most every 0.1 s, with t = speed (wall - t0) in [0, t_end], and once
     more at the horizon's wall time; the display shows that sim time, exact, without broadcasts."""
-    from bus.clock import ManualClock
-    from coordinator.realtime import PROGRESS_EVERY_S, RealtimeClock
-    from coordinator.spec import BROADCASTS_UNSEEN
-    from topology import load_topology
+    from etswarm.bus.clock import ManualClock
+    from etswarm.coordinator.realtime import PROGRESS_EVERY_S, RealtimeClock
+    from etswarm.coordinator.spec import BROADCASTS_UNSEEN
+    from etswarm.topology import load_topology
 
     clock = ManualClock(1000.0)
     said: list[tuple[float, float, int]] = []

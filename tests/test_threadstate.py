@@ -1,7 +1,7 @@
 """zenoh's callback threads keep their Python thread state from one message to the next.
 
 A ``threading.local`` lives in the thread state, so it survives from one callback to the next
-only if the thread state does: that is what ``bus.threadstate.pin_thread`` is for (the why and
+only if the thread state does: that is what ``etswarm.bus.threadstate.pin_thread`` is for (the why and
 the figures are at the top of ``bus/threadstate.c``).
 """
 
@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
-import bus.delivery
-from bus import native
-from bus.session import connect_bus, open_session
-from bus.threadstate import _unpinned
+import etswarm.bus.delivery
+from etswarm.bus import native
+from etswarm.bus.session import connect_bus, open_session
+from etswarm.bus.threadstate import _unpinned
 
 pytestmark = [
     pytest.mark.processes,
@@ -49,7 +49,7 @@ def kept_states(endpoint: str, pin: bool) -> list[bool]:
     """In this process: a router, a publisher and a subscriber; MESSAGES sent one at a time,
     each awaited; for each callback, whether its thread's local still held the last mark."""
     if not pin:
-        bus.delivery.pin_thread = _unpinned  # this process only: a pinned thread stays pinned
+        etswarm.bus.delivery.pin_thread = _unpinned  # this process only: a pinned thread stays pinned
     router = open_session("router", listen=[endpoint])
     publisher, subscriber = connect_bus(endpoint, WAIT_S), connect_bus(endpoint, WAIT_S)
     try:

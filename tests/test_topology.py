@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
+from etswarm.topology import TopologyError, load_topology
+from etswarm.topology.load import topology_from_document
 from tests.helpers import dump, paper_doc
 from tests.strategies import balanced_documents
-from topology import TopologyError, load_topology
-from topology.load import topology_from_document
 
 pytestmark = pytest.mark.pure
 

@@ -12,9 +12,9 @@ from typing import Any
 import pytest
 from hypothesis import given, settings
 
-from agents.acceptance import REPORT_LEAD_S, come, refuse_summary
-from coordinator.summary import cross_check
-from recorder.verify import FaultClaims, crashes_of, first_missing, neighbours_of, verify_counts
+from etswarm.agents.acceptance import REPORT_LEAD_S, come, refuse_summary
+from etswarm.coordinator.summary import cross_check
+from etswarm.recorder.verify import FaultClaims, crashes_of, first_missing, neighbours_of, verify_counts
 from tests.strategies import recorded_counts
 
 pytestmark = pytest.mark.pure

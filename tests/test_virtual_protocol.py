@@ -9,13 +9,13 @@ from pathlib import Path
 
 import pytest
 
-from coordinator.simulate import simulate
-from recorder.mcap_io import RecordingWriter, read_recording
-from recorder.replay import replay
+from etswarm.coordinator.simulate import simulate
+from etswarm.recorder.mcap_io import RecordingWriter, read_recording
+from etswarm.recorder.replay import replay
+from etswarm.topology import load_topology
+from etswarm.topology.initial import initial_states
 from tests.helpers import main_error, main_json
 from tests.swarm_threads import run_in_threads
-from topology import load_topology
-from topology.initial import initial_states
 
 pytestmark = pytest.mark.processes
 
@@ -45,7 +45,7 @@ def test_report_and_inspect_work_from_the_recording_alone(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """`etswarm report` redraws the figures from the MCAP file; `inspect` counts what is in it."""
-    from cli.main import main
+    from etswarm.cli.main import main
 
     t = load_topology("paper-g1-leader")
     rec_path = tmp_path / "rec.mcap"
@@ -95,7 +95,7 @@ def test_a_recording_cut_short_keeps_every_flushed_message(tmp_path: Path) -> No
 def test_an_agent_reports_its_own_peak_memory_not_its_parents() -> None:
     """Peak RSS in a summary is the agent image's own, even when a big process spawned it."""
     ballast = b"\x01" * (400 << 20)  # a 400 MiB parent; ru_maxrss would pass it to the child
-    probe = "from agents.node import process_memory_kb; print(*process_memory_kb())"
+    probe = "from etswarm.agents.node import process_memory_kb; print(*process_memory_kb())"
     out = subprocess.run(
         [sys.executable, "-c", probe], capture_output=True, text=True, check=True, timeout=60
     ).stdout
@@ -108,9 +108,9 @@ def test_report_of_a_recording_without_every_initial_broadcast_is_a_one_line_err
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """A recording cut before some agent's first broadcast: exit 2 naming file and agent, no figures."""
-    from coordinator.launch import make_run_document
-    from recorder.mcap_io import RUN_METADATA
-    from topology.load import load_document
+    from etswarm.coordinator.launch import make_run_document
+    from etswarm.recorder.mcap_io import RUN_METADATA
+    from etswarm.topology.load import load_document
 
     t = load_topology("paper-g1")
     document, _ = load_document(t.source)

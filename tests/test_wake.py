@@ -1,4 +1,5 @@
-"""``bus.clock.Wake``: the real-time driver's event on a raw lock keeps ``threading.Event``'s semantics."""
+"""``etswarm.bus.clock.Wake``: the real-time driver's event on a raw lock keeps ``threading.Event``'s
+semantics."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from bus.clock import ManualClock, SystemClock, Wake
+from etswarm.bus.clock import ManualClock, SystemClock, Wake
 
 pytestmark = pytest.mark.threads
 

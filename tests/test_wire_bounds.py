@@ -9,7 +9,7 @@ from typing import Any
 import msgpack
 import pytest
 
-from bus.messages import (
+from etswarm.bus.messages import (
     MAX_ID,
     MAX_LOG_LINES,
     MAX_LOG_TEXT,
@@ -34,8 +34,8 @@ from bus.messages import (
     encode_plan,
     encode_state,
 )
-from bus.plan import Cause, EventKind, Plan, Tag
-from bus.wire import Answer, decode_plan
+from etswarm.bus.plan import Cause, EventKind, Plan, Tag
+from etswarm.bus.wire import Answer, decode_plan
 
 pytestmark = pytest.mark.pure
 
@@ -103,7 +103,7 @@ def test_control_times_and_speeds_are_positive() -> None:
 def test_the_size_limit_is_checked_to_the_byte_before_unpacking(model: str) -> None:
     """A payload of exactly the limit is unpacked (and here refused as garbage); one byte more is
     refused by its size alone."""
-    import bus.messages as m
+    import etswarm.bus.messages as m
 
     cls = getattr(m, model)
     limit = MAX_PAYLOAD[model]
@@ -203,9 +203,9 @@ class _Published(list[tuple[str, bytes]]):
 
 
 def test_an_agent_sends_at_most_its_bound_of_log_lines_then_how_many_more() -> None:
-    """agents.log: 250 lines give 200 messages, then at close one "50 more lines not sent" (once);
-    each is a LogMsg, its text cut to 1000 characters by the agent's codec (bus.wire)."""
-    from agents.log import AgentLog
+    """etswarm.agents.log: 250 lines give 200 messages, then at close one "50 more lines not sent" (once);
+    each is a LogMsg, its text cut to 1000 characters by the agent's codec (etswarm.bus.wire)."""
+    from etswarm.agents.log import AgentLog
 
     bus = _Published()
     log = AgentLog(bus, "etswarm/r/agent/3/log")  # type: ignore[arg-type]
@@ -259,7 +259,7 @@ def test_an_answer_travels_by_id_and_comes_back_by_rank(
 
 
 def _answer(**fields: Any) -> Answer:
-    """A decoded plan (bus.wire.Answer), its delivery fields empty unless given."""
+    """A decoded plan (etswarm.bus.wire.Answer), its delivery fields empty unless given."""
     return Answer(**{"next_kind": None, "next_sender": None, "next_seq": 0, **fields})
 
 

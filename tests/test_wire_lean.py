@@ -1,4 +1,4 @@
-"""The lean codec (bus.wire) and the models (bus.messages) give one verdict: the same accepted
+"""The lean codec (etswarm.bus.wire) and the models (etswarm.bus.messages) give one verdict: the same accepted
 values, to the type, or the same one-line refusal, word for word, on drawn and on edge inputs."""
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic_core import PydanticUndefined
 
-from agents.report import AgentReport
-from agents.summary import summary_fields
-from bus import wire
-from bus.messages import ControlMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg, WireMessage, decode
+from etswarm.agents.report import AgentReport
+from etswarm.agents.summary import summary_fields
+from etswarm.bus import wire
+from etswarm.bus.messages import ControlMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg, WireMessage, decode
 from tests.strategies import WIRE_EDGES, wire_maps
 
 pytestmark = pytest.mark.pure
@@ -110,7 +110,7 @@ def test_as_dict_is_the_messages_fields_in_order(msg: Any) -> None:
 
 
 def test_the_summary_fields_are_the_models_with_its_defaults() -> None:
-    """bus.wire.SUMMARY_FIELDS lists SummaryMsg's fields in order, with the model's defaults."""
+    """etswarm.bus.wire.SUMMARY_FIELDS lists SummaryMsg's fields in order, with the model's defaults."""
     model = {}
     for name, f in SummaryMsg.model_fields.items():
         if f.default_factory is not None:
@@ -150,7 +150,7 @@ def test_a_summary_with_a_field_the_model_has_not_is_a_bug_caught_at_once() -> N
 
 def test_fault_records_encode_as_the_model_would() -> None:
     """A fault record packed without the model decodes as the same FaultMsg."""
-    from bus.messages import FaultMsg
+    from etswarm.bus.messages import FaultMsg
 
     payload = wire.encode_fault("delay", "2", 5, 0.5, 0.75, 1.0)
     want = FaultMsg(kind="delay", sender="2", seq=5, t=0.5, t_apply=0.75, wall=1.0)

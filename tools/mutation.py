@@ -191,7 +191,7 @@ def table(scores: list[Score]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("modules", nargs="+", help="dotted module names, e.g. agents.law")
+    parser.add_argument("modules", nargs="+", help="dotted module names, e.g. etswarm.agents.law")
     parser.add_argument("--jobs", type=int, default=1, help="mutmut's --max-children (default 1)")
     parser.add_argument("--each", action="store_true", help="every mutant again, one timed run per module")
     parser.add_argument(

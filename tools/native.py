@@ -1,4 +1,4 @@
-"""Build the compiled kernel: the modules of ``bus.native.COMPILED`` compiled by mypyc from their sources.
+"""Build the compiled kernel: ``etswarm.bus.native.COMPILED`` compiled by mypyc from their sources.
 
 The exact clock and the agent's and recorder's message paths are plain Python, and stay the one
 implementation: mypyc compiles those same files into C extensions, kept apart in ``native/`` (never beside the
@@ -29,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bus.native import C_EXTENSIONS, COMPILED, NATIVE_DIR, STAMP_FILE, source_of, source_stamp, status  # noqa: E402
+from etswarm.bus.native import C_EXTENSIONS, COMPILED, NATIVE_DIR, STAMP_FILE, source_of, source_stamp, status  # noqa: E402
 
 
 def build(force: bool = False) -> int:
@@ -57,7 +57,7 @@ def build(force: bool = False) -> int:
         os.chdir(tmp)  # away from pyproject.toml, which setup() would read as this build's project
         try:
             options = [f"--config-file={ROOT / 'pyproject.toml'}"]  # the project's mypy settings
-            extensions = mypycify([*options, *paths], group_name="bus.kernel", target_dir=tmp)
+            extensions = mypycify([*options, *paths], group_name="etswarm.bus.kernel", target_dir=tmp)
             extensions += [Extension(m, [str(ROOT / c)]) for m, c in C_EXTENSIONS.items()]
             setup(
                 name="etswarm-native",

@@ -3,7 +3,7 @@
 The YAML is first read as a stream of events (libyaml's parser keeps its own stacks: no
 recursion, nothing built), counting the nodes each anchor stands for so that an alias counts
 as the nodes it expands to, and the nesting depth with aliases expanded. Only a document within
-:data:`topology.limits.MAX_DEPTH` and the value limit is then constructed (the constructor
+:data:`etswarm.topology.limits.MAX_DEPTH` and the value limit is then constructed (the constructor
 recurses once per level and shares aliased objects, but everything after it walks them whole).
 """
 
@@ -15,8 +15,8 @@ from typing import Any
 
 import yaml
 
-from topology.errors import TopologyError
-from topology.limits import MAX_DEPTH, VALUES
+from etswarm.topology.errors import TopologyError
+from etswarm.topology.limits import MAX_DEPTH, VALUES
 
 # The C loader (libyaml) parses about thirty times faster than the pure-Python one.
 _Loader: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)

@@ -24,10 +24,10 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from bus.keys import check_chunk
-from topology.errors import TopologyError
-from topology.gains import compute_gains
-from topology.limits import (
+from etswarm.bus.keys import check_chunk
+from etswarm.topology.errors import TopologyError
+from etswarm.topology.gains import compute_gains
+from etswarm.topology.limits import (
     HORIZON,
     MAX_DENSE_STATES,
     MAX_MAGNITUDE,
@@ -35,8 +35,8 @@ from topology.limits import (
     check_dimension,
     magnitude_ok,
 )
-from topology.model import Edge, FloatArray, InputEdge, Protocol, Topology
-from topology.schema import TopologySpec
+from etswarm.topology.model import Edge, FloatArray, InputEdge, Protocol, Topology
+from etswarm.topology.schema import TopologySpec
 
 SYMMETRY_RTOL = 1e-9
 EIG_RTOL = 1e-9

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from topology.model import Edge, FloatArray, GainRule, InputEdge
+from etswarm.topology.model import Edge, FloatArray, GainRule, InputEdge
 
 
 def compute_gains(

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from topology.model import Document
+from etswarm.topology.model import Document
 
 
 def random_network_document(

@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from topology.errors import TopologyError
-from topology.limits import MAX_MAGNITUDE, magnitude_ok
-from topology.load import read_text_bounded
-from topology.model import FloatArray, Topology
+from etswarm.topology.errors import TopologyError
+from etswarm.topology.limits import MAX_MAGNITUDE, magnitude_ok
+from etswarm.topology.load import read_text_bounded
+from etswarm.topology.model import FloatArray, Topology
 
 
 def initial_states(topology: Topology, seed: int) -> FloatArray:

@@ -33,7 +33,7 @@ import stat
 from dataclasses import dataclass
 from pathlib import Path
 
-from topology.errors import TopologyError
+from etswarm.topology.errors import TopologyError
 
 MAX_DEPTH = 32
 MAX_DIMENSION = 64

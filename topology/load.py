@@ -1,7 +1,7 @@
 """Load a topology by path or built-in name, apply overrides, check it.
 
 Names: the YAML files in ``topology/builtin`` (``paper-g1``, ``paper-g1-leader``) and
-``random-N`` / ``random-N-SEED`` (a random balanced network, :mod:`topology.generate`).
+``random-N`` / ``random-N-SEED`` (a random balanced network, :mod:`etswarm.topology.generate`).
 """
 
 from __future__ import annotations
@@ -12,13 +12,13 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from topology.bounded import check_document, parse_yaml
-from topology.checks import build_topology
-from topology.errors import TopologyError
-from topology.generate import random_network_document
-from topology.limits import check_agents, check_dimension, check_file_size, file_limit
-from topology.model import Document, Topology
-from topology.schema import TopologySpec
+from etswarm.topology.bounded import check_document, parse_yaml
+from etswarm.topology.checks import build_topology
+from etswarm.topology.errors import TopologyError
+from etswarm.topology.generate import random_network_document
+from etswarm.topology.limits import check_agents, check_dimension, check_file_size, file_limit
+from etswarm.topology.model import Document, Topology
+from etswarm.topology.schema import TopologySpec
 
 _RANDOM = re.compile(r"^random-(\d+)(?:-(\d+))?$")
 MAX_SEED = 2**64 - 1
@@ -26,7 +26,7 @@ MAX_SEED = 2**64 - 1
 
 def builtin_names() -> list[str]:
     """Names of the built-in YAML topologies."""
-    folder = resources.files("topology.builtin")
+    folder = resources.files("etswarm.topology.builtin")
     return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
@@ -49,7 +49,7 @@ def load_document(ref: str) -> tuple[Document, str]:
             raise TopologyError(f"{ref}: a random network needs at least 2 agents")
         return random_network_document(n, seed=seed), ref
     if ref in builtin_names():
-        text = resources.files("topology.builtin").joinpath(f"{ref}.yaml").read_text()
+        text = resources.files("etswarm.topology.builtin").joinpath(f"{ref}.yaml").read_text()
         return _parse(text, ref), ref
     path = Path(ref)
     if not path.is_file():

@@ -1,4 +1,4 @@
-"""Checked network data: plain frozen dataclasses and numpy arrays, built by `topology.checks`."""
+"""Checked network data: plain frozen dataclasses and numpy arrays, built by `etswarm.topology.checks`."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from topology.protocol import GainRule, Protocol
+from etswarm.topology.protocol import GainRule, Protocol
 
 FloatArray = NDArray[np.float64]
-# A topology document as read from YAML, before topology.schema has checked it.
+# A topology document as read from YAML, before etswarm.topology.schema has checked it.
 Document = dict[str, Any]
 __all__ = ["Edge", "FloatArray", "GainRule", "InputEdge", "Protocol", "Topology"]
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bus.data import JSONObject
-from topology.model import Topology
+from etswarm.bus.data import JSONObject
+from etswarm.topology.model import Topology
 
 
 def check_report(topology: Topology) -> JSONObject:
