@@ -9,9 +9,9 @@ process needs no numpy.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, NamedTuple
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, NamedTuple, TypedDict
 
-from etswarm.bus.data import JSONObject
 from etswarm.topology.protocol import Protocol
 
 if TYPE_CHECKING:
@@ -19,6 +19,34 @@ if TYPE_CHECKING:
 
 Vector = tuple[float, ...]
 Matrix = tuple[Vector, ...]
+
+
+class ProtocolDict(TypedDict):
+    """The protocol's parameters as plain data."""
+
+    saturation: float
+    rho: float
+    delta: float
+    beta: float
+    theta: float
+    psi0: float
+    gain: str
+
+
+class ConfigDict(TypedDict):
+    """An agent's configuration as plain data (:meth:`AgentConfig.to_dict`): lists and floats."""
+
+    agent: str
+    dimension: int
+    neighbours: list[str]
+    weights: list[list[list[float]]]
+    signs: list[int]
+    input_weights: list[list[list[float]]]
+    input_signs: list[int]
+    input_values: list[list[float]]
+    gain: float
+    protocol: ProtocolDict
+    t_end: float
 
 
 def _matrix(rows: Any, d: int) -> Matrix:
@@ -65,7 +93,7 @@ class AgentConfig(NamedTuple):
     protocol: Protocol
     t_end: float
 
-    def to_dict(self) -> JSONObject:
+    def to_dict(self) -> ConfigDict:
         """Plain data (lists and floats), exact under msgpack or JSON round trips."""
         p = self.protocol
         return {
@@ -91,7 +119,7 @@ class AgentConfig(NamedTuple):
         }
 
     @classmethod
-    def from_dict(cls, data: JSONObject) -> AgentConfig:
+    def from_dict(cls, data: Mapping[str, Any]) -> AgentConfig:
         """Inverse of :meth:`to_dict`; ValueError/KeyError/TypeError on a malformed one."""
         d = int(data["dimension"])
         neighbours = tuple(str(j) for j in data["neighbours"])

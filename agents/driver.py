@@ -89,8 +89,9 @@ class Driver:
         """A decoded message on this agent's ``clock`` key."""
         raise NotImplementedError
 
-    def on_stop(self, t_end: float) -> None:
-        """``control`` stop (a driver that reports at its own horizon ignores it)."""
+    def on_stop(self) -> None:
+        """``control`` stop (a driver that reports at its own horizon ignores it). The run's
+        horizon is the agent's configuration's, its one source (never the control message's)."""
 
     @property
     def outlives_coordinator(self) -> bool:

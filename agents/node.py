@@ -305,7 +305,7 @@ class AgentNode:
                 self._on_state(k, p)
             self._held.clear()
         elif ctl.kind == "stop" and self._started and self._outcome is None:
-            self._driver.on_stop(ctl.t_end)
+            self._driver.on_stop()
         elif ctl.kind == "done" and self._outcome is not None:
             self._finished.set()
 

@@ -97,9 +97,10 @@ class VirtualAgent(Driver):
         self._publish_plan(Cause.DELIVER, copy.sender, copy.seq)
         self.record_outcome(outcome, copy.sender, copy.seq, copy.t, copy.t_apply)
 
-    def on_stop(self, t_end: float) -> None:
-        """Rule 6."""
-        self.ctx.report(self.core.finish(max(t_end, self.core.t_ref)))
+    def on_stop(self) -> None:
+        """Rule 6: flow to the horizon of the agent's configuration."""
+        core = self.core
+        self.ctx.report(core.finish(max(core.config.t_end, core.t_ref)))
 
     def _publish_plan(self, cause: Cause, agent: str | None, seq: int) -> None:
         payload = encode_answer(cause, agent, seq, self.runtime.plan(), self._sender_of, self.clock.wall())

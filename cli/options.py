@@ -14,12 +14,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from etswarm.bus.clock import ClockKind
-from etswarm.bus.data import JSONObject
 from etswarm.bus.options import in_range, seed
 from etswarm.topology.errors import TopologyError
 from etswarm.topology.limits import MAX_DIMENSION
 
 if TYPE_CHECKING:
+    from etswarm.coordinator.request import RunRequest
     from etswarm.faults.plan import FaultPlan
     from etswarm.topology.model import Document, FloatArray, Topology
 
@@ -87,8 +87,9 @@ def add_topology(p: argparse.ArgumentParser) -> None:
     g.add_argument("--gain", choices=("paper", "local"), help="gain rule: paper (default) or local")
 
 
-def overrides(args: argparse.Namespace) -> JSONObject:
-    out: JSONObject = {k: getattr(args, k) for k in (*_PROTOCOL, "gain")}
+def overrides(args: argparse.Namespace) -> dict[str, float | str | None]:
+    """The protocol overrides and ``--t-end`` (the run's horizon, checked as the topology's)."""
+    out: dict[str, float | str | None] = {k: getattr(args, k) for k in (*_PROTOCOL, "gain")}
     if getattr(args, "t_end", None) is not None:
         out["horizon"] = args.t_end
     return out
@@ -138,11 +139,6 @@ class FaultOptions:
     max_silence: float | None
     max_events: int | None
 
-    @property
-    def shown(self) -> bool:
-        """Whether the run's output has a faults line."""
-        return self.plan is not None or self.max_silence is not None
-
 
 def add_faults(p: argparse.ArgumentParser) -> None:
     """The fault plan, its shorthands, the keepalive and the event budget; :func:`faults_of`."""
@@ -160,7 +156,7 @@ def add_faults(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
-def faults_of(args: argparse.Namespace, topology: Topology, clock: ClockKind) -> FaultOptions:
+def faults_of(args: argparse.Namespace, topology: Topology, clock: ClockKind, t_end: float) -> FaultOptions:
     from etswarm.faults.parse import build_plan, load_fault_document
     from etswarm.faults.plan import FaultPlanError
 
@@ -168,7 +164,7 @@ def faults_of(args: argparse.Namespace, topology: Topology, clock: ClockKind) ->
         doc = None if args.faults is None else load_fault_document(args.faults)
         plan = build_plan(
             doc, drop=args.drop, delay=args.delay, seed=args.fault_seed, agents=topology.agents,
-            horizon=topology.horizon, clock=clock, label=str(args.faults or "faults"),
+            horizon=t_end, clock=clock, label=str(args.faults or "faults"),
         )  # fmt: skip
     except FaultPlanError as exc:
         raise UsageError(str(exc)) from None
@@ -192,3 +188,26 @@ def add_json(p: argparse.ArgumentParser, what: str) -> None:
 
 def add_verbose(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--verbose", action="store_true", help=f"also print {what}")
+
+
+def request_of(
+    args: argparse.Namespace, clock: ClockKind, run_id: str = "", speed: float = 1.0
+) -> RunRequest:
+    """The one request of a run (``simulate`` or ``run``) from its options: the topology with its
+    overrides, x0, the horizon (``--t-end``, else the topology's: named here once), the faults."""
+    from etswarm.coordinator.request import RunRequest
+    from etswarm.coordinator.sequencer import MAX_EVENTS
+
+    topology, document = topology_and_document(args)
+    x0 = initial_state_of(args, topology)
+    t_end = topology.horizon  # --t-end is the topology's horizon override, checked with it
+    faults = faults_of(args, topology, clock, t_end)
+    return RunRequest(
+        run_id, topology, x0, t_end, faults.plan, faults.max_silence, clock=clock, speed=speed,
+        max_events=faults.max_events or MAX_EVENTS, document=document,
+    )  # fmt: skip
+
+
+def faults_shown(request: RunRequest) -> bool:
+    """Whether a run's output has a faults line: a fault plan or a keepalive."""
+    return request.faults is not None or request.max_silence is not None

@@ -173,7 +173,8 @@ def agent_rows(summary: Summary) -> tuple[list[str], list[list[str]]]:
     header = ["agent", "sigma", "broadcasts", "shortest gap (s)", "gain"]
     run = "processes" in summary
     keep, crashed = any(summary["keepalives"].values()), bool(summary["crashed"])
-    late = (summary.get("lateness_ms") or {}).get("per_agent")
+    lateness = summary.get("lateness_ms")
+    late = None if lateness is None else lateness.get("per_agent")
     header += ["keepalives"] * keep + ["crashed at"] * crashed
     header += ["pid", "rejected", "peak RSS (kB)"] * run + ["lateness p99 (ms)"] * bool(late)
     rows = []
@@ -188,7 +189,8 @@ def agent_rows(summary: Summary) -> tuple[list[str], list[list[str]]]:
             row += [str(summary["processes"].get(a, "-")), str(summary["rejected"].get(a, "-")),
                     "-" if rss is None else str(rss)]  # fmt: skip
         if late:
-            p99 = (late.get(a) or {}).get("p99")
+            mine = late.get(a)
+            p99 = None if mine is None else mine["p99"]
             row.append("-" if p99 is None else f"{p99:.3g}")
         rows.append(row)
     return header, rows

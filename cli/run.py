@@ -22,9 +22,8 @@ from etswarm.cli.options import (
     add_out,
     add_topology,
     add_verbose,
-    faults_of,
-    initial_state_of,
-    topology_and_document,
+    faults_shown,
+    request_of,
 )
 from etswarm.cli.printing import print_summary, wrote_line
 from etswarm.cli.recordings import draw_from_recording
@@ -101,14 +100,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         run_id = check_run_id(args.run_id) if args.run_id is not None else uuid.uuid4().hex[:8]
     except ValueError as exc:
         raise UsageError(f"--run-id: {exc}") from None
-    topology, document = topology_and_document(args)
-    x0 = initial_state_of(args, topology)
-    faults = faults_of(args, topology, clock)
+    request = request_of(args, clock, run_id, args.speed)
+    topology, plan, t_end = request.topology, request.faults, request.t_end
     if args.speed != 1.0 and clock != ClockKind.REALTIME:
         raise UsageError("--speed: only the realtime clock has a speed")
     if clock == ClockKind.REALTIME:
-        check_wall(topology.horizon, args.speed)
-    if faults.plan is not None and faults.plan.pauses and args.external:
+        check_wall(t_end, args.speed)
+    if plan is not None and plan.pauses and args.external:
         raise UsageError("--external: a pause needs the launcher to own the agent's process (SIGSTOP)")
     if args.credentials is not None and not (args.secure or args.tls):
         raise UsageError("--credentials: only a --secure run uses credentials")
@@ -119,12 +117,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     listen = None if args.listen is None else listen_endpoint("--listen", args.listen)
     out = args.out if args.out is not None else Path("out") / run_id
     check_out_dir(out, runs=True, force=args.force, keep=args.credentials)
-    progress = None if args.json else _progress(topology.horizon, topology.n, clock, args.speed)
+    progress = None if args.json else _progress(t_end, topology.n, clock, args.speed)
     opts = RunOptions(
-        out=out, run_id=run_id, connect=args.connect, listen=listen, external=args.external,
-        step_timeout=args.step_timeout, progress=progress, faults=faults.plan,
-        max_silence=faults.max_silence, clock=clock, speed=args.speed, max_events=faults.max_events,
-        secure=args.secure or args.tls, credentials=args.credentials, tls=args.tls, live=args.live,
+        out=out, connect=args.connect, listen=listen, external=args.external,
+        step_timeout=args.step_timeout, progress=progress, secure=args.secure or args.tls,
+        credentials=args.credentials, tls=args.tls, live=args.live,
         phase_progress=None if progress is None else progress.phase,
     )  # fmt: skip
     try:
@@ -136,7 +133,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if progress is not None:
         progress.start()
     try:
-        summary = run_swarm(topology, x0, topology.horizon, document, opts)
+        summary = run_swarm(request, opts)
     except RunFailed as exc:
         _end(progress)
         print(error_line(f"run {run_id}:", f"{exc}; stopped every process of the run"), file=sys.stderr)
@@ -155,13 +152,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         _end(progress)
     speed = args.speed if clock == ClockKind.REALTIME else None
-    print_summary(summary, as_json=args.json, verbose=args.verbose, faults=faults.shown, speed=speed,
+    print_summary(summary, as_json=args.json, verbose=args.verbose, faults=faults_shown(request), speed=speed,
                   networked=True)  # fmt: skip
     # None with --external (the recorder is another command): then the figures are drawn from the
     # file a recorder was told to write in DIR, if there is one, and the "wrote" line does not name it
-    own = None if summary["recording"] is None else Path(summary["recording"])
+    recorded = summary.get("recording")
+    own = None if recorded is None else Path(recorded)
     recording = own if own is not None else out / "recording.mcap"
-    drawing = None if args.json else _progress(topology.horizon, topology.n, clock, args.speed)
+    drawing = None if args.json else _progress(t_end, topology.n, clock, args.speed)
     try:
         with Staging(out) as stage:  # the summary and the figures appear together, or not at all
             stage_run_outputs(stage, summary, None)
@@ -178,8 +176,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(wrote_line(out, _written(out, names, own, opts.secure and args.credentials is None)))
         if mismatches:
             print(f"warning: replaying the recording disagreed with {mismatches} broadcast(s)")
-    if not summary["verification"]["ok"]:
-        why = summary["verification"].get("disagreement")
+    verification = summary["verification"]
+    if not verification["ok"]:
+        why = verification["disagreement"]
         print(error_line("the recording does not match the agents' counts" + (f": {why}" if why else "")),
               file=sys.stderr)  # fmt: skip
         return 1

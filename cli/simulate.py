@@ -16,9 +16,8 @@ from etswarm.cli.options import (
     add_out,
     add_topology,
     add_verbose,
-    faults_of,
-    initial_state_of,
-    topology_of,
+    faults_shown,
+    request_of,
 )
 from etswarm.cli.printing import print_summary
 
@@ -36,25 +35,19 @@ def add_parsers(sub: Any) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from etswarm.coordinator.sequencer import MAX_EVENTS, EventBudgetExceeded
-    from etswarm.coordinator.simulate import simulate
+    from etswarm.coordinator.request import simulate_request
+    from etswarm.coordinator.sequencer import EventBudgetExceeded
     from etswarm.coordinator.summary import build_summary
 
-    topology = topology_of(args)
-    x0 = initial_state_of(args, topology)
-    faults = faults_of(args, topology, ClockKind.EXACT)
+    request = request_of(args, ClockKind.EXACT)
+    topology, plan = request.topology, request.faults
     check_out_dir(args.out, runs=True, force=args.force)
-    plan = faults.plan
     try:
-        result = simulate(
-            topology, x0, trace=args.out is not None, faults=plan,
-            crashes=plan.crashes if plan is not None else (), max_silence=faults.max_silence,
-            max_events=faults.max_events or MAX_EVENTS,
-        )  # fmt: skip
+        result = simulate_request(request, trace=args.out is not None)
     except EventBudgetExceeded as exc:
         raise UsageError(f"{topology.name}: {exc}") from None
     summary = build_summary(topology, ClockKind.EXACT, result.t_end, result.reports, links=result.links)
-    print_summary(summary, as_json=args.json, verbose=args.verbose, faults=faults.shown)
+    print_summary(summary, as_json=args.json, verbose=args.verbose, faults=faults_shown(request))
     if args.out is not None:
         from etswarm.cli.recordings import wrote_line
         from etswarm.recorder.figure_data import figure_data

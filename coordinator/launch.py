@@ -8,26 +8,25 @@ ended by that group's id on any exit path: success, failure, Ctrl-C or SIGTERM.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import time
-import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from etswarm.bus.clock import ClockKind
-from etswarm.bus.data import JSONObject
 from etswarm.bus.keys import RunKeys, check_chunk
 from etswarm.bus.session import kind_of
 from etswarm.bus.transport import Bus
 from etswarm.coordinator.lifecycle import Phase, RunCoordinator
 from etswarm.coordinator.processes import Pauses, ProcessGroup
 from etswarm.coordinator.realtime import RealtimeClock, RealtimeCoordinator
-from etswarm.coordinator.sequencer import MAX_EVENTS
+from etswarm.coordinator.request import RunDocument, RunRequest
 from etswarm.coordinator.simulate import link_rows
-from etswarm.coordinator.spec import CoordinatorOutcome, RunFailed, RunSpec, Waits, plan_document
-from etswarm.coordinator.summary import LinkRow, Summary, build_summary, percentiles
+from etswarm.coordinator.spec import CoordinatorOutcome, RunFailed, Waits, plan_document
+from etswarm.coordinator.summary import Latency, LinkRow, Summary, Timing, build_summary, percentiles
 from etswarm.coordinator.virtual import VirtualCoordinator
 from etswarm.faults.plan import FaultPlan
 from etswarm.security.chain import run_router_file
@@ -86,19 +85,15 @@ def secure_folder(opts: RunOptions, run_id: str, topology: Topology) -> Path:
 
 @dataclass
 class RunOptions:
+    """How a run is launched (what the run is, is its :class:`RunRequest`)."""
+
     out: Path
-    run_id: str | None = None
     connect: str | None = None
     listen: str | None = None
     external: bool = False
     join_timeout: float | None = None
     step_timeout: float = 20.0
     progress: Callable[[float, int], None] | None = None
-    faults: FaultPlan | None = None
-    max_silence: float | None = None
-    clock: ClockKind = ClockKind.VIRTUAL
-    speed: float = 1.0
-    max_events: int | None = None
     secure: bool = False
     credentials: Path | None = None  # a folder made by `etswarm credentials` (else OUT/credentials)
     tls: bool = False
@@ -161,7 +156,7 @@ def make_run_document(
     faults: FaultPlan | None = None, max_silence: float | None = None,
     clock: ClockKind = ClockKind.VIRTUAL, speed: float = 1.0,
     security: str = "off",
-) -> JSONObject:  # fmt: skip
+) -> RunDocument:  # fmt: skip
     """What the ``run`` queryable serves: enough for a recording to stand on its own."""
     return {
         "run_id": run_id,
@@ -177,7 +172,7 @@ def make_run_document(
     }
 
 
-def timing_of(outcome: CoordinatorOutcome, spawn_seconds: float | None = None) -> dict[str, float | None]:
+def timing_of(outcome: CoordinatorOutcome, spawn_seconds: float | None = None) -> Timing:
     """Wall-clock figures of a run: spawning (paced by the joins), the rest of the joining,
     stepping, and per broadcast event (grant)."""
     walls = sorted(outcome.step_walls)
@@ -200,10 +195,8 @@ def timing_of(outcome: CoordinatorOutcome, spawn_seconds: float | None = None) -
     }
 
 
-def run_swarm(
-    topology: Topology, x0: FloatArray, t_end: float, document: Document, opts: RunOptions
-) -> Summary:
-    """Launch and run one swarm on its clock; the run summary (docs/design.md)."""
+def run_swarm(request: RunRequest, opts: RunOptions) -> Summary:
+    """Launch and run ``request``'s swarm on its clock; the run summary (docs/design.md)."""
     from etswarm.bus.session import (
         RouterUnreachable,
         connect_bus,
@@ -213,7 +206,7 @@ def run_swarm(
     )
     from etswarm.bus.transport import ZenohBus
 
-    run_id = check_run_id(opts.run_id or uuid.uuid4().hex[:8])
+    topology, t_end, run_id = request.topology, request.t_end, check_run_id(request.run_id)
     for a in topology.agents:
         check_chunk("agent id", a)
     recording = opts.out / "recording.mcap"
@@ -236,20 +229,22 @@ def run_swarm(
             raise ValueError(f"--listen {endpoint}: cannot listen ({zenoh_error_text(exc)})") from None
     connect_to = endpoint.replace("0.0.0.0", "127.0.0.1")
     security = "off" if folder is None else kind_of(read_member(folder / "coordinator.json5"))
+    document = request.document if request.document is not None else {}
     run_document = make_run_document(
-        run_id, document, topology, x0, t_end, opts.faults, opts.max_silence, opts.clock, opts.speed, security
-    )
+        run_id, document, topology, request.x0, t_end, request.faults, request.max_silence, request.clock,
+        request.speed, security,
+    )  # fmt: skip
     join_timeout = opts.join_timeout or (30.0 + 0.5 * topology.n)
-    spec = RunSpec(run_id, topology, x0, t_end, opts.faults, opts.max_silence, run_document)
+    spec = dataclasses.replace(request, run_id=run_id, run_document=run_document)
     waits = Waits(join=join_timeout, step=opts.step_timeout)
     coordinator: RunCoordinator
-    if opts.clock == ClockKind.REALTIME:
+    if request.clock == ClockKind.REALTIME:
         coordinator = RealtimeCoordinator(
-            bus, spec, speed=opts.speed, waits=waits, expect_recorder=True, progress=opts.progress
+            bus, spec, speed=request.speed, waits=waits, expect_recorder=True, progress=opts.progress
         )
     else:
         coordinator = VirtualCoordinator(
-            bus, spec, max_events=opts.max_events or MAX_EVENTS, waits=waits, expect_recorder=True,
+            bus, spec, max_events=request.max_events, waits=waits, expect_recorder=True,
             progress=opts.progress,
         )  # fmt: skip
     if opts.connect is not None:  # an embedded router is new: no other run can be on it
@@ -266,7 +261,7 @@ def run_swarm(
     group = ProcessGroup(opts.out / "logs")
     spawn_seconds: float | None = None
     coordinator.describe_absence = lambda agent: group.stopped(f"agent-{agent}")
-    pauses = Pauses(group, opts.faults.pauses if opts.faults is not None else ())
+    pauses = Pauses(group, request.faults.pauses if request.faults is not None else ())
     try:
         coordinator.serve()
         if opts.live is not None:
@@ -308,44 +303,42 @@ def run_swarm(
         pauses.cancel()
         group.end()
         bus.close()
-    report = outcome.recorder_report or {}
-    return build_summary(
-        topology,
-        opts.clock,
-        t_end,
-        outcome.reports,
-        links=links_of(topology, outcome),
-        recorded_broadcasts=report.get("recorded_broadcasts"),
-        processes={a: outcome.summaries[a].pid for a in topology.agents},
-        control_messages=outcome.grants + outcome.plans + outcome.control,
-        recording=None if opts.external else str(recording),  # ours, never off the wire; None: no recorder
-        security=security,
-        run_id=run_id,
-        verification={
-            "ok": report.get("ok"), "rejected": report.get("rejected"),
-            "disagreement": report.get("disagreement"),
-        },
-        rejected={a: outcome.summaries[a].rejected for a in topology.agents},
-        wall_seconds=outcome.wall_seconds,
-        timing=timing_of(outcome, spawn_seconds),
-        max_rss_kb={a: outcome.summaries[a].max_rss_kb for a in topology.agents},
-        rss_anon_kb={a: outcome.summaries[a].rss_anon_kb for a in topology.agents},
-        **(realtime_figures(outcome, opts.speed) if opts.clock == "realtime" else {}),
-    )
+    links = links_of(topology, outcome)
+    summary = build_summary(topology, request.clock, t_end, outcome.reports, links=links)
+    report = outcome.recorder_report
+    sums = outcome.summaries
+    # the networked keys, after those of every clock, in the contract's order (docs/design.md)
+    summary["recorded_broadcasts"] = None if report is None else report["recorded_broadcasts"]
+    summary["processes"] = {a: sums[a].pid for a in topology.agents}
+    summary["control_messages"] = outcome.grants + outcome.plans + outcome.control
+    summary["recording"] = None if opts.external else str(recording)  # ours, never off the wire
+    summary["security"] = security
+    summary["run_id"] = run_id
+    summary["verification"] = {
+        "ok": None if report is None else report["ok"],
+        "rejected": None if report is None else report.get("rejected"),
+        "disagreement": None if report is None else report.get("disagreement"),
+    }
+    summary["rejected"] = {a: sums[a].rejected for a in topology.agents}
+    summary["wall_seconds"] = outcome.wall_seconds
+    summary["timing"] = timing_of(outcome, spawn_seconds)
+    summary["max_rss_kb"] = {a: sums[a].max_rss_kb for a in topology.agents}
+    summary["rss_anon_kb"] = {a: sums[a].rss_anon_kb for a in topology.agents}
+    if request.clock == ClockKind.REALTIME:
+        summary["speed"] = request.speed
+        summary["psi_restarts"] = {a: s.psi_restarts for a, s in sums.items()}
+        summary["lateness_ms"] = latency(outcome, "lateness")
+        summary["delivery_delay_ms"] = latency(outcome, "delivery_delay")
+    return summary
 
 
-def realtime_figures(outcome: CoordinatorOutcome, speed: float) -> JSONObject:
-    """lateness_ms (wall fired - wall planned, per broadcast after t = 0) and delivery_delay_ms
-    (sim time applied - stamp, per applied copy): over the run and per agent."""
-    restarts = {a: s.psi_restarts for a, s in outcome.summaries.items()}
-    out: JSONObject = {"speed": speed, "psi_restarts": restarts}
-    for key, field_name in (("lateness_ms", "lateness"), ("delivery_delay_ms", "delivery_delay")):
-        per = {a: [1e3 * v for v in getattr(s, field_name)] for a, s in outcome.summaries.items()}
-        out[key] = {
-            **percentiles([v for vs in per.values() for v in vs]),
-            "per_agent": {a: percentiles(vs) for a, vs in per.items()},
-        }
-    return out
+def latency(outcome: CoordinatorOutcome, field_name: str) -> Latency:
+    """A real-time figure in ms over the run and per agent: ``lateness`` (wall fired - wall
+    planned, per broadcast after t = 0) or ``delivery_delay`` (sim time applied - stamp, per
+    applied copy)."""
+    per = {a: [1e3 * v for v in getattr(s, field_name)] for a, s in outcome.summaries.items()}
+    every = percentiles([v for vs in per.values() for v in vs])
+    return {**every, "per_agent": {a: percentiles(vs) for a, vs in per.items()}}
 
 
 LIVE_START_S = 30.0  # how long the live view may take to join before the run gives up on it

@@ -36,7 +36,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from enum import StrEnum
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 from etswarm.agents.acceptance import come, refuse_summary
 from etswarm.agents.summary import report_of
@@ -47,8 +47,12 @@ from etswarm.bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, 
 from etswarm.bus.transport import Bus
 from etswarm.coordinator.claims import Claims
 from etswarm.coordinator.guard import guard
-from etswarm.coordinator.spec import CoordinatorOutcome, Progress, RunFailed, RunSpec, Waits, config_document
+from etswarm.coordinator.request import RunRequest
+from etswarm.coordinator.spec import CoordinatorOutcome, Progress, RunFailed, Waits, config_document
 from etswarm.coordinator.summary import cross_check
+
+if TYPE_CHECKING:
+    from etswarm.coordinator.summary import RecorderReport
 
 CLAIM_LEASE_S = 30.0  # a claimed id not joined within it may be claimed again
 RECORDER_GRACE_S = 1.0  # how long a vanished recorder's last words may take to arrive
@@ -112,7 +116,7 @@ class RunCoordinator:
     def __init__(
         self,
         bus: Bus,
-        spec: RunSpec,
+        spec: RunRequest,
         driver: ClockDriver,
         *,
         waits: Waits | None = None,
@@ -154,7 +158,7 @@ class RunCoordinator:
         self._t0: float | None = None  # the real-time clock's start, and its speed
         self._speed = 1.0
         self.crashed: dict[str, float] = {}
-        self.recorder_report: JSONObject | None = None
+        self.recorder_report: RecorderReport | None = None
         self.control = 0
         self.joined_at = self.stepped_at = 0.0
 
@@ -347,7 +351,7 @@ class RunCoordinator:
             return  # a verdict before the stop is forged: the recorder waits for it
         if report.error is not None:
             raise RunFailed(f"the recorder failed: {report.error}")
-        self.recorder_report = report.model_dump()
+        self.recorder_report = cast("RecorderReport", report.model_dump())
         self._maybe_finish()
 
     def _come(self, t: float) -> bool:

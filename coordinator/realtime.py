@@ -23,7 +23,8 @@ from etswarm.bus.data import JSONObject
 from etswarm.bus.messages import GrantMsg, encode
 from etswarm.bus.transport import Bus
 from etswarm.coordinator.lifecycle import RunCoordinator
-from etswarm.coordinator.spec import BROADCASTS_UNSEEN, RunSpec, crashes_of
+from etswarm.coordinator.request import RunRequest
+from etswarm.coordinator.spec import BROADCASTS_UNSEEN, crashes_of
 from etswarm.topology.model import Topology
 
 PROGRESS_EVERY_S = 0.1  # the progress is said at most ten times a second
@@ -103,7 +104,7 @@ class RealtimeClock:
         return f"the real-time run made no progress for {limit:g} s"
 
 
-def RealtimeCoordinator(bus: Bus, spec: RunSpec, *, speed: float = 1.0, **options: Any) -> RunCoordinator:
+def RealtimeCoordinator(bus: Bus, spec: RunRequest, *, speed: float = 1.0, **options: Any) -> RunCoordinator:
     """The coordinator of a real-time run: the lifecycle with a :class:`RealtimeClock`.
     ``options``: :class:`RunCoordinator`'s."""
     driver = RealtimeClock(spec.topology, spec.t_end, speed, crashes_of(spec.faults))

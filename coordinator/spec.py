@@ -1,25 +1,26 @@
 """The parts a run's coordinator is built from and what it returns: what the run is
-(:class:`RunSpec`), how long each phase may stall (:class:`Waits`), the outcome."""
+(:class:`RunRequest`), how long each phase may stall (:class:`Waits`), the outcome."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypedDict
 
 from etswarm.agents.report import AgentReport
-from etswarm.bus.data import JSONObject
 from etswarm.bus.messages import SummaryMsg
-from etswarm.topology.model import FloatArray, Topology
+from etswarm.coordinator.request import RunRequest
 
 if TYPE_CHECKING:
-    from etswarm.faults.plan import FaultPlan
+    from etswarm.agents.config import ConfigDict
+    from etswarm.coordinator.summary import RecorderReport
+    from etswarm.faults.plan import FaultPlan, PlanDocument
 
 Progress = Callable[[float, int], None]  # (sim time, broadcasts so far), on the terminal
 BROADCASTS_UNSEEN = -1  # a Progress's broadcasts when they are not known (the real-time clock)
 
 
-def plan_document(faults: FaultPlan | None) -> JSONObject | None:
+def plan_document(faults: FaultPlan | None) -> PlanDocument | None:
     """A fault plan as plain data, if it does anything."""
     return faults.to_dict() if faults is not None and faults.active else None
 
@@ -29,18 +30,17 @@ def crashes_of(faults: FaultPlan | None) -> tuple[tuple[str, float], ...]:
     return tuple(faults.crashes) if faults is not None else ()
 
 
-@dataclass(frozen=True)
-class RunSpec:
-    """What a run is: its id, topology, initial states (n, d), horizon, faults and keepalive,
-    and the document the ``run`` queryable serves the recorder."""
+class ConfigDocument(TypedDict):
+    """What ``config/<id>`` serves one agent (:func:`config_document`)."""
 
-    run_id: str
-    topology: Topology
-    x0: FloatArray
-    t_end: float
-    faults: FaultPlan | None = None
-    max_silence: float | None = None
-    run_document: JSONObject = field(default_factory=dict)
+    config: ConfigDict
+    x0: list[float]
+    ranks: dict[str, int]
+    agents: list[str]
+    faults: PlanDocument | None
+    max_silence: float | None
+    clock: str
+    speed: float
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ class CoordinatorOutcome:
     plans: int
     control: int
     wall_seconds: float
-    recorder_report: JSONObject | None = None
+    recorder_report: RecorderReport | None = None
     step_walls: list[float] = field(default_factory=list)
     join_seconds: float = 0.0
     steps_seconds: float = 0.0
@@ -73,9 +73,9 @@ class CoordinatorOutcome:
     crashed: dict[str, float] = field(default_factory=dict)
 
 
-def config_document(spec: RunSpec, i: int, clock: str, speed: float) -> JSONObject:
-    """What ``config/<id>`` serves agent ``i``: its row of the topology, x0, its neighbours'
-    ranks, the agents, the fault plan, the keepalive and the clock."""
+def config_document(spec: RunRequest, i: int, clock: str, speed: float) -> ConfigDocument:
+    """What ``config/<id>`` serves agent ``i``: its row of the topology (with the run's t_end),
+    x0, its neighbours' ranks, the agents, the fault plan, the keepalive and the clock."""
     from etswarm.agents.config import agent_config
 
     topology = spec.topology

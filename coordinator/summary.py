@@ -3,22 +3,122 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, TypedDict
+from typing import NotRequired, TypedDict
 
 import numpy as np
 
 from etswarm.agents.report import AgentReport, state_at
-from etswarm.bus.data import JSONObject
 from etswarm.topology.model import FloatArray, Topology
-
-# The run summary as JSON-ready data: its keys are the contract of docs/design.md.
-Summary = dict[str, Any]
 
 # One row of the links table: what became of the copies on one directed link.
 LinkRow = TypedDict(
     "LinkRow",
     {"from": str, "to": str, "sent": int, "delivered": int, "dropped": int, "delayed": int, "stale": int},
 )
+
+
+class Percentiles(TypedDict):
+    """{p50, p99, max} by nearest rank (None for no values)."""
+
+    p50: float | None
+    p99: float | None
+    max: float | None
+
+
+class Latency(Percentiles):
+    """A real-time figure over the run, and per agent (``lateness_ms``, ``delivery_delay_ms``)."""
+
+    per_agent: dict[str, Percentiles]
+
+
+class Verification(TypedDict):
+    """The recorder's verdict as the coordinator checked it (None: no recorder reported)."""
+
+    ok: bool | None
+    rejected: int | None
+    disagreement: str | None
+
+
+class Timing(TypedDict):
+    """Wall-clock and CPU figures of a networked run (docs/design.md, ``timing``)."""
+
+    spawn_s: float | None
+    join_s: float
+    steps_s: float
+    events: int
+    per_event_mean_s: float | None
+    per_event_median_s: float | None
+    per_event_p90_s: float | None
+    agent_handler_cpu_mean_s: float | None
+    swarm_cpu_per_event_s: float | None
+
+
+class Summary(TypedDict):
+    """The run summary (docs/design.md, "Run summary"): its keys are the contract, written in
+    this order. The keys of every clock come first; ``run`` adds the networked ones and the
+    real-time clock its own (NotRequired: absent from ``simulate``'s)."""
+
+    topology: str
+    clock: str
+    t_end: float
+    agents: list[str]
+    broadcasts: dict[str, int]
+    total_broadcasts: int
+    trigger_times: dict[str, list[float]]
+    gains: dict[str, float]
+    t_sf: float
+    min_inter_event: dict[str, float | None]
+    final_state: dict[str, list[float]]
+    bipartition: dict[str, int]
+    consensus_error: float
+    links: list[LinkRow]
+    crashed: dict[str, float]
+    keepalives: dict[str, int]
+    gauge_drift: float
+    # `run` only (both networked clocks)
+    recorded_broadcasts: NotRequired[int | None]
+    processes: NotRequired[dict[str, int]]
+    control_messages: NotRequired[int]
+    recording: NotRequired[str | None]
+    security: NotRequired[str]
+    run_id: NotRequired[str]
+    verification: NotRequired[Verification]
+    rejected: NotRequired[dict[str, int]]
+    wall_seconds: NotRequired[float]
+    timing: NotRequired[Timing]
+    max_rss_kb: NotRequired[dict[str, int | None]]
+    rss_anon_kb: NotRequired[dict[str, int | None]]
+    # the real-time clock only
+    speed: NotRequired[float]
+    psi_restarts: NotRequired[dict[str, int]]
+    lateness_ms: NotRequired[Latency]
+    delivery_delay_ms: NotRequired[Latency]
+
+
+class AgentCheck(TypedDict):
+    """One agent's row of the recorder's verification (:func:`etswarm.recorder.verify.check_agent`)."""
+
+    recorded: int
+    sent: int | None
+    missing_seqs: list[int]
+    repeated: int
+    ok: bool
+    missing: int
+    above_sent: int
+
+
+class RecorderReport(TypedDict):
+    """The recorder's verification as it reports it on ``recorder/report`` (``ReportMsg``)."""
+
+    ok: bool
+    recorded_broadcasts: int
+    sent_broadcasts: int
+    agents: dict[str, AgentCheck]
+    disagreement: str | None
+    rejected: NotRequired[int]
+    complete: NotRequired[bool]
+    recording: NotRequired[str]
+    error: NotRequired[str | None]
 
 
 def consensus_error(topology: Topology, states: FloatArray, agents: Sequence[int] | None = None) -> float:
@@ -56,9 +156,9 @@ def build_summary(
     t_end: float,
     reports: Sequence[AgentReport],
     links: list[LinkRow] | None = None,
-    **extra: Any,
 ) -> Summary:
-    """The summary dict (JSON-ready; floats stay exact under ``json``).
+    """The summary of every clock (JSON-ready; floats stay exact under ``json``); ``run`` adds
+    its own keys after these.
 
     The consensus error is over the agents alive at the horizon; ``links`` is the table of
     docs/design.md (one row per directed link).
@@ -90,11 +190,10 @@ def build_summary(
         "keepalives": {r.agent: r.keepalives for r in ordered},
         "gauge_drift": gauge_drift(topology, ordered, t_sf),
     }
-    summary.update(extra)
     return summary
 
 
-def percentiles(values: Sequence[float]) -> dict[str, float | None]:
+def percentiles(values: Sequence[float]) -> Percentiles:
     """{p50, p99, max} of ``values`` (None for none), by nearest rank."""
     if not values:
         return {"p50": None, "p99": None, "max": None}
@@ -102,7 +201,7 @@ def percentiles(values: Sequence[float]) -> dict[str, float | None]:
     return {"p50": v[(len(v) - 1) // 2], "p99": v[min(len(v) - 1, int(0.99 * len(v)))], "max": v[-1]}
 
 
-def cross_check(report: JSONObject, sent: Mapping[str, int], agents: Sequence[str]) -> None:
+def cross_check(report: RecorderReport, sent: Mapping[str, int], agents: Sequence[str]) -> None:
     """Hold the recorder's verification (``report``, changed in place) against the summaries
     the coordinator took (``sent``: agent -> broadcasts): it stays ok only if every agent's
     row is ok with the same count and the recorded total equals the total sent. Otherwise
@@ -110,11 +209,12 @@ def cross_check(report: JSONObject, sent: Mapping[str, int], agents: Sequence[st
     rows = report.get("agents") or {}
     why = [] if report.get("ok") is True else [str(report.get("disagreement") or "the recorder's verdict")]
     for a in agents:
-        row = rows.get(a) or {}
-        if row.get("sent") != sent.get(a):
-            why.append(f"agent '{a}': the recorder verified {row.get('sent')} sent, the coordinator took "
+        row = rows.get(a)
+        row_sent = None if row is None else row.get("sent")
+        if row_sent != sent.get(a):
+            why.append(f"agent '{a}': the recorder verified {row_sent} sent, the coordinator took "
                        f"a summary of {sent.get(a)}")  # fmt: skip
-        elif row.get("ok") is not True and report.get("ok") is True:
+        elif (row is None or row.get("ok") is not True) and report.get("ok") is True:
             why.append(f"agent '{a}': its row is not verified")
     total = sum(sent.get(a, 0) for a in agents)
     if report.get("recorded_broadcasts") != total:

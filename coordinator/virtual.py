@@ -23,8 +23,9 @@ from etswarm.bus.plan import Cause, EventKind, Tag
 from etswarm.bus.transport import Bus
 from etswarm.bus.wire import BadMessage, decode_plan, encode_grant
 from etswarm.coordinator.lifecycle import Phase, RunCoordinator
+from etswarm.coordinator.request import RunRequest
 from etswarm.coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
-from etswarm.coordinator.spec import RunFailed, RunSpec, crashes_of
+from etswarm.coordinator.spec import RunFailed, crashes_of
 from etswarm.topology.model import Topology
 
 _KINDS = {EventKind.FIRE: "fire", EventKind.DELIVER: "deliver", EventKind.CRASH: "crash"}
@@ -131,7 +132,7 @@ class VirtualClock:
 
 
 def VirtualCoordinator(
-    bus: Bus, spec: RunSpec, *, max_events: int = MAX_EVENTS, **options: Any
+    bus: Bus, spec: RunRequest, *, max_events: int = MAX_EVENTS, **options: Any
 ) -> RunCoordinator:
     """The coordinator of a virtual-clock run: the lifecycle with a :class:`VirtualClock`;
     the fault plan's crashes are the sequencer's. ``options``: :class:`RunCoordinator`'s."""

@@ -21,9 +21,27 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NotRequired, TypedDict
 
-from etswarm.bus.data import JSONObject
+# A delay in its YAML form: {constant: S}, {uniform: [A, B]} or {exponential: MEAN}.
+DelayDocument = dict[str, float | list[float]]
+# One ``agents`` entry: {agent, crash: T} or {agent, pause: [AT, DURATION]}.
+AgentFaultDocument = dict[str, str | float | list[float]]
+RuleDocument = TypedDict(
+    "RuleDocument",
+    {
+        "from": str | list[str], "to": str | list[str], "drop": NotRequired[float],
+        "delay": NotRequired[DelayDocument], "window": NotRequired[list[float]],
+    },
+)  # fmt: skip
+
+
+class PlanDocument(TypedDict):
+    """A fault plan as plain data (:meth:`FaultPlan.to_dict`): its YAML document, normalised."""
+
+    seed: int
+    links: list[RuleDocument]
+    agents: list[AgentFaultDocument]
 
 # The largest double below 1: uniform_draw can round up to exactly 1.0 (chance 2**-54), where
 # log1p(-u) has no value; the exponential draw uses this instead.
@@ -67,7 +85,7 @@ class Delay:
             return self.a + (self.b - self.a) * u
         return -self.a * math.log1p(-min(u, _BELOW_ONE))
 
-    def to_dict(self) -> JSONObject:
+    def to_dict(self) -> DelayDocument:
         """The YAML form: ``{constant: S}``, ``{uniform: [A, B]}`` or ``{exponential: MEAN}``."""
         if self.kind == "uniform":
             return {"uniform": [self.a, self.b]}
@@ -96,9 +114,9 @@ class LinkRule:
             return False
         return self.window is None or self.window[0] <= t < self.window[1]
 
-    def to_dict(self) -> JSONObject:
+    def to_dict(self) -> RuleDocument:
         """The YAML form, normalised: ids as sorted lists, only the keys that say something."""
-        out: JSONObject = {"from": _ids_out(self.senders), "to": _ids_out(self.receivers)}
+        out: RuleDocument = {"from": _ids_out(self.senders), "to": _ids_out(self.receivers)}
         if self.drop:
             out["drop"] = self.drop
         if self.delay is not None:
@@ -150,13 +168,13 @@ class FaultPlan:
             return delay.a
         return delay.draw(uniform_draw(self.seed, "delay", sender, receiver, seq))
 
-    def to_dict(self) -> JSONObject:
+    def to_dict(self) -> PlanDocument:
         """The plan's YAML document, normalised; plain data (JSON and msgpack safe).
 
         Crash entries come before pause entries; :func:`etswarm.faults.parse.parse_fault_plan` gives
         this plan back.
         """
-        agents: list[JSONObject] = [{"agent": a, "crash": t} for a, t in self.crashes]
+        agents: list[AgentFaultDocument] = [{"agent": a, "crash": t} for a, t in self.crashes]
         agents += [{"agent": a, "pause": [at, d]} for a, at, d in self.pauses]
         return {"seed": self.seed, "links": [r.to_dict() for r in self.links], "agents": agents}
 

@@ -9,7 +9,8 @@ from typing import Any
 from etswarm.agents.node import AgentNode, AgentOutcome, CoordinatorLost
 from etswarm.bus.transport import MemoryBus
 from etswarm.coordinator.launch import make_run_document
-from etswarm.coordinator.spec import CoordinatorOutcome, RunSpec, Waits
+from etswarm.coordinator.request import RunRequest
+from etswarm.coordinator.spec import CoordinatorOutcome, Waits
 from etswarm.coordinator.virtual import VirtualCoordinator
 from etswarm.recorder.node import RecorderNode
 from etswarm.topology import Topology
@@ -28,7 +29,7 @@ def run_in_threads(
         run_id, effective_document(document, {"horizon": t_end}), topology, x0, t_end, faults, max_silence
     )
     coord_node = broker.node()
-    spec = RunSpec(run_id, topology, x0, t_end, faults, max_silence, doc)
+    spec = RunRequest(run_id, topology, x0, t_end, faults, max_silence, doc)
     coord = VirtualCoordinator(
         coord_node, spec, expect_recorder=recording is not None, waits=Waits(join=10, step=10)
     )

@@ -24,8 +24,9 @@ from etswarm.bus.keys import RunKeys
 from etswarm.bus.transport import MemoryBus
 from etswarm.coordinator.launch import make_run_document
 from etswarm.coordinator.realtime import RealtimeCoordinator
+from etswarm.coordinator.request import RunRequest
 from etswarm.coordinator.simulate import simulate
-from etswarm.coordinator.spec import CoordinatorOutcome, RunSpec, Waits
+from etswarm.coordinator.spec import CoordinatorOutcome, Waits
 from etswarm.coordinator.virtual import VirtualCoordinator
 from etswarm.faults.plan import FaultPlan
 from etswarm.recorder.mcap_io import Recording, read_recording
@@ -87,7 +88,7 @@ def run_attacked(
     doc = make_run_document(RUN, effective_document(document, {"horizon": t_end}), PAPER, X0, t_end, faults,
                             clock=clock)  # type: ignore[arg-type]  # fmt: skip
     coord_node = broker.node()
-    spec = RunSpec(RUN, PAPER, X0, t_end, faults, None, doc)
+    spec = RunRequest(RUN, PAPER, X0, t_end, faults, None, doc)
     waits = Waits(join=10, step=10)
     coord = (RealtimeCoordinator(coord_node, spec, waits=waits, expect_recorder=True) if realtime
              else VirtualCoordinator(coord_node, spec, waits=waits, expect_recorder=True))  # fmt: skip

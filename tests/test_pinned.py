@@ -198,10 +198,10 @@ def test_the_summary_is_the_reports_and_the_topology() -> None:
     """Every key of build_summary against what it is made of (docs/design.md, Run summary)."""
     plan = FaultPlan(crashes=(("2", 1.5),))
     r = _run(PAPER, 3.0, faults=plan, crashes=plan.crashes, max_silence=0.1)
-    s = build_summary(PAPER, "exact", 3.0, r.reports, links=r.links, extra_key=7)
+    s = build_summary(PAPER, "exact", 3.0, r.reports, links=r.links)
     agents = list(PAPER.agents)
     assert s["topology"] == "paper-g1" and s["clock"] == "exact" and s["t_end"] == 3.0
-    assert s["agents"] == agents and s["extra_key"] == 7
+    assert s["agents"] == agents
     assert s["broadcasts"] == {a: sum(b.agent == a for b in r.broadcasts) for a in agents}
     assert s["total_broadcasts"] == len(r.broadcasts)
     assert s["trigger_times"] == {a: [b.t for b in r.broadcasts if b.agent == a] for a in agents}

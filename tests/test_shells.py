@@ -13,7 +13,8 @@ from etswarm.bus.clock import ManualClock
 from etswarm.bus.keys import RunKeys
 from etswarm.bus.messages import ControlMsg, encode
 from etswarm.bus.transport import MemoryBus
-from etswarm.coordinator.spec import RunFailed, RunSpec, Waits
+from etswarm.coordinator.request import RunRequest
+from etswarm.coordinator.spec import RunFailed, Waits
 from etswarm.coordinator.virtual import VirtualCoordinator
 from etswarm.topology import load_topology
 from etswarm.topology.initial import initial_states
@@ -27,7 +28,7 @@ PAPER = load_topology("paper-g1")
 def test_a_coordinator_nobody_joins_fails_after_its_join_timeout_without_waiting_for_it() -> None:
     """join_timeout 600 s on a ManualClock: RunFailed names the missing agents at once."""
     clock = ManualClock()
-    spec = RunSpec("r", PAPER, initial_states(PAPER, 0), 1.0)
+    spec = RunRequest("r", PAPER, initial_states(PAPER, 0), 1.0)
     coord = VirtualCoordinator(MemoryBus().node(), spec, waits=Waits(join=600.0), clock=clock)
     coord.serve()
     started = time.monotonic()
@@ -40,7 +41,7 @@ def test_an_agent_whose_coordinator_never_says_done_leaves_after_its_release_tim
     """After stop the agent waits for done at most release_timeout (here 1000 s, jumped over)."""
     broker = MemoryBus()
     coord_node = broker.node()
-    coord = VirtualCoordinator(coord_node, RunSpec("r", PAPER, initial_states(PAPER, 0), 1.0))
+    coord = VirtualCoordinator(coord_node, RunRequest("r", PAPER, initial_states(PAPER, 0), 1.0))
     coord.serve()  # serves config/<id>; nothing drives the run
     clock = ManualClock()
     node = AgentNode(broker.node(), "r", "1", config_timeout=5.0, release_timeout=1000.0, clock=clock)
@@ -68,7 +69,7 @@ def test_a_recorder_whose_coordinator_vanishes_closes_its_file_and_says_so(tmp_p
 
     x0 = initial_states(PAPER, 0)
     document = make_run_document("r", load_document("paper-g1")[0], PAPER, x0, 1.0)
-    coord = VirtualCoordinator(coord_node, RunSpec("r", PAPER, x0, 1.0, run_document=document))
+    coord = VirtualCoordinator(coord_node, RunRequest("r", PAPER, x0, 1.0, run_document=document))
     coord.serve()
     failure: list[BaseException] = []
 
