@@ -6,6 +6,7 @@ COPY bus bus
 COPY faults faults
 COPY security security
 COPY agents agents
+COPY figures figures
 COPY recorder recorder
 COPY coordinator coordinator
 COPY cli cli

@@ -1,7 +1,7 @@
 """Benchmark of the figures: render time and pixel size of each at n = 10, 100 and 1000.
 
 For each size, one exact-clock run (random-N, short horizon) with its traces, then the figures'
-data (etswarm.recorder.figure_data) and each figure drawn from it, best of ``--repeats`` (this machine is
+data (etswarm.figures.data) and each figure drawn from it, best of ``--repeats`` (this machine is
 shared: the slower rounds measure the neighbours). timing.png, which only real-time runs have, is
 drawn from synthetic samples, one per broadcast, so that "all figures" is all four. Targets:
 every image under 4 million pixels, all figures of n = 1000 (data included) under 10 s. Prints
@@ -24,9 +24,9 @@ import numpy as np
 
 from etswarm.coordinator.simulate import simulate
 from etswarm.coordinator.summary import build_summary
-from etswarm.recorder import plots
-from etswarm.recorder.figure_data import FigureData, figure_data
-from etswarm.recorder.plots_base import MAX_PIXELS
+from etswarm.figures import plots
+from etswarm.figures.common import MAX_PIXELS
+from etswarm.figures.data import FigureData, figure_data
 from etswarm.topology import load_topology
 from etswarm.topology.initial import initial_states
 

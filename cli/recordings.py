@@ -114,8 +114,8 @@ def draw_from_recording(recording: Path, out: Path, rec: Recording | None = None
     """Figures from the recording alone (``rec``: already read); the number of broadcasts the
     replay disagreed with."""
     from etswarm.agents.core import ProtocolViolation
-    from etswarm.recorder.figure_data import figure_data
-    from etswarm.recorder.plots import draw_figures, draw_timing
+    from etswarm.figures.data import figure_data
+    from etswarm.figures.plots import draw_figures, draw_timing
     from etswarm.recorder.replay import replay, replay_applied
     from etswarm.topology.load import topology_from_document
 

@@ -50,8 +50,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print_summary(summary, as_json=args.json, verbose=args.verbose, faults=faults_shown(request))
     if args.out is not None:
         from etswarm.cli.recordings import wrote_line
-        from etswarm.recorder.figure_data import figure_data
-        from etswarm.recorder.plots import draw_figures
+        from etswarm.figures.data import figure_data
+        from etswarm.figures.plots import draw_figures
 
         events = [
             {"t": b.t, "agent": b.agent, "seq": b.seq, "x_hat": list(b.x_hat)} for b in result.broadcasts

@@ -2,7 +2,7 @@
 
 The one import package of the project. Its parts live in the repository's top-level folders and
 are installed under this name: :mod:`etswarm.topology`, :mod:`etswarm.bus`, :mod:`etswarm.faults`,
-:mod:`etswarm.security`, :mod:`etswarm.agents`, :mod:`etswarm.recorder`,
+:mod:`etswarm.security`, :mod:`etswarm.agents`, :mod:`etswarm.figures`, :mod:`etswarm.recorder`,
 :mod:`etswarm.coordinator` and the command line, :mod:`etswarm.cli`.
 
 Importing ``etswarm`` imports nothing else: an agent process (``python -m

@@ -1,5 +1,5 @@
-"""The figures' data (etswarm.recorder.figure_data) against numpy computed independently, and the
-figures drawn from it at any size (etswarm.recorder.plots): the paper's three up to ten agents, views
+"""The figures' data (etswarm.figures.data) against numpy computed independently, and the
+figures drawn from it at any size (etswarm.figures.plots): the paper's three up to ten agents, views
 under 4 million pixels beyond, crashes truncated, fault windows shaded."""
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import pytest
 from etswarm.coordinator.simulate import simulate
 from etswarm.coordinator.summary import build_summary
 from etswarm.faults.plan import Delay, FaultPlan, LinkRule
-from etswarm.recorder import plots
-from etswarm.recorder.figure_data import QUANTILES, FaultWindow, FigureData, fault_windows, figure_data
-from etswarm.recorder.plots_base import MAX_PIXELS, figure, save
+from etswarm.figures import plots
+from etswarm.figures.common import MAX_PIXELS, figure, save
+from etswarm.figures.data import QUANTILES, FaultWindow, FigureData, fault_windows, figure_data
 from etswarm.topology import load_topology
 from etswarm.topology.generate import random_network_document
 from etswarm.topology.initial import initial_states

@@ -1,6 +1,6 @@
 """The paper's figures (Figures 2 to 7), one curve per agent: for up to PAPER_MAX_AGENTS agents.
 
-Drawn from a :class:`etswarm.recorder.figure_data.FigureData` only. A crashed agent's curves end at its
+Drawn from a :class:`etswarm.figures.data.FigureData` only. A crashed agent's curves end at its
 crash time with a cross; fault windows are shaded.
 """
 
@@ -10,8 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from etswarm.recorder.figure_data import FigureData
-from etswarm.recorder.plots_base import (
+from etswarm.figures.common import (
     CRASH_STYLE,
     component_note,
     figure,
@@ -20,6 +19,7 @@ from etswarm.recorder.plots_base import (
     save,
     shade,
 )
+from etswarm.figures.data import FigureData
 
 _COLORS = [f"C{k}" for k in range(10)]  # tab10, the paper figures' colours
 

@@ -20,7 +20,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-from etswarm.recorder.figure_data import FaultWindow, FigureData
+from etswarm.figures.data import FaultWindow, FigureData
 
 MAX_PIXELS = 4_000_000  # every image, at any n and any d
 DPI = 110

@@ -1,6 +1,6 @@
 """The figures of a large swarm (more than PAPER_MAX_AGENTS agents), readable at 1000 agents.
 
-Drawn from a :class:`etswarm.recorder.figure_data.FigureData` only, each in a fixed size whatever n:
+Drawn from a :class:`etswarm.figures.data.FigureData` only, each in a fixed size whatever n:
 
 - trajectories.png: the gauge-transformed states sigma_i x_i as quantile bands (5-95%, 25-75%,
   the median) with a few named agents, and the consensus error on a log axis;
@@ -24,8 +24,7 @@ from matplotlib.colors import LogNorm
 from matplotlib.patheffects import withStroke
 from matplotlib.ticker import FuncFormatter, NullFormatter
 
-from etswarm.recorder.figure_data import FigureData
-from etswarm.recorder.plots_base import (
+from etswarm.figures.common import (
     CRASH_STYLE,
     component_note,
     figure,
@@ -35,6 +34,7 @@ from etswarm.recorder.plots_base import (
     save,
     shade,
 )
+from etswarm.figures.data import FigureData
 
 _BAND = "tab:blue"
 _NAMED = ["tab:orange", "tab:green", "tab:red", "tab:purple"]

@@ -1,10 +1,10 @@
 """The figures of a run (the paper's Figures 2 to 7 and their large-swarm views), drawn from data.
 
-Numerics and drawing live apart, as in python-control: :func:`etswarm.recorder.figure_data.figure_data`
-builds a :class:`~etswarm.recorder.figure_data.FigureData` from a run's traces, and the functions here
+Numerics and drawing live apart, as in python-control: :func:`etswarm.figures.data.figure_data`
+builds a :class:`~etswarm.figures.data.FigureData` from a run's traces, and the functions here
 only draw it. Up to PAPER_MAX_AGENTS agents the figures are the paper's, one curve per agent
-(:mod:`etswarm.recorder.plots_paper`); beyond, views that stay readable at 1000 agents
-(:mod:`etswarm.recorder.plots_swarm`). Either way the files are trajectories.png, inputs.png and
+(:mod:`etswarm.figures.paper`); beyond, views that stay readable at 1000 agents
+(:mod:`etswarm.figures.swarm`). Either way the files are trajectories.png, inputs.png and
 triggers.png, each under 4 million pixels.
 """
 
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from etswarm.recorder import plots_paper, plots_swarm
-from etswarm.recorder.figure_data import FigureData
-from etswarm.recorder.plots_base import figure, save
+from etswarm.figures import paper, swarm
+from etswarm.figures.common import figure, save
+from etswarm.figures.data import FigureData
 
 FIGURES = ("trajectories.png", "inputs.png", "triggers.png")
 
@@ -25,23 +25,23 @@ FIGURES = ("trajectories.png", "inputs.png", "triggers.png")
 def draw_trajectories(data: FigureData, path: Path) -> Path:
     """trajectories.png: x_i(t) per agent (paper view), or sigma_i x_i bands and the consensus error."""
     if data.paper_view:
-        return plots_paper.draw_trajectories(data, path)
-    return plots_swarm.draw_trajectories(data, path)
+        return paper.draw_trajectories(data, path)
+    return swarm.draw_trajectories(data, path)
 
 
 def draw_inputs(data: FigureData, path: Path) -> Path:
     """inputs.png: u_hat_i(t) per agent (paper view), or sigma_i u_hat_i bands and the saturated share."""
     if data.paper_view:
-        return plots_paper.draw_inputs(data, path)
-    return plots_swarm.draw_inputs(data, path)
+        return paper.draw_inputs(data, path)
+    return swarm.draw_inputs(data, path)
 
 
 def draw_triggers(data: FigureData, path: Path) -> Path:
     """triggers.png: the triggering instants per agent (paper view), or the rate heat map and
     the inter-event time histogram."""
     if data.paper_view:
-        return plots_paper.draw_triggers(data, path)
-    return plots_swarm.draw_triggers(data, path)
+        return paper.draw_triggers(data, path)
+    return swarm.draw_triggers(data, path)
 
 
 def draw_figures(data: FigureData, out_dir: Path) -> list[Path]:

@@ -1,5 +1,5 @@
 """The numbers behind the figures, apart from any drawing (the python-control habit: numerics
-return a data object, :mod:`etswarm.recorder.plots` only draws it).
+return a data object, :mod:`etswarm.figures.plots` only draws it).
 
 Each agent's state is piecewise linear and its hat input piecewise constant between the instants
 its input changes, so the traces ``(t, x, u_hat)`` give ``x_i(t) = x_i(t_k) + sat_D(u_hat_i(t_k))
