@@ -11,11 +11,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
@@ -33,21 +30,23 @@ WINDOW_STYLE = {
 CRASH_STYLE: dict[str, Any] = {"marker": "x", "ms": 8, "mew": 2, "ls": "none", "zorder": 5}
 
 
-def figure(width: float, height: float, rows: int = 1, cols: int = 1, **kwargs: Any) -> tuple[Any, Any]:
-    """A figure of rows x cols panels in constrained layout, and its axes as a flat array."""
-    size = (width, height)
-    fig, axes = plt.subplots(rows, cols, figsize=size, squeeze=False, layout="constrained", **kwargs)
+def figure(width: float, height: float, rows: int = 1, cols: int = 1, **kwargs: Any) -> tuple[Figure, Any]:
+    """A figure of rows x cols panels in constrained layout, and its axes as a flat array.
+
+    A plain :class:`matplotlib.figure.Figure`, not one of pyplot's: nothing global is touched (no
+    backend chosen, no figure kept open), so a notebook shows it and a long process frees it."""
+    fig = Figure(figsize=(width, height), layout="constrained", dpi=DPI)
+    axes = fig.subplots(rows, cols, squeeze=False, **kwargs)
     return fig, axes.ravel()
 
 
-def save(fig: Any, path: Path, dpi: float = DPI) -> Path:
-    """Write ``fig`` to ``path`` as PNG, at a resolution that keeps it under MAX_PIXELS; close it."""
+def save(fig: Figure, path: Path, dpi: float = DPI) -> Path:
+    """Write ``fig`` to ``path`` as PNG, at a resolution that keeps it under MAX_PIXELS."""
     w, h = fig.get_size_inches()
     pixels = w * h * dpi * dpi
     if pixels > MAX_PIXELS * 0.98:
         dpi *= math.sqrt(MAX_PIXELS * 0.98 / pixels)
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
     return path
 
 

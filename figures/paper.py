@@ -6,7 +6,7 @@ crash time with a cross; fault windows are shaded.
 
 from __future__ import annotations
 
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,10 +16,12 @@ from etswarm.figures.common import (
     figure,
     legend_extras,
     mark_t_sf,
-    save,
     shade,
 )
 from etswarm.figures.data import FigureData
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 _COLORS = [f"C{k}" for k in range(10)]  # tab10, the paper figures' colours
 
@@ -28,7 +30,7 @@ def _color(i: int) -> str:
     return _COLORS[i % 10]
 
 
-def draw_trajectories(data: FigureData, path: Path) -> Path:
+def draw_trajectories(data: FigureData) -> Figure:
     """x_ik(t) per component k, every agent a curve (Figures 2 and 5): the gauge average
     ±(1/n) sum_i sigma_i x_i dashed, T_sf, a cross at each survivor's final value."""
     c, n = data.components, data.n
@@ -51,10 +53,10 @@ def draw_trajectories(data: FigureData, path: Path) -> Path:
     handles, _ = axes[0].get_legend_handles_labels()
     axes[0].legend(handles=handles + legend_extras(data), fontsize=7, ncol=min(n, 4) + 1, loc="upper right")
     axes[-1].set_xlabel("t")
-    return save(fig, path)
+    return fig
 
 
-def draw_inputs(data: FigureData, path: Path) -> Path:
+def draw_inputs(data: FigureData) -> Figure:
     """The event-based inputs u_hat_i, one panel per agent (Figures 3 and 6), ±D dotted."""
     n, c = data.n, data.components
     fig, axes = figure(7, 1.5 * n + 0.8, n, sharex=True)
@@ -74,10 +76,10 @@ def draw_inputs(data: FigureData, path: Path) -> Path:
     handles, _ = axes[0].get_legend_handles_labels()
     axes[0].legend(handles=handles[:c] + legend_extras(data), fontsize=7, ncol=c + 1, loc="upper right")
     axes[-1].set_xlabel("t")
-    return save(fig, path)
+    return fig
 
 
-def draw_triggers(data: FigureData, path: Path) -> Path:
+def draw_triggers(data: FigureData) -> Figure:
     """The triggering instants, one row per agent with its broadcast count (Figures 4 and 7)."""
     n = data.n
     fig, axes = figure(7, 0.5 * n + 1.5)
@@ -95,4 +97,4 @@ def draw_triggers(data: FigureData, path: Path) -> Path:
     extras = legend_extras(data)
     if extras:
         ax.legend(handles=extras, fontsize=7, loc="upper right")
-    return save(fig, path)
+    return fig

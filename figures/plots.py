@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,29 +20,46 @@ from etswarm.figures import paper, swarm
 from etswarm.figures.common import figure, save
 from etswarm.figures.data import FigureData
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 FIGURES = ("trajectories.png", "inputs.png", "triggers.png")
 
 
+def trajectories(data: FigureData) -> Figure:
+    """x_i(t) per agent (paper view), or sigma_i x_i bands and the consensus error."""
+    return paper.draw_trajectories(data) if data.paper_view else swarm.draw_trajectories(data)
+
+
+def inputs(data: FigureData) -> Figure:
+    """u_hat_i(t) per agent (paper view), or sigma_i u_hat_i bands and the saturated share."""
+    return paper.draw_inputs(data) if data.paper_view else swarm.draw_inputs(data)
+
+
+def triggers(data: FigureData) -> Figure:
+    """The triggering instants per agent (paper view), or the rate heat map and the inter-event
+    time histogram."""
+    return paper.draw_triggers(data) if data.paper_view else swarm.draw_triggers(data)
+
+
+def figures(data: FigureData) -> list[Figure]:
+    """The three figures of a run (trajectories, inputs, triggers), not saved."""
+    return [trajectories(data), inputs(data), triggers(data)]
+
+
 def draw_trajectories(data: FigureData, path: Path) -> Path:
-    """trajectories.png: x_i(t) per agent (paper view), or sigma_i x_i bands and the consensus error."""
-    if data.paper_view:
-        return paper.draw_trajectories(data, path)
-    return swarm.draw_trajectories(data, path)
+    """trajectories.png (:func:`trajectories`)."""
+    return save(trajectories(data), path)
 
 
 def draw_inputs(data: FigureData, path: Path) -> Path:
-    """inputs.png: u_hat_i(t) per agent (paper view), or sigma_i u_hat_i bands and the saturated share."""
-    if data.paper_view:
-        return paper.draw_inputs(data, path)
-    return swarm.draw_inputs(data, path)
+    """inputs.png (:func:`inputs`)."""
+    return save(inputs(data), path)
 
 
 def draw_triggers(data: FigureData, path: Path) -> Path:
-    """triggers.png: the triggering instants per agent (paper view), or the rate heat map and
-    the inter-event time histogram."""
-    if data.paper_view:
-        return paper.draw_triggers(data, path)
-    return swarm.draw_triggers(data, path)
+    """triggers.png (:func:`triggers`)."""
+    return save(triggers(data), path)
 
 
 def draw_figures(data: FigureData, out_dir: Path) -> list[Path]:

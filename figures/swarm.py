@@ -15,8 +15,7 @@ are shaded.
 from __future__ import annotations
 
 import math
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 import numpy as np
@@ -31,10 +30,12 @@ from etswarm.figures.common import (
     legend_extras,
     log_axis,
     mark_t_sf,
-    save,
     shade,
 )
 from etswarm.figures.data import FigureData
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 _BAND = "tab:blue"
 _NAMED = ["tab:orange", "tab:green", "tab:red", "tab:purple"]
@@ -55,7 +56,7 @@ def _legend(fig: Any, ax: Any, data: FigureData) -> None:
                frameon=False)  # fmt: skip
 
 
-def draw_trajectories(data: FigureData, path: Path) -> Path:
+def draw_trajectories(data: FigureData) -> Figure:
     """sigma_i x_ik(t) as bands over the alive agents, named agents, crashes; below, the
     consensus error (docs/design.md, Reported quantities) on a log axis."""
     c = data.components
@@ -88,10 +89,10 @@ def draw_trajectories(data: FigureData, path: Path) -> Path:
     ax.set_ylabel("consensus error")
     ax.set_xlabel("t")
     ax.set_xlim(0, data.t_end)
-    return save(fig, path)
+    return fig
 
 
-def draw_inputs(data: FigureData, path: Path) -> Path:
+def draw_inputs(data: FigureData) -> Figure:
     """sigma_i u_hat_ik(t) as bands (dotted: ±D), and the share of alive agents saturated."""
     c = data.components
     fig, axes = figure(8, 1.7 * c + 2.2, c + 1, sharex=True)
@@ -118,10 +119,10 @@ def draw_inputs(data: FigureData, path: Path) -> Path:
     ax.set_ylabel("saturated\n(share of agents)")
     ax.set_xlabel("t")
     ax.set_xlim(0, data.t_end)
-    return save(fig, path)
+    return fig
 
 
-def draw_triggers(data: FigureData, path: Path) -> Path:
+def draw_triggers(data: FigureData) -> Figure:
     """The broadcast rate per agent (heat map, log colours) and the inter-event time histogram."""
     fig, (ax, hist) = figure(8, 7.2, 2, gridspec_kw={"height_ratios": [3, 1.4]})
     rows = data.rates.shape[0]
@@ -163,4 +164,4 @@ def draw_triggers(data: FigureData, path: Path) -> Path:
         hist.set_title("inter-event times: no agent broadcast twice", fontsize=9)
     hist.set_xlabel("inter-event time (s)")
     hist.set_ylabel("count")
-    return save(fig, path)
+    return fig
