@@ -15,11 +15,15 @@ Rules (the core enforces them; the shells only move bytes and clocks):
    broadcast (``ready``); a neighbour still missing (only under faults) is left out of the
    input until its first broadcast arrives.
 4. ``fire(t)`` flows to t, sets x_hat := x (so e = 0), increments seq and returns the
-   broadcast. After a broadcast F(0) = -theta g - psi < 0, so no agent fires twice at one t.
-5. ``next_event_time`` is the exact trigger instant of the current interval
-   (:func:`etswarm.agents.law.trigger_time`), ``t`` itself when a neighbour's broadcast made F > 0,
+   broadcast. After a broadcast the dynamic law's F(0) = -theta g - psi < 0, so no agent fires
+   twice at one t (each law says why it cannot either).
+5. ``next_event_time`` is the law's exact next firing on the current interval
+   (:mod:`etswarm.agents.laws.base`, rule 4: for the paper's law
+   :func:`etswarm.agents.law.trigger_time`), ``t`` itself when a neighbour's broadcast made F > 0,
    or ``math.inf`` when it does not fall before the horizon. With ``max_silence`` T it is at
    the latest T after the last broadcast (a keepalive, counted in ``keepalives``).
+   ``earliest_fire()`` is a lower bound on it whatever the neighbours broadcast from now on (the
+   seam's rule 5, with the keepalive).
 6. Time never goes backwards: every t passed in must be at least the last one.
 7. ``finish(t)`` flows to t and returns the agent's report; the core accepts nothing after
    (a crash is a finish at the crash time).
@@ -29,7 +33,10 @@ Rules (the core enforces them; the shells only move bytes and clocks):
 9. ``restart_psi`` is for clocks that can fire late (real time): the paper's Lemma keeps
    psi > 0 only while every trigger fires on time; an agent that woke late (a paused process)
    can find psi <= 0 after its broadcast, when F(0) = -theta g - psi >= 0 would make it fire
-   again at once, and again. The shell then restarts psi at psi0 and counts it.
+   again at once, and again. The shell then (``restart_due()``) restarts psi at psi0 and counts it.
+10. The law (psi, the trigger function, its crossing) is the agent's :class:`TriggerLaw`, made
+    from its configuration (:func:`etswarm.agents.laws.registry.make_law`); the core tells it
+    every interval, flow and broadcast (the seam's rules 1 to 3) and knows nothing else of it.
 """
 
 from __future__ import annotations
@@ -40,7 +47,8 @@ from typing import Final
 
 from etswarm.agents.acceptance import state_acceptable
 from etswarm.agents.config import AgentConfig, Vector
-from etswarm.agents.law import Interval, trigger_time
+from etswarm.agents.laws.base import TriggerLaw
+from etswarm.agents.laws.registry import make_law
 from etswarm.agents.report import AgentReport, FlowPoint
 from etswarm.agents.vectors import InputRows, dot, flow, matvec, saturate
 
@@ -130,23 +138,22 @@ class AgentCore:
         zeros = (0.0,) * d
         self.x: Vector = zeros
         self.x_hat: Vector = zeros
-        self.psi = c.protocol.psi0
+        self.law: TriggerLaw = make_law(c)
         self._nb = {j: _Neighbour(k) for k, j in enumerate(c.neighbours)}
         rows = InputRows(c.weights, c.signs, c.input_weights, c.input_signs, c.input_values, d)
         self._rows = rows
         self._drive, self._gather = rows.drive, rows.gather
         # The plain floats of the hot path, read once (the config is a Python object).
         p = c.protocol
-        self._d, self._t_end, self._level, self._gain = d, float(c.t_end), float(p.saturation), float(c.gain)
-        self._rho, self._theta = float(p.rho), float(p.theta)
-        self._beta, self._delta = float(p.beta), float(p.delta)
+        self._d, self._t_end, self._level = d, float(c.t_end), float(p.saturation)
+        self._rho = float(p.rho)
         self._stack = [0.0] * ((len(c.neighbours) + 1) * d)
         self._missing = len(c.neighbours)
         self._present = [False] * len(c.neighbours)
         self.u_hat: Vector = zeros
         self._s: Vector = zeros
         self._saturated = False
-        self._interval = self._make_interval()
+        self._start_interval(0.0)
         self._plan = math.inf
         self._trigger = math.inf
         self._plan_from: float | None = None
@@ -176,8 +183,7 @@ class AgentCore:
         """
         if self._plan_from is not None:
             t_end = self._t_end
-            planned = trigger_time(self._interval, self._plan_from, t_end)
-            self._trigger = self._plan = math.inf if planned is None else planned
+            self._trigger = self._plan = self.law.next_trigger(t_end)
             if self.max_silence is not None:
                 keepalive = self.trigger_times[-1] + self.max_silence
                 if keepalive < self._plan and keepalive <= t_end:
@@ -186,9 +192,31 @@ class AgentCore:
         return self._plan
 
     def next_event_time_of_law(self) -> float:
-        """The trigger instant of eq. (9) alone, without a keepalive (``math.inf``: none)."""
+        """The law's next firing alone, without a keepalive (``math.inf``: none)."""
         self.next_event_time  # noqa: B018 (brings the plan up to date)
         return self._trigger
+
+    def earliest_fire(self) -> float:
+        """A lower bound on the agent's next firing, whatever its neighbours broadcast from now
+        (``t_ref``) on: the law's bound (:mod:`etswarm.agents.laws.base`, rule 5), or the keepalive
+        if that comes first; ``math.inf`` once the agent has finished."""
+        if self._finished:
+            return math.inf
+        bound = self.law.earliest_fire(self.t_ref)
+        if self.max_silence is not None and self.trigger_times:
+            keepalive = self.trigger_times[-1] + self.max_silence
+            if keepalive < bound:
+                return keepalive
+        return bound
+
+    @property
+    def psi(self) -> float | None:
+        """The law's internal variable now (psi of the dynamic law), or None for a law without one."""
+        return self.law.internal()
+
+    def restart_due(self) -> bool:
+        """Whether a late firing left the law's internal variable out of its invariant (rule 9)."""
+        return self.law.restart_due()
 
     def last_applied(self, sender: str) -> int:
         """The seq of the last copy applied from neighbour ``sender`` (0: none)."""
@@ -259,9 +287,9 @@ class AgentCore:
         """Set psi back to psi0 at the current time (rule 9): only when a late firing let it fall
         to zero or below, which the trigger of eq. (9) never allows when it fires on time."""
         self._require_started()
-        self.psi = self.config.protocol.psi0
+        self.law.restart()
         self.psi_restarts += 1
-        self._interval = self._make_interval()
+        self._start_interval(self.t_ref)
         self._plan_from = self.t_ref
 
     def finish(self, t: float) -> AgentReport:
@@ -298,6 +326,7 @@ class AgentCore:
         self.seq += 1
         self.x_hat = self.x
         self.trigger_times.append(t)
+        self.law.fired(t)
         return Broadcast(self.agent, self.seq, t, self.x_hat)
 
     def _advance(self, t: float) -> None:
@@ -305,7 +334,7 @@ class AgentCore:
             raise ProtocolViolation(f"agent {self.agent}: time went back from {self.t_ref!r} to {t!r}")
         tau = t - self.t_ref
         if tau > 0.0:
-            self.psi = self._interval.psi(tau)
+            self.law.advance(tau)
             self.x = flow(self.x, self._s, tau)
             self.t_ref = t
 
@@ -337,12 +366,13 @@ class AgentCore:
             self.since_saturation.append((t, self.x, self._s))
         elif self.since_saturation:
             self.since_saturation.clear()  # its end, a later input change, starts the record
-        self._interval = self._make_interval()
+        self._start_interval(t)
         if self.trace is not None:
             self.trace.append((t, self.x, self.u_hat))
         self._plan_from = t  # the plan is due; see next_event_time
 
-    def _make_interval(self) -> Interval:
+    def _start_interval(self, t: float) -> None:
+        """Open the law's interval at ``t`` from the current x, x_hat and input (seam rule 1)."""
         a = b = c = g = 0.0
         s, x_hat, x, u_hat = self._s, self.x_hat, self.x, self.u_hat
         for k in range(len(s)):  # an index loop: the compiled kernel runs it on C doubles
@@ -352,5 +382,4 @@ class AgentCore:
             b += ek * sk
             c += ek * ek
             g += u_hat[k] * sk
-        theta, beta, delta = self._theta, self._beta, self._delta
-        return Interval(a, -2.0 * b, c, self._rho * g, self.psi, self._gain, theta, beta, delta)
+        self.law.start_interval(t, a, -2.0 * b, c, self._rho * g)

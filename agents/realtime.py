@@ -189,5 +189,5 @@ class RealtimeAgent(Driver):
             b = self.runtime.fire(t)
             self.lateness.append((t - plan.t) / self._speed)  # wall fired - wall planned
             self.publish_state(b)
-            if core.psi <= 0.0:  # it fired late enough for psi to fall: core rule 9
+            if core.restart_due():  # it fired late enough for psi to fall: core rule 9
                 core.restart_psi()

@@ -26,7 +26,7 @@ class AgentReport:
 
     def __init__(
         self, agent: str, broadcasts: int, trigger_times: list[float], final_state: list[float],
-        psi: float, saturated_until: float, rejected: int, received: int, keepalives: int = 0,
+        psi: float | None, saturated_until: float, rejected: int, received: int, keepalives: int = 0,
         psi_restarts: int = 0, finished_at: float = 0.0, since_saturation: list[FlowPoint] | None = None,
         crashed: float | None = None,
     ) -> None:  # fmt: skip

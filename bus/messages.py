@@ -133,7 +133,7 @@ class SummaryMsg(WireMessage):
     broadcasts: Annotated[int, Field(ge=1, le=MAX_SEQ)]
     trigger_times: list[float]
     final_state: list[float] = Field(min_length=1, max_length=MAX_VECTOR)
-    psi: float
+    psi: float | None  # the law's internal variable at the end (None: a law without one)
     saturated_until: float
     rejected: Count
     received: Count

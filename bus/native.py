@@ -17,6 +17,9 @@ from pathlib import Path
 
 COMPILED = (
     "etswarm.agents.law",
+    "etswarm.agents.laws.base",
+    "etswarm.agents.laws.dynamic",
+    "etswarm.agents.laws.registry",
     "etswarm.agents.vectors",
     "etswarm.agents.acceptance",
     "etswarm.agents.config",

@@ -140,7 +140,7 @@ def replay_applied(
             elif core.running:
                 b = core.fire(t)
                 mismatches += list(b.x_hat) != x_hat_of[(a, seq)] or b.seq != seq
-                if core.psi <= 0.0:  # as the real-time driver does (core rule 9)
+                if core.restart_due():  # as the real-time driver does (core rule 9)
                     core.restart_psi()
         end = crashed.get(a, t_end)
         report = core.finish(max(end, core.t_ref))

@@ -53,7 +53,7 @@ def test_the_input_is_eq_7_or_17_in_numpy(topology: object, i: int) -> None:
     core.begin()
     expected = _u_hat(cfg, x0, nb)
     np.testing.assert_allclose(core.u_hat, expected, rtol=1e-13, atol=1e-13)
-    interval = core._interval
+    interval = core.law.interval
     s = np.clip(expected, -0.5, 0.5)
     assert interval.a == pytest.approx(float(s @ s), rel=1e-13)
     assert (interval.b, interval.c) == (0.0, 0.0)  # x_hat = x at t = 0
@@ -94,7 +94,7 @@ def test_the_flow_and_the_interval_between_events_are_in_closed_form() -> None:
     for j, v in nb.items():
         core.receive(0.0, j, 1, v)
     core.begin()
-    first = core._interval
+    first = core.law.interval
     u0 = np.asarray(core.u_hat)
     s0 = np.clip(u0, -0.5, 0.5)
     t1 = 0.25 * core.next_event_time
@@ -107,7 +107,7 @@ def test_the_flow_and_the_interval_between_events_are_in_closed_form() -> None:
     u1 = _u_hat(cfg, np.array([0.5, -0.5, 0.2]), {**nb, cfg.neighbours[0]: newer})
     s1 = np.clip(u1, -0.5, 0.5)
     e0 = np.array([0.5, -0.5, 0.2]) - x1
-    iv = core._interval
+    iv = core.law.interval
     assert iv.a == pytest.approx(float(s1 @ s1), rel=1e-13)
     assert iv.b == pytest.approx(-2.0 * float(e0 @ s1), rel=1e-12)
     assert iv.c == pytest.approx(float(e0 @ e0), rel=1e-12)
@@ -184,12 +184,15 @@ def test_restart_psi_starts_psi_again_and_replans() -> None:
     t1 = a.next_event_time
     a.receive(0.5 * t1, "2", 2, [-0.4, 0.4, -0.1])
     before = a.next_event_time
-    old = a._interval
+    old = a.law.interval
     assert a.psi != 0.5
-    a.psi = 1e-9  # as a late firing would leave it
+    a.law.psi = 1e-9
+    assert not a.restart_due()  # psi > 0: the invariant holds
+    a.law.psi = -1e-9  # as a late firing would leave it
+    assert a.restart_due()
     a.restart_psi()
     assert (a.psi, a.psi_restarts) == (0.5, 1)
-    iv = a._interval
+    iv = a.law.interval
     assert (iv.a, iv.b, iv.c, iv.g, iv.psi0) == (old.a, old.b, old.c, old.g, 0.5)
     expected = trigger_time(iv, 0.5 * t1, 5.0)
     assert expected is not None and a.next_event_time == expected != before

@@ -340,11 +340,11 @@ def test_the_quadratic_step_is_the_smallest_positive_root(
 def test_a_plan_costs_a_few_evaluations_of_psi(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """architecture.md: "most plans cost about five evaluations of psi" (Halley from the Taylor
     parabola, then the settling step). Over two seconds: at most 4.5 on average, never above 8."""
-    import etswarm.agents.core
+    import etswarm.agents.laws.dynamic
 
     calls = [0]
     per_plan: list[int] = []
-    psi, plan = Interval.psi, etswarm.agents.core.trigger_time
+    psi, plan = Interval.psi, etswarm.agents.laws.dynamic.trigger_time
 
     def counting_psi(self: Interval, tau: float) -> float:
         calls[0] += 1
@@ -357,7 +357,7 @@ def test_a_plan_costs_a_few_evaluations_of_psi(name: str, monkeypatch: pytest.Mo
         return out
 
     monkeypatch.setattr(Interval, "psi", counting_psi)
-    monkeypatch.setattr(etswarm.agents.core, "trigger_time", counting_plan)
+    monkeypatch.setattr(etswarm.agents.laws.dynamic, "trigger_time", counting_plan)
     t = load_topology(name)
     simulate(t, initial_states(t, 0), 2.0)
     assert len(per_plan) > 500
