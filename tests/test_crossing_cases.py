@@ -52,3 +52,34 @@ def test_among_float_boundaries_within_rounding_the_first_is_the_event() -> None
     assert NOISY.trigger(below) <= 0.0 < NOISY.trigger(tau) and NOISY.trigger(above) <= 0.0
     assert abs(tau - _first_positive_sample(NOISY, 10.0)) < 1e-4
     assert trigger_time(NOISY, 1.5, 11.5) == 2.4715938141629206
+
+
+# F exactly 0 at the interval's start (theta (varpi c - g) = psi0 in floats): not positive, so no
+# event at tau = 0. DIP falls first (F'(0) < 0) and crosses at 1.80 on its convex piece; RISE
+# rises at once (F'(0) > 0) and crosses where rounding first lets F(tau) above F(0) = 0. Found
+# by sampling: a start taken as a crossing (F(0) >= 0) settles upward from tau = 0 and lands on
+# another float boundary of the rounding noise (1.8022701009611943 and 6.252093388218873e-17).
+DIP = Interval(1.2990922710509967, -1.96318024578246, 0.0, 0.0, 0.0, 1.0, 0.5, 1.0, 1.7743443319520953)
+RISE = Interval(1.3908456758528507, -0.9317709955177769, 1.0, 0.5, 1.75, 4.0, 0.5, 1.0,
+                0.5073605891141332)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("iv", "slope_sign", "expected"),
+    [(DIP, -1.0, 1.8022701009611937), (RISE, 1.0, 5.551115123125784e-17)],
+    ids=["dip", "rise"],
+)
+def test_f_exactly_zero_at_the_start_is_no_crossing(iv: Interval, slope_sign: float, expected: float) -> None:
+    """F(0) == 0.0 exactly: the event is the first float boundary after 0 where F turns positive,
+    pinned, with no positive float among the 200 below it."""
+    f0, d0, _ = iv.at_zero()
+    assert f0 == 0.0 and math.copysign(1.0, d0) == slope_sign
+    tau = first_crossing(iv, 10.0)
+    assert tau == expected
+    assert iv.trigger(tau) > 0.0 >= iv.trigger(math.nextafter(tau, 0.0))
+    below = tau
+    for _ in range(200):
+        below = math.nextafter(below, 0.0)
+        assert iv.trigger(below) <= 0.0
+    assert trigger_time(iv, 0.0, 10.0) == expected
+    assert first_crossing(iv, tau / 2) is None  # nothing before it, not even at tau = 0
