@@ -23,7 +23,7 @@ from typing import Final, NamedTuple
 
 PREFIX = "etswarm"
 # One chunk of a key expression: no separators, wildcards or the verbatim/selector marks.
-_CHUNK = re.compile(r"^[A-Za-z0-9_.\-+=:@%~]+$")
+_CHUNK = re.compile(r"[A-Za-z0-9_.\-+=:@%~]+")  # used with fullmatch (a final $ passes "r1\n")
 
 
 def check_chunk(kind: str, value: str) -> str:
@@ -33,7 +33,7 @@ def check_chunk(kind: str, value: str) -> str:
             f"{kind} '{value[:64]}' starts with '@', which zenoh reads as a verbatim chunk that no "
             "wildcard matches"
         )
-    if not _CHUNK.match(value):
+    if not _CHUNK.fullmatch(value):
         raise ValueError(
             f"{kind} '{value}' cannot be used in a key expression "
             "(allowed: letters, digits and _ . - + = : @ % ~)"

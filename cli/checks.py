@@ -11,8 +11,8 @@ from pathlib import Path
 from etswarm.cli.options import UsageError
 
 MAX_HOST = 253  # a DNS name, dots included
-_LABEL = re.compile(r"^(?!-)[A-Za-z0-9-]{1,63}(?<!-)$")
-_PORT_ZERO = re.compile(r"^(?P<proto>[a-z]+)/(?P<host>.*):0(?P<rest>#.*)?$")
+_LABEL = re.compile(r"(?!-)[A-Za-z0-9-]{1,63}(?<!-)")  # each used with fullmatch
+_PORT_ZERO = re.compile(r"(?P<proto>[a-z]+)/(?P<host>.*):0(?P<rest>#.*)?")
 
 
 def _shown(value: str, limit: int = 40) -> str:
@@ -35,7 +35,7 @@ def check_router_host(host: str) -> str:
     if len(host) > MAX_HOST:
         raise UsageError(f"{where}: {len(host)} characters, over the limit of {MAX_HOST} for a host name")
     labels = host[:-1].split(".") if host.endswith(".") else host.split(".")
-    if not all(_LABEL.match(label) for label in labels):
+    if not all(_LABEL.fullmatch(label) for label in labels):
         raise UsageError(
             f"{where}: not a host name or an IP address (a name is labels of letters, digits and "
             "hyphens, joined by dots)"
@@ -56,7 +56,7 @@ def linked_hosts(count: int, values: list[str] | None) -> list[list[str]]:
                 f"--router-host {_shown(value)}: with --routers, say which router it names: N=HOST "
                 f"(N from 1 to {count})"
             )
-        if not (n.isdigit() and 1 <= int(n) <= count):
+        if not (n.isascii() and n.isdigit() and 1 <= int(n) <= count):
             raise UsageError(f"--router-host {_shown(value)}: no router {_shown(n)} of --routers {count}")
         name = check_router_host(host)
         hosts[int(n) - 1] += [] if name in hosts[int(n) - 1] else [name]
@@ -79,7 +79,7 @@ def listen_endpoint(option: str, endpoint: str) -> str:
     """An endpoint to listen on, with a port the members can be told: ``tcp/HOST:0`` (and
     ``tls/``) becomes a port that was free a moment ago, as the default endpoint does; port 0
     on any other protocol is refused."""
-    match = _PORT_ZERO.match(endpoint)
+    match = _PORT_ZERO.fullmatch(endpoint)
     if match is None:
         return endpoint
     proto, host = match["proto"], match["host"]

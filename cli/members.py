@@ -195,7 +195,7 @@ def router_count(text: str) -> int:
     """An argparse type: a number of linked routers, from 2 to :data:`etswarm.security.chain.MAX_ROUTERS`."""
     from etswarm.security.chain import MAX_ROUTERS
 
-    if not (text.isdigit() and 2 <= int(text) <= MAX_ROUTERS):
+    if not (text.isascii() and text.isdigit() and 2 <= int(text) <= MAX_ROUTERS):
         raise argparse.ArgumentTypeError(f"must be an integer from 2 to {MAX_ROUTERS}, got {text!r}")
     return int(text)
 

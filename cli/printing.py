@@ -227,7 +227,7 @@ def print_table(header: list[str], rows: list[list[str]], console: Console | Non
 _EXIT = re.compile(
     r"agent (?P<agent>.+?) \(pid \d+\) (?P<how>exited with status -?\d+|was killed by signal \d+): "
 )
-_TALLY = re.compile(r"\d+ of \d+ agents exited 0$")
+_TALLY = re.compile(r"\d+ of \d+ agents exited 0")
 
 
 class GroupReport:
@@ -249,7 +249,7 @@ class GroupReport:
             self.held_ids.append(exit_["agent"])
             return
         self.shown += exit_ is not None
-        if _TALLY.match(line) and self.held:
+        if _TALLY.fullmatch(line.rstrip("\n")) and self.held:
             self.write(self.tally())
         self.write(line)
 

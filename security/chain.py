@@ -39,7 +39,7 @@ ALL_MESSAGES = [
     "liveliness_query",
     "declare_liveliness_subscriber",
 ]
-_LINKED_FILE = re.compile(r"^router-([1-9][0-9]*)\.json5$")
+_LINKED_FILE = re.compile(r"router-([1-9][0-9]*)\.json5")  # fullmatch
 
 
 def router_name(n: int) -> str:
@@ -100,7 +100,7 @@ def linked_files(folder: Path) -> list[Path]:
     from etswarm.security.credentials import CredentialsError
 
     try:
-        found = {int(m.group(1)) for p in folder.iterdir() if (m := _LINKED_FILE.match(p.name))}
+        found = {int(m.group(1)) for p in folder.iterdir() if (m := _LINKED_FILE.fullmatch(p.name))}
     except OSError:
         return []
     if not found:

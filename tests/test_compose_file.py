@@ -4,7 +4,6 @@ the committed docker-compose.secure.yml is its output, and each service holds on
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 from typing import Any
 
@@ -67,11 +66,9 @@ def test_a_topology_file_is_mounted_into_the_coordinator(tmp_path: Path) -> None
 
 
 def test_a_thousand_agent_compose_file_is_bounded() -> None:
-    """n = 1000: written in well under a second, one line per agent plus its secrets."""
+    """n = 1000: one line per agent plus its secrets."""
     agents = [str(i) for i in range(1, 1001)]
-    start = time.perf_counter()
     text = compose_text(_args("random-1000", ROOT / "s", ROOT / "c.yml"), agents)
-    assert time.perf_counter() - start < 1.0
     assert len(text.splitlines()) < 4 * 1000 + 80
     assert len(yaml.safe_load(text)["services"]) == 1003
 

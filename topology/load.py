@@ -20,7 +20,7 @@ from etswarm.topology.limits import check_agents, check_dimension, check_file_si
 from etswarm.topology.model import Document, Topology
 from etswarm.topology.schema import TopologySpec
 
-_RANDOM = re.compile(r"^random-(\d+)(?:-(\d+))?$")
+_RANDOM = re.compile(r"random-([0-9]+)(?:-([0-9]+))?")  # fullmatch
 MAX_SEED = 2**64 - 1
 
 
@@ -32,12 +32,12 @@ def builtin_names() -> list[str]:
 
 def is_builtin(ref: str) -> bool:
     """Whether ``ref`` names a built-in topology (``random-N[-SEED]`` or a built-in YAML), not a file."""
-    return _RANDOM.match(ref) is not None or ref in builtin_names()
+    return _RANDOM.fullmatch(ref) is not None or ref in builtin_names()
 
 
 def load_document(ref: str) -> tuple[Document, str]:
     """The raw document for a path or name, and a label for messages."""
-    match = _RANDOM.match(ref)
+    match = _RANDOM.fullmatch(ref)
     if match:
         # Count digits before int(): Python refuses to convert more than 4300 of them.
         digits, seed_digits = match.group(1).lstrip("0") or "0", match.group(2) or "0"
