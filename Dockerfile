@@ -9,6 +9,7 @@ COPY agents agents
 COPY figures figures
 COPY recorder recorder
 COPY coordinator coordinator
+COPY api api
 COPY cli cli
 COPY etswarm etswarm
 RUN pip install --no-cache-dir .

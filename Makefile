@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # The parts of the one import package, etswarm: the top-level folders, each linked as etswarm/<part>
-PARTS := topology bus faults security agents figures recorder coordinator cli
+PARTS := topology bus faults security agents figures recorder coordinator api cli
 # compileall does not follow links, so each part is named through its link (the paths tracebacks show)
 PACKAGES := etswarm $(addprefix etswarm/,$(PARTS))
 

@@ -19,6 +19,9 @@ from collections.abc import Sequence
 from etswarm.bus.options import error_line
 from etswarm.cli import members, network, recordings, run, simulate
 from etswarm.cli.options import Failed, Parser, UsageError
+from etswarm.coordinator.sequencer import EventBudgetExceeded
+from etswarm.faults.plan import FaultPlanError
+from etswarm.recorder.mcap_checks import RecordingError
 from etswarm.topology.errors import TopologyError
 
 EXIT_USAGE = 2
@@ -62,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return status
     except BrokenPipeError:
         return _closed_pipe()
-    except (UsageError, TopologyError, Failed) as exc:
+    except (UsageError, TopologyError, FaultPlanError, RecordingError, EventBudgetExceeded, Failed) as exc:
         # One line whatever a file name or value held (a newline in a path, say).
         return _say(error_line(exc), EXIT_FAILED if isinstance(exc, Failed) else EXIT_USAGE)
     except KeyboardInterrupt:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -157,7 +158,7 @@ def add_faults(p: argparse.ArgumentParser) -> None:
 
 
 def faults_of(args: argparse.Namespace, topology: Topology, clock: ClockKind, t_end: float) -> FaultOptions:
-    from etswarm.faults.parse import build_plan, load_fault_document
+    from etswarm.faults.parse import build_plan, load_fault_document, shadowed_shorthand
     from etswarm.faults.plan import FaultPlanError
 
     try:
@@ -168,6 +169,9 @@ def faults_of(args: argparse.Namespace, topology: Topology, clock: ClockKind, t_
         )  # fmt: skip
     except FaultPlanError as exc:
         raise UsageError(str(exc)) from None
+    why = None if doc is None else shadowed_shorthand(plan, args.drop, args.delay, str(args.faults))
+    if why is not None:
+        print(f"etswarm: warning: {why}", file=sys.stderr)
     return FaultOptions(plan if plan.active else None, args.max_silence, args.max_events)
 
 

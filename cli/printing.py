@@ -12,23 +12,24 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from etswarm.bus.data import JSONObject
-
 if TYPE_CHECKING:
     from rich.console import Console
 
     from etswarm.coordinator.summary import Summary
+    from etswarm.topology.report import CheckReport, EdgeReport, InputEdgeReport
 
 SMALL = 10  # up to this many agents, a summary names each one
 BUSIEST = 5  # beyond, it names the busiest few
 LINE = 100  # a summary line stays shorter than this, at any size (ids cut to 12 characters)
 
 
-def print_check(rep: JSONObject) -> None:
+def print_check(rep: CheckReport) -> None:
     print(f"topology {rep['topology']}: {rep['n']} agents, d = {rep['dimension']}, {rep['kind']}")
     print("edges:")
-    for e in rep["edges"] + rep["input_edges"]:
-        name = f"{e['between'][0]}-{e['between'][1]}" if "between" in e else f"{e['input']}->{e['agent']}"
+    rows: list[tuple[str, EdgeReport | InputEdgeReport]] = [
+        (f"{e['between'][0]}-{e['between'][1]}", e) for e in rep["edges"]
+    ] + [(f"{e['input']}->{e['agent']}", e) for e in rep["input_edges"]]
+    for name, e in rows:
         kind = ("positive" if e["sign"] > 0 else "negative") + (
             " definite" if e["definite"] else " semi-definite"
         )

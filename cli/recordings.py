@@ -116,30 +116,18 @@ def draw_from_recording(recording: Path, out: Path, rec: Recording | None = None
     from etswarm.agents.core import ProtocolViolation
     from etswarm.figures.data import figure_data
     from etswarm.figures.plots import draw_figures, draw_timing
-    from etswarm.recorder.replay import replay, replay_applied
-    from etswarm.topology.load import topology_from_document
+    from etswarm.recorder.replay import replay_recording
+    from etswarm.topology.errors import TopologyError
 
     rec = rec if rec is not None else read_recording_or_fail(recording)
-    topology = topology_from_document(rec.run["topology"], str(recording))
-    t_end = float(rec.run["t_end"])
-    realtime = rec.run["clock"] == "realtime"
-    silence = rec.run.get("max_silence")
-    max_silence = None if silence is None else float(silence)
     try:
-        if realtime:
-            sums = rec.summaries
-            applied = {a: [(str(r[0]), int(r[1]), float(r[2])) for r in s["applied"]]
-                       for a, s in sums.items()}  # fmt: skip
-            crashed = {a: float(s["crashed"]) for a, s in sums.items() if s["crashed"] is not None}
-            rep = replay_applied(topology, rec.states, applied, t_end, crashed, max_silence)
-        else:
-            rep = replay(topology, rec.states, t_end, rec.faults, max_silence)
+        topology, t_end, rep = replay_recording(rec, str(recording))
+    except TopologyError:
+        raise  # the recorded topology is not one: its own line, naming the file
     except (ValueError, ProtocolViolation) as exc:  # e.g. cut before every initial broadcast, or
         # broadcasts that no run of the law can give (a copy applied before it was sent)
         raise UsageError(f"{recording}: cannot replay the broadcasts: {exc}") from None
-    idle = [a for a, trace in zip(topology.agents, rep.traces, strict=True) if not trace]
-    if idle:  # e.g. a real-time summary that never applied a neighbour's initial broadcast
-        raise UsageError(f"{recording}: cannot replay the broadcasts: agent {idle[0]} never began to move")
+    realtime = rec.run["clock"] == "realtime"
     times = {r.agent: r.trigger_times for r in rep.reports}
     t_sf = max((r.saturated_until for r in rep.reports), default=0.0)
     plan = _recorded_plan(recording, rec, list(topology.agents), max(t_end, topology.horizon))

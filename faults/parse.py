@@ -358,6 +358,20 @@ def build_plan(
     return plan if plan.active else FaultPlan()
 
 
+def shadowed_shorthand(plan: FaultPlan, drop: float | None, delay: float | None, label: str) -> str | None:
+    """The warning for ``--drop``/``--delay`` beside a plan file whose rule from ``*`` to ``*``,
+    always, decides every copy before the shorthand's rule (appended last) can: None if none."""
+    given = [name for name, value in (("--drop", drop), ("--delay", delay)) if value is not None]
+    if not given:
+        return None
+    for k, rule in enumerate(plan.links[:-1]):
+        if rule.senders is None and rule.receivers is None and rule.window is None:
+            options = " and ".join(given)
+            return (f"{options}: rule links[{k}] of {label} (from '*' to '*', always) decides every copy "
+                    f"first, so {options} changes nothing")  # fmt: skip
+    return None
+
+
 # --- message helpers --------------------------------------------------------------------------
 
 

@@ -16,13 +16,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from etswarm.agents.config import agent_config
 from etswarm.agents.core import AgentCore, TracePoint
 from etswarm.agents.report import AgentReport
 from etswarm.bus.data import JSONObject
 from etswarm.topology.model import Topology
+
+if TYPE_CHECKING:
+    from etswarm.recorder.mcap_io import Recording
 
 
 @dataclass
@@ -148,3 +151,27 @@ def replay_applied(
         reports.append(report)
         traces.append(core.trace or [])
     return Replay(reports, traces, mismatches)
+
+
+def replay_recording(rec: Recording, label: str) -> tuple[Topology, float, Replay]:
+    """A recording's topology, horizon and replay (the virtual clock's broadcasts and fault
+    records, or each real-time agent's applied copies): ValueError or ProtocolViolation for
+    broadcasts no run of the law can give, or a recording cut before every initial broadcast;
+    TopologyError (naming ``label``) for a recorded topology that is not one."""
+    from etswarm.topology.load import topology_from_document
+
+    topology = topology_from_document(rec.run["topology"], label)
+    t_end = float(rec.run["t_end"])
+    silence = rec.run.get("max_silence")
+    max_silence = None if silence is None else float(silence)
+    if rec.run["clock"] == "realtime":
+        sums = rec.summaries
+        applied = {a: [(str(r[0]), int(r[1]), float(r[2])) for r in s["applied"]] for a, s in sums.items()}
+        crashed = {a: float(s["crashed"]) for a, s in sums.items() if s["crashed"] is not None}
+        rep = replay_applied(topology, rec.states, applied, t_end, crashed, max_silence)
+    else:
+        rep = replay(topology, rec.states, t_end, rec.faults, max_silence)
+    idle = [a for a, trace in zip(topology.agents, rep.traces, strict=True) if not trace]
+    if idle:  # e.g. a real-time summary that never applied a neighbour's initial broadcast
+        raise ValueError(f"agent {idle[0]} never began to move")
+    return topology, t_end, rep

@@ -6,6 +6,7 @@ Names: the YAML files in ``topology/builtin`` (``paper-g1``, ``paper-g1-leader``
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from importlib import resources
 from pathlib import Path
@@ -110,7 +111,7 @@ def topology_from_document(
     except ValidationError as exc:
         raise TopologyError(f"{label}: {_first_error(exc)}") from None
     try:
-        return build_topology(spec, source=label)
+        return dataclasses.replace(build_topology(spec, source=label), document=doc)
     except TopologyError as exc:
         raise TopologyError(f"{label}: {exc}") from None
 

@@ -3,17 +3,80 @@ data (docs/design.md: it shares ``agents``, ``gains`` and ``bipartition`` with t
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, TypedDict
+
 import numpy as np
 
-from etswarm.bus.data import JSONObject
-from etswarm.topology.model import Topology
+if TYPE_CHECKING:
+    from etswarm.topology.model import Topology
 
 
-def check_report(topology: Topology) -> JSONObject:
+class EdgeReport(TypedDict):
+    """An edge of the check report."""
+
+    between: list[str]
+    sign: int
+    definite: bool
+    eigenvalues: list[float]
+    lambda_max_abs: float
+
+
+class InputEdgeReport(TypedDict):
+    """An input edge of the check report."""
+
+    agent: str
+    input: str
+    sign: int
+    definite: bool
+    eigenvalues: list[float]
+    lambda_max_abs: float
+
+
+class Assumption1(TypedDict):
+    holds: bool
+    null_space_dimension: int
+
+
+class Assumption2(TypedDict):
+    holds: bool
+    sum_abs_B_eigenvalues: list[float]
+
+
+class ProtocolReport(TypedDict):
+    saturation: float
+    rho: float
+    delta: float
+    beta: float
+    theta: float
+    psi0: float
+    gain: str
+
+
+class CheckReport(TypedDict):
+    """``etswarm check --json`` (docs/design.md, The check report), in this order."""
+
+    topology: str
+    dimension: int
+    agents: list[str]
+    kind: str
+    edges: list[EdgeReport]
+    input_edges: list[InputEdgeReport]
+    bipartition: dict[str, int]
+    structurally_balanced: bool
+    assumption1: Assumption1
+    assumption2: Assumption2 | None
+    gain_rule: str
+    gains: dict[str, float]
+    protocol: ProtocolReport
+    horizon: float
+    n: int
+
+
+def check_report(topology: Topology) -> CheckReport:
     """The `check` result: shares `agents`, `gains`, `bipartition` with the run summary."""
     agents = list(topology.agents)
     n, d = topology.n, topology.dimension
-    assumption2: JSONObject | None = None
+    assumption2: Assumption2 | None = None
     if topology.leader_follower:
         total = sum(e.abs_weight for e in topology.input_edges)
         assumption2 = {"holds": True, "sum_abs_B_eigenvalues": np.linalg.eigvalsh(total).tolist()}
@@ -49,7 +112,13 @@ def check_report(topology: Topology) -> JSONObject:
         "assumption2": assumption2,
         "gain_rule": topology.protocol.gain,
         "gains": {a: float(g) for a, g in zip(agents, topology.gains, strict=True)},
-        "protocol": topology.protocol._asdict(),
+        "protocol": _protocol(topology),
         "horizon": topology.horizon,
         "n": n,
     }
+
+
+def _protocol(topology: Topology) -> ProtocolReport:
+    p = topology.protocol
+    return {"saturation": p.saturation, "rho": p.rho, "delta": p.delta, "beta": p.beta, "theta": p.theta,
+            "psi0": p.psi0, "gain": p.gain}  # fmt: skip
