@@ -1,10 +1,11 @@
 """Which modules run compiled: mypyc builds of their own sources, used only while those are current.
 
-``tools/native.py`` compiles :data:`COMPILED` (the exact clock, the agent's and the recorder's
-message paths) into ``native/<package>/`` and writes there a checksum of their sources. A package
-whose ``__init__`` calls :func:`extend` then finds a compiled module ahead of its source, but only
-while every source still checksums as at the build (an edited law is never shadowed by an old
-one) and ``ETSWARM_PURE`` is unset. Compiled or not, the results are the same bit for bit
+:mod:`etswarm.bus.build` (``make native``) compiles :data:`COMPILED` (the exact clock, the agent's
+and the recorder's message paths) into ``native/<package>/`` (in an installed etswarm,
+``etswarm/_native/``) and writes there a checksum of their sources. A package whose ``__init__``
+calls :func:`extend` then finds a compiled module ahead of its source, but only while every source
+still checksums as at the build (an edited law is never shadowed by an old one) and
+``ETSWARM_PURE`` is unset. Compiled or not, the results are the same bit for bit
 (``tests/test_native.py``); only the speed differs.
 """
 
@@ -53,8 +54,13 @@ C_EXTENSIONS = {"etswarm.bus._threadstate": "etswarm/bus/threadstate.c"}
 # The folder holding the etswarm package (not resolved: in a checkout etswarm/bus is a link to bus/,
 # and the sources are named through the package, as mypyc names the modules).
 ROOT = Path(__file__).parents[2]
-NATIVE_DIR = ROOT / "native"
+# A checkout builds into native/ beside the sources (git ignores it; `make native`); an installed
+# etswarm (a wheel) into its own package folder, so that site-packages holds etswarm alone.
+CHECKOUT = (ROOT / "pyproject.toml").is_file()
+NATIVE_DIR = ROOT / "native" if CHECKOUT else ROOT / "etswarm" / "_native"
 STAMP_FILE = NATIVE_DIR / "sources.txt"
+# How to build it where it is missing: what `etswarm --version` tells
+HOW_TO_BUILD = "make native" if CHECKOUT else "pip install mypy, then python -m etswarm.bus.build (needs cc)"
 
 
 def source_of(module: str) -> Path:
@@ -81,12 +87,12 @@ def status() -> str:
     try:
         built = STAMP_FILE.read_text().strip()
     except OSError:
-        return "pure (not built: make native)"
+        return f"pure (not built: {HOW_TO_BUILD})"
     try:
         current = source_stamp()
     except OSError:  # an installed copy without its sources beside it: nothing to compare
         return "pure (sources not found)"
-    return "compiled" if built == current else "pure (the sources changed since the build: make native)"
+    return "compiled" if built == current else f"pure (the sources changed since the build: {HOW_TO_BUILD})"
 
 
 def extend(path: list[str], package: str) -> None:
