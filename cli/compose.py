@@ -11,6 +11,7 @@ import shlex
 from collections.abc import Sequence
 from pathlib import Path
 
+from etswarm.bus.files import not_a_file
 from etswarm.cli.options import UsageError
 from etswarm.security.compose import MOUNT, compose_file, service_name_problem
 
@@ -31,6 +32,9 @@ def compose_text(args: argparse.Namespace, agents: Sequence[str]) -> str:
         raise UsageError(f"--mount {args.mount}: a compose file's services find their secrets in {MOUNT}")
     if args.compose.is_dir():
         raise UsageError(f"{where}: is a folder (give the compose file's name)")
+    kind = not_a_file(args.compose)
+    if kind is not None:
+        raise UsageError(f"{where}: is {kind}, not a regular file; nothing was written")
     if not args.compose.parent.is_dir():
         raise UsageError(f"{where}: no such folder {args.compose.parent}")
     for a in agents:
@@ -56,6 +60,9 @@ def compose_text(args: argparse.Namespace, agents: Sequence[str]) -> str:
 
 def write_compose(path: Path, text: str) -> None:
     """``text`` at ``path``, replacing the file (never writing through a link) or leaving it as it was."""
+    kind = not_a_file(path)
+    if kind is not None:
+        raise UsageError(f"--compose {path}: is {kind}, not a regular file; nothing was written")
     tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)

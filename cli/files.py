@@ -11,6 +11,8 @@
   the command made is removed again.
 - A single file (``generate --out``) is written to a fresh temporary name beside it, then
   renamed over it: a symbolic link at the name is replaced, never followed.
+- No output replaces a device, a FIFO or a socket (:mod:`etswarm.bus.files`): one at any name
+  about to be written is refused before anything is, even with ``--force``.
 """
 
 from __future__ import annotations
@@ -28,12 +30,14 @@ if TYPE_CHECKING:
     from etswarm.coordinator.summary import Summary
 
 from etswarm.bus.data import JSONObject
+from etswarm.bus.files import not_a_file
 from etswarm.cli.options import UsageError
 
 # The files and folders a run leaves in its output folder (docs/design.md, Run summary).
 RUN_FILES = ("summary.json", "events.jsonl", "recording.mcap", "trajectories.png", "inputs.png",
              "triggers.png", "timing.png")  # fmt: skip
 RUN_FOLDERS = ("logs", "credentials")
+FIGURES = tuple(n for n in RUN_FILES if n.endswith(".png"))
 
 
 def why_os(exc: OSError) -> str:
@@ -95,6 +99,8 @@ def check_out_dir(
         raise UsageError(f"{where}: cannot write ({why})")
     if not (runs and out.is_dir()):
         return
+    for name in RUN_FILES:
+        refuse_special(out / name, where)
     held = held_run(out, keep)
     folders = [n for n in held if n in RUN_FILES and (out / n).is_dir() and not (out / n).is_symlink()]
     if folders:
@@ -104,6 +110,20 @@ def check_out_dir(
             f"{where}: already holds a run ({', '.join(held)}); give a new folder, or --force to "
             "replace that run"
         )
+
+
+def refuse_special(path: Path, where: str) -> None:
+    """UsageError if a device, a FIFO, a socket (or a folder) stands where a file is to go."""
+    kind = not_a_file(path)
+    if kind is not None:
+        raise UsageError(f"{where}: {path.name} is {kind}, where a file goes; nothing was written")
+
+
+def check_out_files(out: Path, names: tuple[str, ...], option: str = "--out") -> None:
+    """``check_out_dir`` for a folder the command writes ``names`` in (``report``'s figures)."""
+    check_out_dir(out, option=option)
+    for name in names:
+        refuse_special(out / name, f"{option} {out}")
 
 
 def clear_run(out: Path, keep: Path | None = None) -> None:
@@ -172,10 +192,8 @@ class Staging:
         """Move every staged file into ``out`` (each a rename: it replaces, never follows, a
         link), then remove the staging folder."""
         staged = sorted(self.folder.iterdir())
-        for path in staged:
-            target = self.out / path.name
-            if target.is_dir() and not target.is_symlink():
-                raise UsageError(f"{self.option} {self.out}: {path.name} is a folder, where a file goes")
+        for path in staged:  # every target first: nothing is moved unless all can be
+            refuse_special(self.out / path.name, f"{self.option} {self.out}")
         name = ""
         try:
             for path in staged:
@@ -209,8 +227,9 @@ class Staging:
 def write_atomic(path: Path, text: str) -> None:
     """Write ``path`` whole (a fresh temporary name beside it, then a rename), or leave nothing
     and raise a UsageError."""
-    if path.is_dir() and not path.is_symlink():
-        raise UsageError(f"{path}: cannot write (is a directory)")
+    kind = not_a_file(path)
+    if kind is not None:
+        raise UsageError(f"{path}: is {kind}, not a regular file; nothing was written")
     tmp: str | None = None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:80]}.", suffix=".tmp", dir=path.parent)

@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from etswarm.cli.files import Staging, check_out_dir
+from etswarm.cli.files import FIGURES, Staging, check_out_files
 from etswarm.cli.options import Failed, UsageError, add_json, add_verbose
 
 if TYPE_CHECKING:
@@ -68,7 +68,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from etswarm.topology.limits import HORIZON
 
-    check_out_dir(args.out)
+    check_out_files(args.out, FIGURES)  # before the recording is read
     rec = read_recording_or_fail(args.recording)
     if rec.run["t_end"] > HORIZON.value():
         raise UsageError(

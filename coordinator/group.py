@@ -199,6 +199,17 @@ def _start_and_supervise(
         if missing:
             print(error_line(f"--credentials {credentials}: no agent-{missing[0]}.json5"), file=sys.stderr)
             return 2
+    from etswarm.bus.files import not_a_file
+
+    logs_kind = not_a_file(logs)
+    where = None if logs_kind in (None, "a directory") else f"--logs {logs}: is {logs_kind}, not a folder"
+    bad_log = next((a for a in ids if not_a_file(logs / f"agent-{a}.log") is not None), None)
+    if where is None and bad_log is not None:
+        path = logs / f"agent-{bad_log}.log"
+        where = f"--logs {logs}: {path.name} is {not_a_file(path)}, where a log file goes"
+    if where is not None:
+        print(error_line(f"{where}; no agent was started"), file=sys.stderr)
+        return 2
     argvs = {}
     for a in ids:
         argv = [sys.executable, "-m", "etswarm.agents.process", "--run-id", run_id, "--id", a]

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from etswarm.bus.files import refuse_unless_file
 from etswarm.coordinator.lifecycle import LEASE_S
 from etswarm.coordinator.spec import RunFailed
 
@@ -28,8 +29,13 @@ class ProcessGroup:
     _files: list[IO[bytes]] = field(default_factory=list)
 
     def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
+        """Start ``argv`` logging to ``LOGS/name.log``; ValueError if a device, FIFO, socket or
+        folder stands there (it would be written into, or block the open)."""
         self.logs.mkdir(parents=True, exist_ok=True)
-        log = (self.logs / f"{name}.log").open("wb")
+        path = self.logs / f"{name}.log"
+        refuse_unless_file(path, str(path))
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+        log = os.fdopen(fd, "wb")
         self._files.append(log)
         # The first child leads a new group in our session (a child in another session could
         # not join it); a terminal's Ctrl-C reaches only the foreground group, we end this one.

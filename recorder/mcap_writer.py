@@ -18,9 +18,11 @@ maps, lists) as its JSON text.
 from __future__ import annotations
 
 import bisect
+import errno
 import json
 import json.encoder
 import os
+import stat
 import struct
 from collections.abc import Callable
 from pathlib import Path
@@ -77,8 +79,13 @@ class RecordingWriter:
     def __init__(self, path: Path, chunk_size: int = 64 * 1024, fast: bool = True) -> None:
         self.path = path
         self.chunk_size = chunk_size
-        # Never through a link: a symbolic link at the path is an error (ELOOP), not followed.
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+        # Never through a link: a symbolic link at the path is an error (ELOOP), not followed; never
+        # into a device or a FIFO (O_NONBLOCK: a FIFO nobody reads is an error, not a wait).
+        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK
+        fd = os.open(path, flags, 0o644)
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise OSError(errno.EINVAL, "not a regular file", str(path))
         self._stream: IO[bytes] = os.fdopen(fd, "wb")
         # The mcap writer's own chunking only splits a batch larger than two chunks.
         self._mcap_chunk_size = 2 * chunk_size

@@ -46,10 +46,13 @@ def _unwritable(out: Path) -> str | None:
     """Why the recording cannot be written at ``out``, told before joining (None: it can be)."""
     import os
 
+    from etswarm.bus.files import not_a_file
+
     if out.is_symlink():
         return "is a symbolic link (a recording is never written through one)"
-    if out.is_dir():
-        return "is a directory"
+    kind = not_a_file(out)
+    if kind is not None:
+        return f"is {kind}, not a regular file"
     folder = out.parent
     if not folder.is_dir():  # not yet: a launcher on another host may still be making it
         return None

@@ -17,6 +17,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from etswarm.bus.files import refuse_unless_file
 from etswarm.security.credentials import ROUTER_FILE, USERS_FILE, CredentialsError, access_control, members
 
 
@@ -35,7 +36,10 @@ def _write_new(folder: Path, name: str, data: bytes) -> Path:
 
 
 def write_private_files(out: Path, files: Mapping[str, bytes]) -> None:
-    """Every file of ``files`` (name -> bytes) in ``out`` with mode 0600, all or none."""
+    """Every file of ``files`` (name -> bytes) in ``out`` with mode 0600, all or none: a device,
+    FIFO, socket or folder at any of the names is a ValueError before anything is written."""
+    for name in files:
+        refuse_unless_file(out / name, f"--out {out}: {name}")
     staged: dict[str, Path] = {}
     try:
         for name, data in files.items():
