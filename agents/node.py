@@ -56,6 +56,7 @@ if TYPE_CHECKING:
 DRIVERS: dict[ClockKind, type[Driver]] = {ClockKind.VIRTUAL: VirtualAgent, ClockKind.REALTIME: RealtimeAgent}
 
 
+IDLE_WAIT_S: Final = 60.0  # the main thread's longest wait while the handlers run the agent
 _thread_time: Final = time.thread_time  # bound once: the compiled handler looks nothing up per call
 
 
@@ -190,7 +191,8 @@ class AgentNode:
         self.kill = kill
         self.rejected = 0
         self._lock = threading.Lock()
-        self._finished = Wake()  # waited on by the main thread alone; is_set on every message
+        self._finished = Wake()  # is_set on every message
+        self._kick = Wake()  # the main thread's: set when the run ends or the agent reports
         self._error: Exception | None = None
         self._outcome: AgentOutcome | None = None
         self._released_by = float("inf")
@@ -240,18 +242,40 @@ class AgentNode:
         gc.collect()
         gc.freeze()  # setup objects live to the end: the collector need not walk them again
         self.bus.declare_token(keys.alive("agent", self.agent))
-        while not self.clock.wait(self._finished, 0.5) and not self._released():
-            pass
+        # No periodic wake-up: the handlers kick the main thread when the run ends or the agent
+        # reports, and the release deadline is waited for exactly. A thousand agents polling
+        # twice a second were a tenth of a core (issue 28).
+        while not self._finished.is_set():
+            self.clock.wait(self._kick, self._until_released())
+            if self._released():
+                break
         with self._lock:
             if self._error is not None:
                 raise self._error
             assert self._outcome is not None
             return self._outcome
 
+    def _finish(self) -> None:
+        """The run is over for this agent: the handlers stop, the main thread returns."""
+        self._finished.set()
+        self._kick.set()
+
     def _released(self) -> bool:
-        """Whether the agent has reported and its release time has passed."""
+        """Whether the agent has reported and its release time has come; else the kick is cleared
+        (under the lock: a kick after this check sets it again)."""
         with self._lock:
-            return self._outcome is not None and self.clock.monotonic() > self._released_by
+            released = self._outcome is not None and self.clock.monotonic() >= self._released_by
+            if not released:
+                self._kick.clear()
+            return released
+
+    def _until_released(self) -> float:
+        """How long the main thread may wait: until the release time once reported, else
+        IDLE_WAIT_S (a bound only: every end of the run kicks it; a signal interrupts the wait)."""
+        with self._lock:
+            if self._outcome is None:
+                return IDLE_WAIT_S
+            return min(IDLE_WAIT_S, max(self._released_by - self.clock.monotonic(), 0.0))
 
     def _guarded(
         self, handler: Callable[[str, Any], None], timed: bool = False
@@ -267,7 +291,7 @@ class AgentNode:
                     handler(key, payload)
                 except Exception as exc:  # surfaced by run(); the agent never dies in a callback
                     self._error = exc
-                    self._finished.set()
+                    self._finish()
                 if timed:  # the messages of the steps, for the benchmark
                     self.handler_cpu_s += _thread_time() - cpu_before
                     self.handled += 1
@@ -279,7 +303,7 @@ class AgentNode:
         if alive:
             self._coordinator_seen = True
         elif self._outcome is not None:
-            self._finished.set()
+            self._finish()
         elif self._coordinator_seen and self._started and self._driver.outlives_coordinator:
             self._coordinator_gone = True  # the run goes on to its horizon
         elif self._coordinator_seen:
@@ -289,8 +313,9 @@ class AgentNode:
         """The driver has its final report (stop, horizon or crash): publish the summary."""
         self._outcome = self._publish_summary(report)
         self._released_by = self.clock.monotonic() + self.release_timeout
+        self._kick.set()  # the main thread now waits for the release time
         if self._coordinator_gone and report.crashed is None:
-            self._finished.set()  # nobody is left to say done
+            self._finish()  # nobody is left to say done
 
     def _on_control(self, key: str, payload: bytes) -> None:
         try:
@@ -307,7 +332,7 @@ class AgentNode:
         elif ctl.kind == "stop" and self._started and self._outcome is None:
             self._driver.on_stop()
         elif ctl.kind == "done" and self._outcome is not None:
-            self._finished.set()
+            self._finish()
 
     def _on_state(self, key: str, payload: bytes) -> None:
         if not self._started:
@@ -337,7 +362,7 @@ class AgentNode:
 
     def _die(self) -> None:
         """The coordinator holds the crash report: die as a crashed process does (rule 4)."""
-        self._finished.set()
+        self._finish()
         self.kill()
 
     def _publish_summary(self, report: AgentReport) -> AgentOutcome:

@@ -182,6 +182,8 @@ def timing_of(outcome: CoordinatorOutcome, spawn_seconds: float | None = None) -
     return {
         "spawn_s": spawn_seconds,
         "join_s": outcome.join_seconds,
+        "start_s": outcome.start_seconds,
+        "start_cpu_s": outcome.start_cpu_seconds,
         "steps_s": outcome.steps_seconds,
         "events": len(walls),
         "per_event_mean_s": outcome.steps_seconds / len(walls) if walls else None,

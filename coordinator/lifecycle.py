@@ -140,8 +140,8 @@ class RunCoordinator:
         self.describe_absence: Callable[[str], str | None] = lambda agent: None
         self.watch: Callable[[], None] | None = None  # called while waiting (process checks)
         self.cpu_probe: Callable[[], float] | None = None  # CPU seconds of the swarm so far
-        self.steps_cpu_seconds: float | None = None
-        self._cpu_at_join = 0.0
+        # (monotonic time, swarm CPU or None) at "join", "events" (virtual clock), "stop": mark()
+        self.marks: dict[str, tuple[float, float | None]] = {}
         self.index = {a: i for i, a in enumerate(topology.agents)}
         self.lock = threading.Lock()
         self._finished = Wake()  # waited on by the main thread alone; is_set on every message
@@ -160,7 +160,6 @@ class RunCoordinator:
         self.crashed: dict[str, float] = {}
         self.recorder_report: RecorderReport | None = None
         self.control = 0
-        self.joined_at = self.stepped_at = 0.0
 
     # -- set-up --------------------------------------------------------------------------
     def serve(self) -> None:
@@ -220,6 +219,8 @@ class RunCoordinator:
             if self._error is not None:
                 raise self._error
             d = self.driver
+            joined, stopped = self.marks.get("join", (started, None)), self.marks.get("stop", (started, None))
+            events = self.marks.get("events", joined)
             return CoordinatorOutcome(
                 reports=[report_of(a, self._summaries[a]) for a in self.topology.agents],
                 summaries=dict(self._summaries),
@@ -229,9 +230,11 @@ class RunCoordinator:
                 wall_seconds=self.clock.monotonic() - started,
                 recorder_report=self.recorder_report,
                 step_walls=list(d.step_walls),
-                join_seconds=self.joined_at - started,
-                steps_seconds=self.stepped_at - self.joined_at,
-                steps_cpu_seconds=self.steps_cpu_seconds,
+                join_seconds=joined[0] - started,
+                start_seconds=events[0] - joined[0] if "events" in self.marks else None,
+                start_cpu_seconds=_cpu_between(joined, events) if "events" in self.marks else None,
+                steps_seconds=stopped[0] - events[0],
+                steps_cpu_seconds=_cpu_between(events, stopped),
                 crashed=dict(self.crashed),
             )
 
@@ -280,20 +283,21 @@ class RunCoordinator:
             return
         if self.expect_recorder and not self._recorder_alive:
             return
-        self.joined_at = self.clock.monotonic()
-        if self.cpu_probe is not None:
-            self._cpu_at_join = self.cpu_probe()
+        self.mark("join")
         self._advance_phase(Phase.STEPS)
         fields = self.driver.start_fields()
         self._t0, self._speed = fields.get("t0"), float(fields.get("speed", 1.0))
         self._publish_control("start", **fields)
         self.driver.begin()
 
+    def mark(self, name: str) -> None:
+        """When the run reached ``name``, and the swarm's CPU so far. "events": the virtual clock
+        holds every initial plan (the start, n broadcasts and plans and no event, is over)."""
+        self.marks[name] = (self.clock.monotonic(), None if self.cpu_probe is None else self.cpu_probe())
+
     def steps_over(self) -> None:
         """The driver has no event left before the horizon (rule 3)."""
-        self.stepped_at = self.clock.monotonic()
-        if self.cpu_probe is not None:
-            self.steps_cpu_seconds = self.cpu_probe() - self._cpu_at_join
+        self.mark("stop")
         self._advance_phase(Phase.SUMMARIES)
         self._publish_control("stop")
         self._maybe_finish()
@@ -389,3 +393,8 @@ class RunCoordinator:
                 self.refused_summaries += 1
             return
         self._maybe_finish()
+
+
+def _cpu_between(a: tuple[float, float | None], b: tuple[float, float | None]) -> float | None:
+    """The swarm's CPU seconds between two marks (None without a probe)."""
+    return None if a[1] is None or b[1] is None else b[1] - a[1]

@@ -68,8 +68,10 @@ class CoordinatorOutcome:
     recorder_report: RecorderReport | None = None
     step_walls: list[float] = field(default_factory=list)
     join_seconds: float = 0.0
-    steps_seconds: float = 0.0
-    steps_cpu_seconds: float | None = None  # CPU of every process of the swarm while stepping
+    start_seconds: float | None = None  # virtual clock: the start, up to the first grant
+    start_cpu_seconds: float | None = None  # CPU of every process of the swarm in the start
+    steps_seconds: float = 0.0  # the events: from the first grant (real time: the start) to stop
+    steps_cpu_seconds: float | None = None  # CPU of every process of the swarm in the events
     crashed: dict[str, float] = field(default_factory=dict)
 
 

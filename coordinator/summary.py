@@ -44,6 +44,8 @@ class Timing(TypedDict):
 
     spawn_s: float | None
     join_s: float
+    start_s: float | None
+    start_cpu_s: float | None
     steps_s: float
     events: int
     per_event_mean_s: float | None

@@ -112,6 +112,8 @@ class VirtualClock:
             self.step_walls.append(time.perf_counter() - self._step_started)
             if run.progress is not None:
                 run.progress(self._event.t, self.topology.n + seqr.grants)
+        elif "events" not in run.marks:
+            run.mark("events")  # every initial plan is in: the start is over
         try:
             ev = seqr.next_event()
         except EventBudgetExceeded as exc:

@@ -38,6 +38,7 @@ def test_a_realtime_swarm_reaches_consensus_like_the_exact_clock(name: str, tmp_
     assert abs(summary["total_broadcasts"] - total) <= 0.15 * total
     assert summary["recorded_broadcasts"] == summary["total_broadcasts"] and summary["verification"]["ok"]
     assert summary["control_messages"] == 3  # start, stop, done: no grants, no plans
+    assert summary["timing"]["start_s"] is None and summary["timing"]["steps_s"] > 0  # no virtual start
     for key in ("lateness_ms", "delivery_delay_ms"):
         assert summary[key]["p50"] is not None and set(summary[key]["per_agent"]) == set(t.agents)
     report = subprocess.run([*CLI, "report", summary["recording"], "--out", str(tmp_path / "fig")],

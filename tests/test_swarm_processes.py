@@ -48,6 +48,9 @@ def test_networked_run_matches_simulate_bit_for_bit(name: str, tmp_path: Path) -
     assert summary["timing"]["events"] == sent - t.n  # one grant per broadcast after t = 0
     assert summary["timing"]["agent_handler_cpu_mean_s"] > 0
     assert summary["timing"]["swarm_cpu_per_event_s"] > 0
+    timing = summary["timing"]  # the start (initial broadcasts and plans) apart from the events
+    assert timing["start_s"] > 0 and timing["start_cpu_s"] >= 0  # /proc counts CPU in 10 ms ticks
+    assert timing["join_s"] + timing["start_s"] + timing["steps_s"] <= summary["wall_seconds"]
     assert all(0 < summary["rss_anon_kb"][a] <= summary["max_rss_kb"][a] for a in t.agents)
     assert json.loads((out / "summary.json").read_text()) == summary
     for fig in ("trajectories.png", "inputs.png", "triggers.png"):
