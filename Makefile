@@ -8,7 +8,14 @@ PARTS := topology bus faults security agents figures recorder coordinator api cl
 # compileall does not follow links, so each part is named through its link (the paths tracebacks show)
 PACKAGES := etswarm $(addprefix etswarm/,$(PARTS))
 
-.PHONY: demo test test-fast lint typecheck bench mutation clean native
+# The tests' outside tools, installed into the checkout (nothing system-wide): docker-compose in a
+# pinned tool venv (its command alone on the tests' PATH), the Foxglove client from its lockfile.
+TOOLS := .tools
+COMPOSE_VERSION := 1.29.2
+COMPOSE := $(TOOLS)/bin/docker-compose
+LIVE_CLIENT := tests/live/node_modules/.installed
+
+.PHONY: demo test test-fast lint typecheck bench mutation clean native tools docs
 
 # The install compiles the sources too: an editable install leaves them uncompiled, and with
 # PYTHONDONTWRITEBYTECODE set every agent process would compile them again (0.2 s of CPU and 1 MiB
@@ -32,6 +39,21 @@ demo: native
 	$(BIN)/etswarm check paper-g1
 	$(BIN)/etswarm run paper-g1 --x0-seed 0 --out out/demo --force
 	$(BIN)/etswarm inspect out/demo/recording.mcap
+	@echo "etswarm is .venv/bin/etswarm: run it so, or activate the venv first (. .venv/bin/activate)"
+
+$(COMPOSE): tools/compose-requirements.txt
+	rm -rf $(TOOLS)/compose
+	$(PYTHON) -m venv $(TOOLS)/compose
+	$(TOOLS)/compose/bin/python -m pip install --quiet --no-deps docker-compose==$(COMPOSE_VERSION)
+	$(TOOLS)/compose/bin/python -m pip install --quiet -r tools/compose-requirements.txt
+	mkdir -p $(TOOLS)/bin
+	ln -sf ../compose/bin/docker-compose $(COMPOSE)
+
+$(LIVE_CLIENT): tests/live/package.json tests/live/package-lock.json
+	npm ci --prefix tests/live --no-audit --no-fund --silent
+	touch $(LIVE_CLIENT)
+
+tools: $(COMPOSE) $(LIVE_CLIENT)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -41,9 +63,14 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
-# Every test, slow ones included (no -m filter).
-test: lint typecheck native
-	$(BIN)/python -m pytest
+# The API reference (docs/api: Sphinx, autodoc and napoleon over the public API's numpydoc), HTML in
+# build/docs; any warning is an error.
+docs: $(STAMP)
+	$(BIN)/python -m sphinx -W --keep-going -q -b html docs/api build/docs
+
+# Every test, slow ones included (no -m filter), with the tools above first on PATH.
+test: lint typecheck docs native tools
+	PATH="$(CURDIR)/$(TOOLS)/bin:$$PATH" $(BIN)/python -m pytest
 
 # The layers that start no process and open no zenoh session (pure, threads; tests/conftest.py).
 test-fast: native
@@ -66,4 +93,4 @@ bench: native
 	$(BIN)/python bench/figures.py
 
 clean:
-	rm -rf $(VENV) out mutants native .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) $(TOOLS) tests/live/node_modules out mutants native .pytest_cache .mypy_cache .ruff_cache

@@ -321,8 +321,8 @@ def run(
         The run id (default: random).
     progress : bool
         Show the run's progress on stderr (off by default).
-
-    The other parameters are :func:`simulate`'s.
+    t_end, x0, x0_seed, faults, drop, delay, fault_seed, max_silence, max_events
+        As for :func:`simulate`.
 
     Raises
     ------

@@ -22,21 +22,27 @@ from tests.procs import CLI, end_group, fresh_endpoint
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
 PAPER = load_topology("paper-g1")
-CLIENT = Path(__file__).parent / "live" / "client.cjs"
+LIVE = Path(__file__).parent / "live"
+CLIENT = LIVE / "client.cjs"
 
 
 @pytest.fixture(scope="session")
 def node_modules(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The client's packages, installed from the npm registry by the test set-up."""
+    """The client's packages, as tests/live/package-lock.json pins them: installed there by `make
+    test` (npm ci), else by this set-up into a folder of its own."""
     if shutil.which("node") is None or shutil.which("npm") is None:
         pytest.fail("the live view's client test needs node and npm on PATH")
+    installed = LIVE / "node_modules"
+    if (installed / ".installed").is_file():
+        return installed
     prefix = tmp_path_factory.mktemp("live-client")
+    for name in ("package.json", "package-lock.json"):
+        shutil.copy(LIVE / name, prefix / name)
     done = subprocess.run(
-        ["npm", "install", "--prefix", str(prefix), "--no-audit", "--no-fund", "--silent",
-         "@foxglove/ws-protocol@0.8.0", "ws@8"],
+        ["npm", "ci", "--prefix", str(prefix), "--no-audit", "--no-fund", "--silent"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
-    assert done.returncode == 0, f"npm install failed: {done.stderr[-2000:]}"
+    assert done.returncode == 0, f"npm ci failed: {done.stderr[-2000:]}"
     return prefix / "node_modules"
 
 

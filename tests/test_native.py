@@ -1,6 +1,6 @@
-"""The compiled kernel (tools/native.py, bus/native.py): in use, and the same bit for bit.
+"""The compiled kernel (bus/build.py, bus/native.py): in use, and the same bit for bit.
 
-The law, the core, the sequencer and simulate run compiled by mypyc from their own sources; a
+The modules of etswarm.bus.native.COMPILED run compiled by mypyc from their own sources; a
 process with ``ETSWARM_PURE=1`` runs those sources as Python. Every float of every result must be
 the same in both, and the tests that patch the law (``source_only``) pass on the sources.
 """
@@ -68,14 +68,29 @@ def _fingerprints(pure: bool) -> dict[str, object]:
     return result
 
 
+def _no_compiler() -> str | None:
+    """Why the kernel cannot be compiled here (no C compiler: the docs' fallback, pure Python)."""
+    import shutil
+    import sysconfig
+
+    compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    return None if shutil.which(compiler) else f"no C compiler ({compiler}): the kernel runs as Python"
+
+
 def test_the_kernel_is_compiled_from_the_current_sources() -> None:
     """`make` builds the compiled kernel, and this suite runs it (a stale or missing build says why)."""
+    why = _no_compiler()
+    if why is not None:
+        pytest.skip(why)
     assert native.status() == "compiled", f"the kernel is {native.status()}"
 
 
 def test_compiled_and_pure_python_give_the_same_run_bit_for_bit() -> None:
     """Every broadcast (time, state) and every report (trigger times, final state, psi) of four runs,
     one with drops, delays and a crash, is the same float for float compiled and as Python."""
+    why = _no_compiler()
+    if why is not None:
+        pytest.skip(why)
     compiled, pure = _fingerprints(pure=False), _fingerprints(pure=True)
     assert compiled["status"] == "compiled" and pure["status"].startswith("pure")  # type: ignore[union-attr]
     assert compiled["runs"] == pure["runs"]
