@@ -79,12 +79,10 @@ test-fast: native
 # Mutation testing of the pure cores with the fast tests (mutmut 3; not part of `make test`), then
 # the score per module (tools/mutation.py; it fails below 90% in a module). mutmut keeps its verdicts
 # in mutants/: a second run tests only what changed. Two mutants at a time (MUTATION_JOBS, one per core).
-MUTATION_MODULES := etswarm.agents.law etswarm.agents.vectors etswarm.agents.core etswarm.agents.report etswarm.agents.acceptance etswarm.coordinator.sequencer \
-	etswarm.coordinator.simulate etswarm.coordinator.summary etswarm.faults.plan etswarm.faults.inbox etswarm.bus.messages etswarm.bus.wire etswarm.bus.answers etswarm.topology.checks \
-	etswarm.recorder.verify
+# The modules: pyproject.toml's [tool.mutmut] only_mutate, the one list of them.
 MUTATION_JOBS ?= 2
 mutation: $(STAMP)
-	$(BIN)/python tools/mutation.py --jobs $(MUTATION_JOBS) $(MUTATION_MODULES)
+	$(BIN)/python tools/mutation.py --jobs $(MUTATION_JOBS)
 
 bench: native
 	$(BIN)/python bench/simulate.py

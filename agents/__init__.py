@@ -3,4 +3,19 @@
 
 from etswarm.bus.native import extend
 
-extend(__path__, __name__)  # the compiled law and core, when built from these sources (bus/native.py)
+# The modules `make native` compiles (etswarm.bus.build); each runs compiled only while its build
+# is current (etswarm.bus.native).
+COMPILED = (
+    "law",
+    "vectors",
+    "acceptance",
+    "config",
+    "report",
+    "core",
+    "runtime",
+    "driver",
+    "virtual",
+    "realtime",
+    "node",
+)
+extend(__path__, __name__)  # the compiled law and core, when built from these sources

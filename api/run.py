@@ -223,7 +223,10 @@ def with_horizon(topology: Topology, t_end: float | None) -> Topology:
 
     if not topology.document:
         raise TopologyError(f"{topology.name}: t_end: this topology has no document to give a horizon")
-    return topology_from_document(topology.document, topology.source or topology.name, {"horizon": t_end})
+    from etswarm.api.topology import Topology as Public
+
+    label = topology.source or topology.name
+    return Public.of(topology_from_document(topology.document, label, {"horizon": t_end}))
 
 
 def fault_plan(

@@ -9,6 +9,7 @@ after t = 0) and the machine's busy share over the steps (/proc/stat).
 
 from __future__ import annotations
 
+import argparse
 import json
 import tempfile
 import threading
@@ -17,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import msgpack
-from floor import PREFIX, STATE, WAIT_S, FloorSwarm, exact_run, median_of, real_run, side_by_side
+from floor_swarm import PREFIX, STATE, WAIT_S, FloorSwarm, exact_run, median_of, real_run, side_by_side
 
 from etswarm.bus.clock import Wake
 from etswarm.bus.session import open_session
@@ -142,3 +143,8 @@ def realtime_main(topology: str, t_end: float, repeats: int) -> None:
         f"  the cores kept busy: the messages alone {100 * median_of(floors, 'busy'):.0f}%, "
         f"etswarm {100 * median_of(reals, 'busy'):.0f}%"
     )
+
+
+if __name__ == "__main__":  # a module the benchmarks import, not a benchmark: --help says so
+    epilog = "imported by the bench/ scripts: runs nothing"
+    argparse.ArgumentParser(description=__doc__, epilog=epilog).parse_args()

@@ -7,6 +7,7 @@ own folder, each tree's packages come first on ``sys.path``, ahead of this venv'
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -24,3 +25,8 @@ def cli(tree: Path) -> list[str]:
 def code_for(tree: Path, code: str) -> str:
     """Python code written with ``etswarm.`` imports, for ``tree`` (bare names in an older tree)."""
     return code.replace("etswarm.", prefix(tree))
+
+
+if __name__ == "__main__":  # a module the benchmarks import, not a benchmark: --help says so
+    epilog = "imported by the bench/ scripts: runs nothing"
+    argparse.ArgumentParser(description=__doc__, epilog=epilog).parse_args()

@@ -1,4 +1,4 @@
-"""Build the compiled kernel: ``etswarm.bus.native.COMPILED`` compiled by mypyc from their sources.
+"""Build the compiled kernel: the modules each package names in ``COMPILED``, compiled by mypyc.
 
 The exact clock and the agent's and recorder's message paths are plain Python, and stay the one
 implementation: mypyc compiles those same files into C extensions, kept apart in ``native/`` (never beside the
@@ -29,7 +29,6 @@ from pathlib import Path
 from etswarm.bus.native import (
     C_EXTENSIONS,
     CHECKOUT,
-    COMPILED,
     NATIVE_DIR,
     ROOT,
     STAMP_FILE,
@@ -39,12 +38,30 @@ from etswarm.bus.native import (
 )
 
 
+def compiled_modules() -> list[str]:
+    """Every module a package of etswarm names in its ``COMPILED``, as ``etswarm.<part>.<module>``."""
+    import importlib
+    import pkgutil
+
+    import etswarm
+
+    out = []
+    for info in pkgutil.walk_packages(etswarm.__path__, "etswarm."):
+        if info.ispkg:
+            names = getattr(importlib.import_module(info.name), "COMPILED", ())
+            out += [f"{info.name}.{name}" for name in names]
+    return out
+
+
 def build(force: bool = False) -> int:
     """Compile :data:`COMPILED` into ``native/``; 0, or 1 with the reason (the pure modules stay).
 
     Nothing to do when the build is current; no C compiler is a warning, not a failure.
     """
-    if not force and status() == "compiled":
+    modules = compiled_modules()
+    stamped = STAMP_FILE.read_text().split() if STAMP_FILE.is_file() else []
+    same = sorted(e.rsplit(":", 2)[0] for e in stamped) == sorted([*modules, *C_EXTENSIONS])
+    if not force and same and status() == "compiled":
         return 0
     compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
     if shutil.which(compiler) is None:
@@ -57,7 +74,7 @@ def build(force: bool = False) -> int:
         print(f"native: not built ({exc}); the pure Python modules are used", file=sys.stderr)
         return 1
     shutil.rmtree(NATIVE_DIR, ignore_errors=True)
-    paths = [str(source_of(m)) for m in COMPILED]
+    paths = [str(source_of(m)) for m in modules]
     os.environ["CFLAGS"] = (os.environ.get("CFLAGS", "") + " -ffp-contract=off").strip()
     with tempfile.TemporaryDirectory(prefix="etswarm-native-") as tmp:
         cwd = Path.cwd()
@@ -79,8 +96,8 @@ def build(force: bool = False) -> int:
             return 1
         finally:
             os.chdir(cwd)
-    STAMP_FILE.write_text(source_stamp() + "\n")
-    print(f"native: compiled {', '.join([*COMPILED, *C_EXTENSIONS])} into {NATIVE_DIR}/")
+    STAMP_FILE.write_text(source_stamp([*modules, *C_EXTENSIONS]) + "\n")
+    print(f"native: compiled {', '.join([*modules, *C_EXTENSIONS])} into {NATIVE_DIR}/")
     return 0
 
 

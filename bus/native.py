@@ -1,8 +1,9 @@
 """Which modules run compiled: mypyc builds of their own sources, used only while those are current.
 
-:mod:`etswarm.bus.build` (``make native``) compiles :data:`COMPILED` (the exact clock, the agent's
-and the recorder's message paths) into ``native/<package>/`` (in an installed etswarm,
-``etswarm/_native/``) and writes there a checksum of their sources. A package whose ``__init__``
+:mod:`etswarm.bus.build` (``make native``) compiles the modules each package names in its
+``COMPILED`` (the exact clock, the agent's and the recorder's message paths) into
+``native/<package>/`` (in an installed etswarm, ``etswarm/_native/``) and writes there a checksum
+of their sources. A package whose ``__init__``
 calls :func:`extend` then finds a compiled module ahead of its source, but only while every source
 still checksums as at the build (an edited law is never shadowed by an old one) and
 ``ETSWARM_PURE`` is unset. Compiled or not, the results are the same bit for bit
@@ -13,42 +14,10 @@ from __future__ import annotations
 
 import os
 import zlib
+from collections.abc import Sequence
 from functools import cache
 from pathlib import Path
 
-COMPILED = (
-    "etswarm.agents.law",
-    "etswarm.agents.laws.base",
-    "etswarm.agents.laws.dynamic",
-    "etswarm.agents.laws.registry",
-    "etswarm.agents.vectors",
-    "etswarm.agents.acceptance",
-    "etswarm.agents.config",
-    "etswarm.agents.report",
-    "etswarm.agents.core",
-    "etswarm.agents.runtime",
-    "etswarm.agents.driver",
-    "etswarm.agents.virtual",
-    "etswarm.agents.realtime",
-    "etswarm.agents.node",
-    "etswarm.bus.clock",
-    "etswarm.bus.delivery",
-    "etswarm.bus.wire",
-    "etswarm.bus.answers",
-    "etswarm.bus.keys",
-    "etswarm.bus.plan",
-    "etswarm.faults.inbox",
-    "etswarm.recorder.node",
-    "etswarm.recorder.timeline",
-    "etswarm.recorder.live",
-    "etswarm.recorder.mcap_writer",
-    "etswarm.recorder.topics",
-    "etswarm.recorder.derived",
-    "etswarm.coordinator.guard",
-    "etswarm.coordinator.virtual",
-    "etswarm.coordinator.sequencer",
-    "etswarm.coordinator.simulate",
-)
 # Plain C extensions built beside them: module -> its C source (both kinds share the stamp)
 C_EXTENSIONS = {"etswarm.bus._threadstate": "etswarm/bus/threadstate.c"}
 # The folder holding the etswarm package (not resolved: in a checkout etswarm/bus is a link to bus/,
@@ -68,11 +37,11 @@ def source_of(module: str) -> Path:
     return ROOT / (module.replace(".", "/") + ".py")
 
 
-def source_stamp() -> str:
-    """A checksum of the compiled modules' sources as they are now: per module its name, size and
-    CRC-32. Not hashlib: OpenSSL would cost every agent process 0.6 MiB of its own memory."""
+def source_stamp(modules: Sequence[str]) -> str:
+    """A checksum of ``modules``' sources as they are now: per module its name, size and CRC-32.
+    Not hashlib: OpenSSL would cost every agent process 0.6 MiB of its own memory."""
     parts = []
-    files = [(m, source_of(m)) for m in COMPILED] + [(m, ROOT / c) for m, c in C_EXTENSIONS.items()]
+    files = [(m, ROOT / C_EXTENSIONS[m] if m in C_EXTENSIONS else source_of(m)) for m in modules]
     for module, path in files:
         source = path.read_bytes()
         parts.append(f"{module}:{len(source)}:{zlib.crc32(source):08x}")
@@ -88,8 +57,8 @@ def status() -> str:
         built = STAMP_FILE.read_text().strip()
     except OSError:
         return f"pure (not built: {HOW_TO_BUILD})"
-    try:
-        current = source_stamp()
+    try:  # the modules the build names, as they are now
+        current = source_stamp([entry.rsplit(":", 2)[0] for entry in built.split()])
     except OSError:  # an installed copy without its sources beside it: nothing to compare
         return "pure (sources not found)"
     return "compiled" if built == current else f"pure (the sources changed since the build: {HOW_TO_BUILD})"

@@ -109,7 +109,8 @@ def cmd_record(args: argparse.Namespace) -> int:
 def cmd_credentials(args: argparse.Namespace) -> int:
     from etswarm.cli.checks import check_mount, check_router_host, linked_hosts
     from etswarm.coordinator.launch import neighbour_ids
-    from etswarm.security.credentials import CredentialsError, members
+    from etswarm.security.credentials import members
+    from etswarm.security.errors import CredentialsError
     from etswarm.security.ids import check_run_id
     from etswarm.security.write import write_credentials
     from etswarm.topology.load import load_topology
@@ -162,7 +163,8 @@ def cmd_router(args: argparse.Namespace) -> int:
 
     from etswarm.bus.session import open_session, zenoh_error_text
     from etswarm.cli.checks import listen_endpoint
-    from etswarm.security.credentials import CredentialsError, loose_files, read_router
+    from etswarm.security.credentials import loose_files, read_router
+    from etswarm.security.errors import CredentialsError
 
     listen = listen_endpoint("--listen", args.listen)
     try:

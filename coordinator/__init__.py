@@ -2,4 +2,12 @@
 
 from etswarm.bus.native import extend
 
-extend(__path__, __name__)  # the compiled sequencer and simulate (bus/native.py)
+# The modules `make native` compiles (etswarm.bus.build); each runs compiled only while its build
+# is current (etswarm.bus.native).
+COMPILED = (
+    "guard",
+    "virtual",
+    "sequencer",
+    "simulate",
+)
+extend(__path__, __name__)  # the compiled sequencer and simulate, when built from these sources

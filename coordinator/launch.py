@@ -48,7 +48,8 @@ def neighbour_ids(topology: Topology) -> dict[str, list[str]]:
 def check_credentials(opts: RunOptions, run_id: str, topology: Topology) -> None:
     """A given credentials folder, checked (made for this run id and topology: ValueError
     otherwise) before anything is written; a warning on stderr if others may read it."""
-    from etswarm.security.credentials import CredentialsError, check_folder, loose_files, loose_warning
+    from etswarm.security.credentials import check_folder, loose_files, loose_warning
+    from etswarm.security.errors import CredentialsError
 
     if opts.credentials is None:
         return
@@ -70,7 +71,7 @@ def check_credentials(opts: RunOptions, run_id: str, topology: Topology) -> None
 def secure_folder(opts: RunOptions, run_id: str, topology: Topology) -> Path:
     """The run's credentials: the given folder (:func:`check_credentials`) or a new one in
     OUT/credentials."""
-    from etswarm.security.credentials import CredentialsError
+    from etswarm.security.errors import CredentialsError
     from etswarm.security.write import write_credentials
 
     if opts.credentials is not None:

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from etswarm.api.recording import Recording
     from etswarm.api.run import Run, run, simulate
+    from etswarm.api.topology import Topology
     from etswarm.coordinator.request import RunRequest
     from etswarm.coordinator.sequencer import EventBudgetExceeded
     from etswarm.coordinator.spec import RunFailed
@@ -36,13 +37,12 @@ if TYPE_CHECKING:
     from etswarm.faults.plan import FaultPlan, FaultPlanError
     from etswarm.recorder.mcap_checks import RecordingError
     from etswarm.topology.errors import TopologyError
-    from etswarm.topology.model import Topology
     from etswarm.topology.protocol import Protocol
     from etswarm.topology.report import CheckReport
 
 # name -> the module that defines it
 _LAZY = {
-    "Topology": "etswarm.topology.model",
+    "Topology": "etswarm.api.topology",
     "Protocol": "etswarm.topology.protocol",
     "CheckReport": "etswarm.topology.report",
     "simulate": "etswarm.api.run",

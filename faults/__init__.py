@@ -2,4 +2,9 @@
 
 from etswarm.bus.native import extend
 
-extend(__path__, __name__)  # the compiled inbox, when built from these sources (bus/native.py)
+# The modules `make native` compiles (etswarm.bus.build); each runs compiled only while its build
+# is current (etswarm.bus.native).
+COMPILED = (
+    "inbox",
+)
+extend(__path__, __name__)  # the compiled inbox, when built from these sources

@@ -97,7 +97,7 @@ def linked_router_tls(folder: Path, name: str) -> dict[str, Any]:
 def linked_files(folder: Path) -> list[Path]:
     """The folder's ``router-<n>.json5``, n = 1..K without a gap (K = 0: none); a gap, or a
     router file beside them, is a CredentialsError naming it."""
-    from etswarm.security.credentials import CredentialsError
+    from etswarm.security.errors import CredentialsError
 
     try:
         found = {int(m.group(1)) for p in folder.iterdir() if (m := _LINKED_FILE.fullmatch(p.name))}

@@ -43,13 +43,10 @@ from typing import Any
 
 from etswarm.bus.keys import RunKeys
 from etswarm.bus.session import kind_of
+from etswarm.security.errors import CredentialsError
 
 ROUTER_FILE = "router.json5"
 USERS_FILE = "users.txt"
-
-
-class CredentialsError(ValueError):
-    """A credentials folder or file that cannot be used; the text names it, in one line."""
 
 
 def members(agents: Sequence[str]) -> list[str]:

@@ -9,7 +9,8 @@ from pathlib import Path
 from etswarm.bus.options import error_line
 from etswarm.bus.session import RouterUnreachable, connect_bus, exit_on_sigterm
 from etswarm.bus.transport import ZenohBus
-from etswarm.security.credentials import CredentialsError, loose_files, loose_warning, read_member
+from etswarm.security.credentials import loose_files, loose_warning, read_member
+from etswarm.security.errors import CredentialsError
 from etswarm.security.ids import check_agent_id, check_run_id
 
 

@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from etswarm.bus.files import refuse_unless_file
-from etswarm.security.credentials import ROUTER_FILE, USERS_FILE, CredentialsError, access_control, members
+from etswarm.security.credentials import ROUTER_FILE, USERS_FILE, access_control, members
+from etswarm.security.errors import CredentialsError
 
 
 def _write_new(folder: Path, name: str, data: bytes) -> Path:

@@ -15,7 +15,8 @@ from cryptography import x509
 from etswarm.cli.main import main
 from etswarm.coordinator.launch import neighbour_ids
 from etswarm.security.chain import add_routers, linked_files, run_router_file
-from etswarm.security.credentials import CredentialsError, access_control, check_folder
+from etswarm.security.credentials import access_control, check_folder
+from etswarm.security.errors import CredentialsError
 from etswarm.topology.load import load_topology
 from tests.helpers import main_error
 

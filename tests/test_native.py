@@ -1,6 +1,6 @@
 """The compiled kernel (bus/build.py, bus/native.py): in use, and the same bit for bit.
 
-The modules of etswarm.bus.native.COMPILED run compiled by mypyc from their own sources; a
+The modules each package names in COMPILED run compiled by mypyc from their own sources; a
 process with ``ETSWARM_PURE=1`` runs those sources as Python. Every float of every result must be
 the same in both, and the tests that patch the law (``source_only``) pass on the sources.
 """

@@ -3,15 +3,18 @@ one thing. Prints the offenders, one line each."""
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
 LIMIT = 400
 ROOT = Path(__file__).resolve().parent.parent
-SKIP = {"tests", ".venv", ".git", "out", "build", "mutants"}  # mutants/: mutmut's copy (make mutation)
+# mutants/: mutmut's copy (make mutation); .tools/ and node_modules/: the tests' outside tools
+SKIP = {"tests", ".venv", ".git", "out", "build", "mutants", ".tools", "node_modules"}
 
 
 def main() -> int:
+    argparse.ArgumentParser(description=__doc__).parse_args()  # --help, and nothing else
     over = []
     for path in sorted(ROOT.rglob("*.py")):
         if SKIP & set(path.relative_to(ROOT).parts):

@@ -2,10 +2,13 @@
 and for recordings (`DIR/recording.mcap`) of paper-g1, built with foxglove-sdk's layout classes. Both
 have the same topics (recorder/topics.py), and their log time is the sim time, so the plots' time axis
 is the run's. Import it in Foxglove ("Import layout") after connecting to ws://HOST:PORT or opening
-the file. Usage: .venv/bin/python tools/foxglove_layout.py [AGENTS...]"""
+the file.
+
+Usage: .venv/bin/python tools/foxglove_layout.py [AGENTS...] [--out FILE]"""
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -60,9 +63,12 @@ def layout(agents: list[str]) -> fl.Layout:
 
 
 def main() -> int:
-    agents = sys.argv[1:] or ["1", "2", "3", "4", "5"]
-    OUT.write_text(layout(agents).to_json() + "\n")
-    print(f"wrote {OUT}")
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("agents", nargs="*", metavar="AGENT", help="agent ids to plot (default: 1 to 5)")
+    parser.add_argument("--out", type=Path, default=OUT, help="the layout file (default docs/)")
+    args = parser.parse_args()
+    args.out.write_text(layout(args.agents or ["1", "2", "3", "4", "5"]).to_json() + "\n")
+    print(f"wrote {args.out}")
     return 0
 
 

@@ -118,6 +118,15 @@ def score_of(module: str, equivalents: set[tuple[str, str, str]], diffs: dict[st
     return s
 
 
+def configured_modules() -> list[str]:
+    """The modules mutmut mutates, as ``[tool.mutmut] only_mutate`` names them (one list: the
+    Makefile and the docs take it from there): ``etswarm/agents/law.py`` -> ``etswarm.agents.law``."""
+    import tomllib
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mutmut"]
+    return [path.removesuffix(".py").replace("/", ".") for path in config["only_mutate"]]
+
+
 def mark_equivalents(modules: list[str], equivalents: set[tuple[str, str, str]]) -> int:
     """Give each listed equivalent mutant that has no verdict yet the verdict it would earn,
     survived, so that ``mutmut run`` does not spend the whole of its tests' time on it (an
@@ -191,7 +200,10 @@ def table(scores: list[Score]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("modules", nargs="+", help="dotted module names, e.g. etswarm.agents.law")
+    parser.add_argument(
+        "modules", nargs="*",
+        help="dotted module names, e.g. etswarm.agents.law (default: pyproject.toml's only_mutate)",
+    )  # fmt: skip
     parser.add_argument("--jobs", type=int, default=1, help="mutmut's --max-children (default 1)")
     parser.add_argument("--each", action="store_true", help="every mutant again, one timed run per module")
     parser.add_argument(
@@ -204,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     os.chdir(ROOT)  # mutmut reads pyproject.toml and mutants/ relative to the working directory
+    args.modules = args.modules or configured_modules()
     seconds: dict[str, float] = {}
     if not (args.report or args.survivors):
         started = time.monotonic()

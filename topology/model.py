@@ -2,18 +2,13 @@
 
 from __future__ import annotations
 
-import os
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from etswarm.topology.protocol import GainRule, Protocol
-
-if TYPE_CHECKING:
-    from etswarm.topology.report import CheckReport
 
 FloatArray = NDArray[np.float64]
 # A topology document as read from YAML, before etswarm.topology.schema has checked it.
@@ -96,83 +91,6 @@ class Topology:
     _neighbours: tuple[tuple[tuple[int, Edge], ...], ...] = field(default=(), repr=False)
     # the effective document it was built from (what a run hands its recorder)
     document: Document = field(default_factory=dict, repr=False, compare=False)
-
-    @classmethod
-    def load(
-        cls, name_or_path: str | os.PathLike[str], *, horizon: float | None = None,
-        gain: GainRule | None = None, saturation: float | None = None, rho: float | None = None,
-        delta: float | None = None, beta: float | None = None, theta: float | None = None,
-        psi0: float | None = None,
-    ) -> Topology:  # fmt: skip
-        """Load and check a topology: a YAML file, or a built-in name (``paper-g1``,
-        ``paper-g1-leader``, ``random-N``, ``random-N-SEED``).
-
-        The keyword arguments override the file's ``horizon`` and protocol parameters (None:
-        the file's), exactly as ``etswarm check/simulate/run``'s options do.
-
-        Raises
-        ------
-        TopologyError
-            One line naming the offending item, the message ``etswarm`` prints.
-        """
-        from etswarm.topology.load import load_topology
-
-        given = {"horizon": horizon, "gain": gain, "saturation": saturation, "rho": rho, "delta": delta,
-                 "beta": beta, "theta": theta, "psi0": psi0}  # fmt: skip
-        return load_topology(os.fspath(name_or_path), {k: v for k, v in given.items() if v is not None})
-
-    @classmethod
-    def from_arrays(
-        cls, weights: ArrayLike, *, protocol: Protocol | Mapping[str, float | str],
-        agents: Sequence[str] | None = None, inputs: ArrayLike | None = None,
-        input_weights: ArrayLike | None = None, input_ids: Sequence[str] | None = None,
-        horizon: float = 6.0, name: str = "arrays",
-    ) -> Topology:  # fmt: skip
-        """A topology from numpy arrays, with the same checks and one-line errors as a file.
-
-        Parameters
-        ----------
-        weights : array_like, shape (n, n, d, d)
-            ``weights[i, j]`` is the matrix weight A_ij (symmetric blocks: A_ji = A_ij; a zero
-            block is no edge; the diagonal blocks are zero).
-        protocol : Protocol or mapping
-            ``saturation``, ``rho``, ``delta``, ``beta``, ``theta``, ``psi0`` and optionally
-            ``gain`` (``"paper"`` or ``"local"``).
-        agents : sequence of str, length n, optional
-            The agent ids (default ``"1"`` to ``"n"``).
-        inputs : array_like, shape (m, d), optional
-            The leader inputs w_l (a leader-follower network; with ``input_weights``).
-        input_weights : array_like, shape (n, m, d, d), optional
-            ``input_weights[i, l]`` is B_il (a zero block: no input edge).
-        input_ids : sequence of str, length m, optional
-            The inputs' ids (default ``"w1"`` to ``"wm"``).
-        horizon : float
-            The run's default horizon t_end, in sim seconds.
-        name : str
-            The topology's name (in summaries and messages).
-
-        Raises
-        ------
-        TopologyError
-            An array of the wrong shape, an asymmetric weight, or any rule of a topology file
-            broken (docs/design.md, Topology files), in one line.
-        """
-        from etswarm.topology.arrays import arrays_document
-        from etswarm.topology.load import topology_from_document
-
-        doc = arrays_document(
-            weights, protocol=protocol, agents=agents, inputs=inputs, input_weights=input_weights,
-            input_ids=input_ids, horizon=horizon, name=name,
-        )  # fmt: skip
-        return topology_from_document(doc, name)
-
-    def check(self) -> CheckReport:
-        """The check report (``etswarm check --json``, docs/design.md, The check report): edges
-        with sign and eigenvalues, bipartition, Assumptions 1 and 2, gains. A topology that
-        exists has passed every check, so each ``holds`` is true."""
-        from etswarm.topology.report import check_report
-
-        return check_report(self)
 
     @property
     def n(self) -> int:

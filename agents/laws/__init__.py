@@ -7,4 +7,11 @@ an agent's law from its configuration.
 
 from etswarm.bus.native import extend
 
-extend(__path__, __name__)  # the compiled laws, when built from these sources (bus/native.py)
+# The modules `make native` compiles (etswarm.bus.build); each runs compiled only while its build
+# is current (etswarm.bus.native).
+COMPILED = (
+    "base",
+    "dynamic",
+    "registry",
+)
+extend(__path__, __name__)  # the compiled laws, when built from these sources
