@@ -27,7 +27,8 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m compileall -q $(PACKAGES) > /dev/null
 	touch $(STAMP)
 
-# The compiled kernel: the law, the core and the sequencer compiled by mypyc from their own sources
+# The compiled kernel: the modules each package names in COMPILED (31: the exact clock, the agent's and
+# the recorder's message paths) compiled by mypyc from their own sources
 # into native/ (tools/native.py; nothing to do when current, pure Python without a C compiler), and
 # the bytecode of any source added since the install.
 native: $(STAMP)

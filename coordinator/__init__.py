@@ -1,4 +1,5 @@
-"""Loads a topology, configures agents, runs the clocks, launches swarms; the CLI."""
+"""The run: the exact clock, the sequencer the virtual clock shares with it, the lifecycle and its
+clock drivers, the launcher of a swarm of processes, the run summary and ``etswarm agents``."""
 
 from etswarm.bus.native import extend
 

@@ -17,15 +17,13 @@ SCRIPTS = sorted(p.relative_to(ROOT) for folder in ("tools", "bench") for p in (
 
 
 def _tree() -> dict[Path, int]:
-    """The modification time of every file of the checkout but its caches and outputs."""
-    skip = {".git", ".venv", ".tools", "node_modules", "__pycache__", ".mypy_cache", ".ruff_cache", "build",
-            "out", "mutants", ".hypothesis", ".pytest_cache", "native"}  # fmt: skip
-    out = {}
-    for folder, dirs, files in os.walk(ROOT):
-        dirs[:] = [d for d in dirs if d not in skip]  # pruned: never walked
-        for name in files:
-            path = Path(folder, name)
-            out[path] = path.stat().st_mtime_ns
+    """The modification time of every file a script could write by mistake: docs/ (the committed
+    layout, figures), tools/, bench/ and the checkout's top level."""
+    out = {p: p.stat().st_mtime_ns for p in ROOT.iterdir() if p.is_file()}
+    for folder in ("docs", "tools", "bench"):
+        for dirpath, dirs, files in os.walk(ROOT / folder):
+            dirs[:] = [d for d in dirs if d not in ("__pycache__", "_build")]
+            out.update({Path(dirpath, f): Path(dirpath, f).stat().st_mtime_ns for f in files})
     return out
 
 
