@@ -37,10 +37,10 @@ def agent_main(
             node.log.line("info", "claimed from the coordinator")
         outcome = node.run()
     except AgentSetupError as exc:
-        print(error_line(f"agent {agent}:", exc), file=sys.stderr)
+        print(error_line(f"agent {agent or '(claiming)'}:", exc), file=sys.stderr)
         return 2
     except CoordinatorLost as exc:
-        print(error_line(f"agent {agent}:", exc), file=sys.stderr)
+        print(error_line(f"agent {agent or '(claiming)'}:", exc), file=sys.stderr)
         return 1
     finally:
         bus.close()

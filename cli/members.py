@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from etswarm.agents.process import add_agent_options
-from etswarm.bus.options import member_of
+from etswarm.bus.options import endpoint_type, member_of
 from etswarm.cli.options import UsageError, add_verbose
 from etswarm.recorder.process import add_record_options
 
@@ -24,10 +24,11 @@ def add_parsers(sub: Any) -> None:
 
     p = sub.add_parser("router", help="a zenoh router for agents on other machines")
     p.add_argument(
-        "--listen", default="tcp/0.0.0.0:7447", metavar="ENDPOINT", help="default tcp/0.0.0.0:7447"
-    )
+        "--listen", default="tcp/0.0.0.0:7447", type=endpoint_type("--listen", listen=True),
+        metavar="ENDPOINT", help="default tcp/0.0.0.0:7447",
+    )  # fmt: skip
     p.add_argument(
-        "--connect", action="append", metavar="ENDPOINT",
+        "--connect", action="append", type=endpoint_type("--connect"), metavar="ENDPOINT",
         help="another router to link to (repeatable): routers on several hosts make one network",
     )  # fmt: skip
     p.add_argument(
@@ -82,10 +83,6 @@ def cmd_agents(args: argparse.Namespace) -> int:
     from etswarm.cli.printing import GroupReport
     from etswarm.coordinator.group import group_main
 
-    if not args.rate > 0:
-        raise UsageError(f"--rate {args.rate:g}: must be a positive number of starts a second")
-    if args.count is not None and args.count < 1:
-        raise UsageError(f"--count {args.count}: must be at least 1")
     spec = args.ids if args.count is None else args.count
     return group_main(  # the report lines short at any size (etswarm.cli.printing.GroupReport)
         args.run_id, args.connect, args.timeout, spec, args.logs, credentials=args.credentials,

@@ -47,7 +47,8 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-degree = in_range(float, lambda v: 0 <= v < math.inf, "a finite number >= 0")
+# a mean degree above the agent limit's ceiling (10^6) is the complete graph anyway; 1e308 made round(inf)
+degree = in_range(float, lambda v: 0 <= v <= 1e6, "a finite number >= 0, at most 10^6")
 dimension = in_range(int, lambda v: 1 <= v <= MAX_DIMENSION, f"an integer from 1 to {MAX_DIMENSION}")
 event_budget = in_range(int, lambda v: 1 <= v <= 10**12, "an integer from 1 to 10^12")
 silence = in_range(float, lambda v: 0 < v < math.inf, "a positive number of sim seconds")

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from etswarm.bus.clock import ClockKind
-from etswarm.bus.options import error_line, in_range, wait_seconds
+from etswarm.bus.options import endpoint_type, error_line, in_range, wait_seconds
 from etswarm.cli.files import Staging, check_out_dir, clear_run, make_dirs, remove_dirs, stage_run_outputs
 from etswarm.cli.options import (
     Failed,
@@ -57,11 +57,13 @@ def add_parsers(sub: Any) -> None:
     )  # fmt: skip
     p.add_argument("--run-id", metavar="RUN", help="run id (default: random)")
     p.add_argument(
-        "--connect", metavar="ENDPOINT", help="use an existing zenoh router instead of embedding one"
-    )
+        "--connect", type=endpoint_type("--connect"), metavar="ENDPOINT",
+        help="use an existing zenoh router instead of embedding one",
+    )  # fmt: skip
     p.add_argument(
-        "--listen", metavar="ENDPOINT", help="embedded router endpoint (default tcp/127.0.0.1:free)"
-    )
+        "--listen", type=endpoint_type("--listen", listen=True), metavar="ENDPOINT",
+        help="embedded router endpoint (default tcp/127.0.0.1:free)",
+    )  # fmt: skip
     p.add_argument("--external", action="store_true", help="start no processes: agents and recorder join")
     p.add_argument(
         "--secure", action="store_true",

@@ -32,6 +32,9 @@ from pathlib import Path
 
 from etswarm.coordinator.processes import ProcessGroup
 
+MAX_COUNT = 1_000_000  # the agent limit's ceiling (ETSWARM_MAX_AGENTS)
+MIN_RATE, MAX_RATE = 0.01, 10_000.0  # starts a second: a start at most every 100 s, at least 0.1 ms apart
+
 
 class SelectionError(ValueError):
     """A spec that does not select agents of the run; the text is one line naming the item."""
@@ -169,6 +172,10 @@ def group_main(
                   file=sys.stderr)  # fmt: skip
             return 2
         listed = [s.strip() for s in spec.split(",")]
+        problem = _listed_problem(listed)
+        if problem is not None:
+            print(error_line(f"--ids {spec!r}: {problem}"), file=sys.stderr)
+            return 2
         return _start_and_supervise(run_id, connect, timeout, listed, logs, credentials, rate, say)
     bus = join_as("agents", connect, timeout, {"run id": run_id}, None)
     if bus is None:
@@ -186,6 +193,20 @@ def group_main(
     finally:
         bus.close()  # the children join on their own sessions
     return _start_and_supervise(run_id, connect, timeout, ids, logs, credentials, rate, say)
+
+
+def _listed_problem(listed: list[str]) -> str | None:
+    """Why a secure group's plain list of ids cannot be started as listed, or None."""
+    if not any(listed):
+        return "empty (give the agents' ids)"
+    if "" in listed:
+        return f"an empty item (item {listed.index('') + 1})"
+    seen: set[str] = set()
+    for a in listed:
+        if a in seen:
+            return f"agent {a} named twice"
+        seen.add(a)
+    return None
 
 
 def _start_and_supervise(
@@ -235,7 +256,11 @@ def _start_and_supervise(
 
 def add_group_options(p: argparse.ArgumentParser) -> None:
     """The options of ``etswarm agents`` (and of this module's entry point)."""
-    from etswarm.bus.options import wait_seconds
+    from etswarm.bus.options import endpoint_type, in_range, wait_seconds
+
+    count = in_range(int, lambda v: 1 <= v <= MAX_COUNT, f"an integer from 1 to {MAX_COUNT:,}")
+    want = f"a number of starts a second from {MIN_RATE:g} to {MAX_RATE:g}"
+    rate = in_range(float, lambda v: MIN_RATE <= v <= MAX_RATE, want)
 
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument(
@@ -243,10 +268,13 @@ def add_group_options(p: argparse.ArgumentParser) -> None:
         help="which agents: ids and ranges A..B (topology order), e.g. 1,4..9, or a shard k/m, e.g. 2/5",
     )  # fmt: skip
     which.add_argument(
-        "--count", type=int, metavar="K", help="K agents, their ids claimed from the coordinator (compose)"
+        "--count", type=count, metavar="K", help="K agents, their ids claimed from the coordinator (compose)"
     )
     p.add_argument("--run-id", "--run", dest="run_id", required=True, metavar="RUN", help="the run to join")
-    p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the zenoh router")
+    p.add_argument(
+        "--connect", required=True, type=endpoint_type("--connect"), metavar="ENDPOINT",
+        help="the zenoh router",
+    )  # fmt: skip
     p.add_argument(
         "--timeout", type=wait_seconds, default=30.0, metavar="S",
         help="longest wait for the router and the coordinator, for each agent (default 30 s)",
@@ -256,7 +284,7 @@ def add_group_options(p: argparse.ArgumentParser) -> None:
         help="a secure run's folder holding agent-<id>.json5 for each agent started here",
     )  # fmt: skip
     p.add_argument("--logs", type=Path, default=Path("logs"), metavar="DIR", help="agent logs (./logs)")
-    p.add_argument("--rate", type=float, default=50.0, metavar="R", help="start at most R processes a second")
+    p.add_argument("--rate", type=rate, default=50.0, metavar="R", help="start at most R processes a second")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -264,10 +292,6 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="etswarm agents")
     add_group_options(parser)
     args = parser.parse_args(argv)
-    if not args.rate > 0:
-        parser.error("--rate must be positive")
-    if args.count is not None and not args.count >= 1:
-        parser.error("--count must be at least 1")
     return group_main(
         args.run_id, args.connect, args.timeout, args.ids if args.count is None else args.count, args.logs,
         credentials=args.credentials, rate=args.rate,

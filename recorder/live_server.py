@@ -28,7 +28,7 @@ from typing import Any
 from etswarm.bus.clock import Clock, SystemClock
 from etswarm.bus.keys import RunKeys
 from etswarm.bus.messages import BadMessage, FaultMsg, SummaryMsg
-from etswarm.bus.options import add_member_options, error_line, member_of, wait_seconds
+from etswarm.bus.options import MAX_WAIT_S, add_member_options, error_line, in_range, member_of, wait_seconds
 from etswarm.bus.transport import Bus
 from etswarm.bus.wire import State, decode_control
 from etswarm.recorder.decoding import DECODERS
@@ -172,8 +172,10 @@ class LiveServer:
 def add_live_options(p: argparse.ArgumentParser) -> None:
     """The options of ``etswarm live`` (and of this module's entry point)."""
     p.add_argument("--host", default="127.0.0.1", metavar="HOST", help="address to serve on (127.0.0.1)")
-    p.add_argument("--port", type=int, default=8765, metavar="PORT", help="WebSocket port (8765; 0: any)")
-    p.add_argument("--linger", type=float, default=0.0, metavar="S", help="serve S s more after the run (0)")
+    port = in_range(int, lambda v: 0 <= v <= 65535, "a port from 0 to 65535")
+    linger = in_range(float, lambda v: 0 <= v <= MAX_WAIT_S, f"a number of seconds from 0 to {MAX_WAIT_S:g}")
+    p.add_argument("--port", type=port, default=8765, metavar="PORT", help="WebSocket port (8765; 0: any)")
+    p.add_argument("--linger", type=linger, default=0.0, metavar="S", help="serve S s more after the run (0)")
     p.add_argument(
         "--max-wait", type=wait_seconds, default=3600.0, metavar="S",
         help="longest time to serve a run (default 3600 s)",
@@ -193,7 +195,7 @@ def live_main(args: argparse.Namespace) -> int:
         return 2
     server = LiveServer(
         bus, m.run_id, host=args.host, port=args.port, run_timeout=m.timeout, max_wait=args.max_wait,
-        linger=max(0.0, args.linger),
+        linger=args.linger,
     )  # fmt: skip
 
     def listening(port: int) -> None:
