@@ -14,6 +14,7 @@ from etswarm.agents.driver import AgentSetupError
 from etswarm.agents.node import AgentNode, CoordinatorLost, claim_id
 from etswarm.bus.keys import RunKeys
 from etswarm.bus.options import add_member_options, error_line, member_of
+from etswarm.bus.shutdown import shielded
 
 
 def agent_main(
@@ -43,7 +44,7 @@ def agent_main(
         print(error_line(f"agent {agent or '(claiming)'}:", exc), file=sys.stderr)
         return 1
     finally:
-        bus.close()
+        shielded(bus.close, f"agent {agent or '(claiming)'}'s zenoh session")
     rep = outcome.report
     print(
         f"agent {agent}: {rep.broadcasts} broadcasts, {rep.received} received, {outcome.rejected} rejected",

@@ -136,13 +136,11 @@ def connect_bus(connect: str, timeout_s: float, credentials: Credentials | None 
 
 
 def exit_on_sigterm() -> None:
-    """Turn SIGTERM into SystemExit, so that ``finally`` blocks close the zenoh session."""
-    import signal
+    """Turn the first SIGTERM (or SIGINT) into SystemExit, so that ``finally`` blocks close the
+    zenoh session; later ones are only noted (:mod:`etswarm.bus.shutdown`, rule 1)."""
+    from etswarm.bus.shutdown import exit_status, install
 
-    def handler(signum: int, frame: object) -> None:
-        raise SystemExit(128 + signum)
-
-    signal.signal(signal.SIGTERM, handler)
+    install(exit_status)
 
 
 def kind_of(doc: Credentials) -> str:

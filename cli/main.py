@@ -17,6 +17,7 @@ import sys
 from collections.abc import Sequence
 
 from etswarm.bus.options import error_line
+from etswarm.bus.shutdown import Terminated
 from etswarm.cli import members, network, recordings, run, simulate
 from etswarm.cli.options import Failed, Parser, UsageError
 from etswarm.coordinator.sequencer import EventBudgetExceeded
@@ -53,7 +54,17 @@ def build_parser() -> Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the `etswarm` console script."""
+    """Entry point of the `etswarm` console script (``argv`` None: the process is ours, and no
+    thread zenoh left behind keeps it alive past a bound: etswarm.bus.shutdown, rule 3)."""
+    status = _main(argv)
+    if argv is None:
+        from etswarm.bus.shutdown import leave
+
+        return leave(status)
+    return status
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -68,6 +79,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UsageError, TopologyError, FaultPlanError, RecordingError, EventBudgetExceeded, Failed) as exc:
         # One line whatever a file name or value held (a newline in a path, say).
         return _say(error_line(exc), EXIT_FAILED if isinstance(exc, Failed) else EXIT_USAGE)
+    except Terminated:
+        return _say("etswarm: terminated (SIGTERM)", Terminated.status)
     except KeyboardInterrupt:
         return _say("etswarm: interrupted", 130)
 

@@ -9,8 +9,10 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from etswarm.bus import shutdown
 from etswarm.bus.clock import ClockKind
 from etswarm.bus.options import endpoint_type, error_line, in_range, wait_seconds
+from etswarm.bus.shutdown import Terminated
 from etswarm.cli.files import Staging, check_out_dir, clear_run, make_dirs, remove_dirs, stage_run_outputs
 from etswarm.cli.options import (
     Failed,
@@ -81,14 +83,6 @@ def add_parsers(sub: Any) -> None:
     p.set_defaults(handler=cmd_run)
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, ended like Ctrl-C but with its own status (128 + 15)."""
-
-
-def _on_term(signum: int, frame: object) -> None:
-    raise Terminated
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     import uuid
 
@@ -131,7 +125,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     made = _prepare(out, args.force, args.credentials)
-    signal.signal(signal.SIGTERM, _on_term)
+    shutdown.install()  # the first SIGINT/SIGTERM interrupts, later ones are only noted
     if progress is not None:
         progress.start()
     try:

@@ -30,6 +30,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from etswarm.bus import shutdown
+from etswarm.bus.shutdown import Terminated
 from etswarm.coordinator.processes import ProcessGroup
 
 MAX_COUNT = 1_000_000  # the agent limit's ceiling (ETSWARM_MAX_AGENTS)
@@ -141,14 +143,6 @@ class AgentGroup:
         self._group.end()
 
 
-class _Terminated(Exception):
-    """SIGTERM, ended like Ctrl-C but with its own status."""
-
-
-def _raise_terminated(signum: int, frame: object) -> None:
-    raise _Terminated
-
-
 def group_main(
     run_id: str, connect: str, timeout: float, spec: str | int, logs: Path, *,
     credentials: Path | None = None, rate: float = 50.0, say: Callable[[str], None] | None = None,
@@ -239,19 +233,20 @@ def _start_and_supervise(
             argv += ["--credentials", str(credentials / f"agent-{a}.json5")]
         argvs[a] = argv
     group = AgentGroup(logs) if say is None else AgentGroup(logs, say=say)
-    signal.signal(signal.SIGTERM, _raise_terminated)
+    shutdown.install()  # the first SIGINT/SIGTERM interrupts, later ones are only noted
     try:
-        group.start_all(argvs, rate)
-        return group.supervise()
-    except KeyboardInterrupt:
-        print(f"etswarm: interrupted: stopped the {len(group.procs)} agent processes", file=sys.stderr)
-        return 130
-    except _Terminated:
+        try:
+            group.start_all(argvs, rate)
+            return group.supervise()
+        finally:
+            shutdown.shielded(group.end, f"ending the agents' process group {group.pgid}")
+    except Terminated:
         n = len(group.procs)
         print(f"etswarm: terminated (SIGTERM): stopped the {n} agent processes", file=sys.stderr)
         return 128 + signal.SIGTERM
-    finally:
-        group.end()
+    except KeyboardInterrupt:
+        print(f"etswarm: interrupted: stopped the {len(group.procs)} agent processes", file=sys.stderr)
+        return 130
 
 
 def add_group_options(p: argparse.ArgumentParser) -> None:

@@ -19,6 +19,7 @@ from pathlib import Path
 from etswarm.bus.clock import ClockKind
 from etswarm.bus.keys import RunKeys, check_chunk
 from etswarm.bus.session import kind_of
+from etswarm.bus.shutdown import shielded
 from etswarm.bus.transport import Bus
 from etswarm.coordinator.lifecycle import Phase, RunCoordinator
 from etswarm.coordinator.processes import Pauses, ProcessGroup
@@ -303,9 +304,13 @@ def run_swarm(request: RunRequest, opts: RunOptions) -> Summary:
             raise RunFailed("processes did not exit after the stop: " + ", ".join(
                 n for n, p in group.procs.items() if p.poll() is None))  # fmt: skip
     finally:
-        pauses.cancel()
-        group.end()
-        bus.close()
+
+        def stop() -> None:  # idempotent: shielded may run it twice
+            pauses.cancel()
+            group.end()
+            bus.close()
+
+        shielded(stop, f"ending run {run_id}'s processes (process group {group.pgid})")
     links = links_of(topology, outcome)
     summary = build_summary(topology, request.clock, t_end, outcome.reports, links=links)
     report = outcome.recorder_report

@@ -29,6 +29,7 @@ from etswarm.bus.clock import Clock, SystemClock
 from etswarm.bus.keys import RunKeys
 from etswarm.bus.messages import BadMessage, FaultMsg, SummaryMsg
 from etswarm.bus.options import MAX_WAIT_S, add_member_options, error_line, in_range, member_of, wait_seconds
+from etswarm.bus.shutdown import shielded
 from etswarm.bus.transport import Bus
 from etswarm.bus.wire import State, decode_control
 from etswarm.recorder.decoding import DECODERS
@@ -211,7 +212,7 @@ def live_main(args: argparse.Namespace) -> int:
         print(error_line("live view:", exc), file=sys.stderr)
         return 2
     finally:
-        bus.close()
+        shielded(bus.close, "the live view's zenoh session")
     print(f"live view: {frames} frames served", file=sys.stderr)
     return 0
 

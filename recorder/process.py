@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from etswarm.bus.options import add_member_options, error_line, member_of
+from etswarm.bus.shutdown import shielded
 from etswarm.recorder.node import RecorderFailed, RecorderNode, RecorderSetupError
 
 
@@ -32,7 +33,7 @@ def record_main(run_id: str, connect: str, out: Path, timeout: float, credential
         print(error_line("recorder:", exc), file=sys.stderr)
         return 1
     finally:
-        bus.close()
+        shielded(bus.close, "the recorder's zenoh session")
     state = "verified" if verification["ok"] else "MISMATCH"
     print(
         f"recorder: {verification['recorded_broadcasts']} broadcasts recorded, "

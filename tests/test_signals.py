@@ -1,0 +1,39 @@
+"""Every exit bounded, whatever arrives when (issue 29, class 1), as users hit it: two Ctrl-Cs or
+SIGTERMs 0 to 50 ms apart while the run joins, steps or draws its figures, and GNU `timeout`
+around `run`. A few representative tries (bench/signals.py runs the sweep of 20 each): the
+launcher exits with its first signal's status, and no process, zombie or open port is left."""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+import pytest
+
+from tests.signals import signal_try, timeout_try
+
+pytestmark = [pytest.mark.processes, pytest.mark.slow]
+
+
+@pytest.mark.parametrize(
+    ("phase", "gap_ms", "sigs"),
+    [("join", 0.0, (signal.SIGINT, signal.SIGINT)), ("steps", 20.0, (signal.SIGTERM, signal.SIGTERM)),
+     ("steps", 1.0, (signal.SIGINT, signal.SIGTERM)), ("figures", 50.0, (signal.SIGINT, signal.SIGINT))],
+)  # fmt: skip
+def test_two_signals_end_the_run_and_leave_nothing(
+    phase: str, gap_ms: float, sigs: tuple[int, int], tmp_path: Path
+) -> None:
+    """The second signal lands in the clean-up of the first: still one bounded exit, nothing left."""
+    t = signal_try(phase, gap_ms, tmp_path / "out", sigs)
+    assert t.status is not None, f"still running {t.seconds:.0f} s after the signals: {t.stderr}"
+    assert t.status in (0, *(128 + s for s in sigs)), t.line() + "\n" + t.stderr  # 0: the run was over
+    assert not t.left and not t.port_open, t.line()
+    assert "Traceback" not in t.stderr, t.stderr
+
+
+def test_timeout_around_run_ends_it_and_leaves_nothing(tmp_path: Path) -> None:
+    """`timeout 5 etswarm run random-50`: timeout's 124 in bounded time, nothing left."""
+    t = timeout_try(5.0, tmp_path / "out")
+    assert t.status == 124, t.line() + "\n" + t.stderr
+    assert not t.left and not t.port_open, t.line()
+    assert "Traceback" not in t.stderr, t.stderr
