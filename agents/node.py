@@ -307,7 +307,10 @@ class AgentNode:
         elif self._coordinator_seen and self._started and self._driver.outlives_coordinator:
             self._coordinator_gone = True  # the run goes on to its horizon
         elif self._coordinator_seen:
-            raise CoordinatorLost(f"the coordinator of run '{self.keys.run_id}' left before the stop")
+            raise CoordinatorLost(
+                f"the coordinator of run '{self.keys.run_id}' left before the stop (its liveliness "
+                "token vanished: its process ended, or was stopped or cut off past the zenoh lease)"
+            )
 
     def _reported(self, report: AgentReport) -> None:
         """The driver has its final report (stop, horizon or crash): publish the summary."""

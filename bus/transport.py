@@ -234,6 +234,7 @@ class ZenohBus:
         # ``publish`` is the compiled one itself: no frame of this class per message sent
         self.publish: Callable[[str, bytes], None] = self._publishers.publish
         self._keep: list[object] = []  # declared entities live as long as the bus
+        self.close_error: str | None = None
 
     def _declare_publisher(self, key: str) -> zenoh.Publisher:
         z = self._zenoh
@@ -306,6 +307,11 @@ class ZenohBus:
         return sorted(found)
 
     def close(self) -> None:
+        """Close the session; zenoh's own error (``close operation timed out!`` when the router is
+        gone or stopped: zenoh bounds the close itself) is absorbed and kept in ``close_error``."""
         self._keep.clear()
         self._publishers.clear()
-        self.session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves close() untyped
+        try:
+            self.session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves close() untyped
+        except Exception as exc:  # zenoh.ZError: the process is leaving anyway; say why, not a traceback
+            self.close_error = str(exc).split(" at ", 1)[0]

@@ -45,6 +45,7 @@ from etswarm.bus.data import JSONObject
 from etswarm.bus.keys import RunKeys
 from etswarm.bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
 from etswarm.bus.transport import Bus
+from etswarm.coordinator import spec as run_spec
 from etswarm.coordinator.claims import Claims
 from etswarm.coordinator.guard import guard
 from etswarm.coordinator.request import RunRequest
@@ -160,6 +161,7 @@ class RunCoordinator:
         self.crashed: dict[str, float] = {}
         self.recorder_report: RecorderReport | None = None
         self.control = 0
+        self._beat = self.clock.monotonic()  # the main loop's last look (a stopped launcher's gap)
 
     # -- set-up --------------------------------------------------------------------------
     def serve(self) -> None:
@@ -199,6 +201,7 @@ class RunCoordinator:
             self._progress_at = started
             self._maybe_start()
         while not self.clock.wait(self._finished, 0.25):
+            self._beat = self.clock.monotonic()
             if self.watch is not None:
                 try:
                     self.watch()
@@ -232,9 +235,9 @@ class RunCoordinator:
                 step_walls=list(d.step_walls),
                 join_seconds=joined[0] - started,
                 start_seconds=events[0] - joined[0] if "events" in self.marks else None,
-                start_cpu_seconds=_cpu_between(joined, events) if "events" in self.marks else None,
+                start_cpu_seconds=run_spec.cpu_between(joined, events) if "events" in self.marks else None,
                 steps_seconds=stopped[0] - events[0],
-                steps_cpu_seconds=_cpu_between(events, stopped),
+                steps_cpu_seconds=run_spec.cpu_between(events, stopped),
                 crashed=dict(self.crashed),
             )
 
@@ -244,9 +247,10 @@ class RunCoordinator:
         return len(self._alive)
 
     def fail(self, exc: RunFailed) -> None:
-        """End the run with ``exc`` (the first failure wins)."""
+        """End the run with ``exc`` (the first failure wins), or with this process's own stop as
+        its cause if the watchdog missed its beats for half the lease (:func:`launcher_stopped`)."""
         if self._error is None:
-            self._error = exc
+            self._error = run_spec.launcher_stopped(self.clock.monotonic() - self._beat, LEASE_S, exc)
         self._finished.set()
 
     def progressed(self) -> None:
@@ -394,7 +398,3 @@ class RunCoordinator:
             return
         self._maybe_finish()
 
-
-def _cpu_between(a: tuple[float, float | None], b: tuple[float, float | None]) -> float | None:
-    """The swarm's CPU seconds between two marks (None without a probe)."""
-    return None if a[1] is None or b[1] is None else b[1] - a[1]

@@ -93,3 +93,23 @@ def config_document(spec: RunRequest, i: int, clock: str, speed: float) -> Confi
         "clock": clock,
         "speed": speed,
     }
+
+
+def cpu_between(a: tuple[float, float | None], b: tuple[float, float | None]) -> float | None:
+    """The swarm's CPU seconds between two marks (None without a probe)."""
+    return None if a[1] is None or b[1] is None else b[1] - a[1]
+
+
+def launcher_stopped(frozen: float, lease: float, exc: RunFailed) -> RunFailed:
+    """``exc``, or, if this process went ``frozen`` seconds without its watchdog's beat (more than
+    half the zenoh ``lease``: SIGSTOP, a frozen machine), that as the cause: the members that
+    then lost their router and coordinator are its consequence, not the agents' fault."""
+    if frozen <= lease / 2:
+        return exc
+    import os
+
+    return RunFailed(
+        f"this launcher (the coordinator and its router, pid {os.getpid()}) was stopped or starved "
+        f"for {frozen:.0f} s (SIGSTOP? past half the zenoh lease of {lease:g} s), and the run's "
+        f"members lost it: {exc}"
+    )
