@@ -8,8 +8,9 @@ Rules:
    inside the ``finally`` that ends the processes and closes the zenoh session.
 2. Clean-up runs shielded (:func:`shielded`): both signals noted while it runs (a first signal
    that comes during a normal clean-up is raised once it is done), an interruption that landed
-   before the shield went up runs the clean-up again (it is idempotent), and a last-resort timer
-   ends the process (``os._exit``) after a bound, with one line saying what would not stop.
+   before the shield went up runs the clean-up again (it is idempotent), and a last-resort alarm
+   ends the process (``os._exit``) after a bound, with one line saying what would not stop
+   (SIGALRM, and faulthandler's C watchdog behind it: no Python thread).
 3. At the very end (:func:`leave`), threads that zenoh left behind (its non-daemon handler threads
    of a session that could not close) never keep the interpreter alive: after a bound, one line
    names them and the process exits with its status. Both signals are ignored from there on
@@ -20,6 +21,7 @@ Handlers are installed from the main thread (Python runs them there); elsewhere 
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -81,12 +83,33 @@ def exit_status(signum: int) -> None:
     raise SystemExit(128 + signum)
 
 
-def _hard_exit(what: str, status: int) -> None:
-    line = f"etswarm: error: {what} did not stop within the bound; exiting anyway\n"
-    try:
-        os.write(2, line.encode("utf-8", "replace"))
-    finally:
-        os._exit(status)
+def _arm(what: str, status: int, bound: float) -> Callable[[], None]:
+    """The last resort of rule 2, without a Python thread: SIGALRM after ``bound`` seconds writes
+    the one line and ends the process; should the main thread be stuck in C code and never run
+    that handler, faulthandler's own C thread ends it 5 s later (its traceback in the line's
+    place). Returns the disarm."""
+    main = threading.current_thread() is threading.main_thread()
+    text = f"etswarm: error: {what} did not stop within {bound:g} s; exiting anyway\n"
+    line = text.encode("utf-8", "replace")
+
+    def alarm(signum: int, frame: object) -> None:
+        try:
+            os.write(2, line)
+        finally:
+            os._exit(status)
+
+    before = signal.signal(signal.SIGALRM, alarm) if main else None
+    if main:
+        signal.setitimer(signal.ITIMER_REAL, bound)
+    faulthandler.dump_traceback_later(bound + 5.0, exit=True)
+
+    def disarm() -> None:
+        faulthandler.cancel_dump_traceback_later()
+        if main:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, before if before is not None else signal.SIG_DFL)
+
+    return disarm
 
 
 def shielded(cleanup: Callable[[], Any], what: str, bound: float = CLEANUP_BOUND_S, status: int = 1) -> None:
@@ -97,9 +120,7 @@ def shielded(cleanup: Callable[[], Any], what: str, bound: float = CLEANUP_BOUND
     main = threading.current_thread() is threading.main_thread()
     before = [signal.getsignal(sig) for sig in SIGNALS] if main else []
     in_flight = sys.exc_info()[1] is not None
-    timer = threading.Timer(bound, _hard_exit, args=(what, status))
-    timer.daemon = True
-    timer.start()
+    disarm = _arm(what, status, bound)
     already = len(_noted)
     try:
         for _ in range(3):  # an interruption before _quiet() ran; after it none can come
@@ -110,7 +131,7 @@ def shielded(cleanup: Callable[[], Any], what: str, bound: float = CLEANUP_BOUND
             except KeyboardInterrupt:
                 in_flight = True
     finally:
-        timer.cancel()
+        disarm()
         if main:
             for sig, handler in zip(SIGNALS, before, strict=True):
                 if handler not in (None, _note):

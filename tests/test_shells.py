@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from pathlib import Path
@@ -89,10 +90,16 @@ def test_a_recorder_whose_coordinator_vanishes_closes_its_file_and_says_so(tmp_p
     assert not read_recording(tmp_path / "rec.mcap").truncated  # closed properly: it has a footer
 
 
-def test_a_full_disk_under_the_recording_fails_the_run_naming_the_disk_and_the_file() -> None:
-    """Recording onto /dev/full (ENOSPC): the run fails with 'No space left on device' and the path."""
+def test_a_full_disk_under_the_recording_fails_the_run_naming_the_disk_and_the_file(tmp_path: Path) -> None:
+    """Recording onto a full file system (a real 64 KiB tmpfs, filled; a device such as /dev/full is
+    refused as no regular file): the run fails with 'No space left on device' and the path."""
     from etswarm.recorder.node import RecorderFailed
     from tests.swarm_threads import run_in_threads
+    from tests.test_integrity_files_support import tmpfs
 
-    with pytest.raises(RecorderFailed, match=r"cannot write /dev/full: No space left on device"):
-        run_in_threads(PAPER, initial_states(PAPER, 0), 1.0, Path("/dev/full"))
+    with tmpfs(tmp_path / "full", "size=64k") as full:
+        with (full / "filler").open("wb") as f, contextlib.suppress(OSError):
+            f.write(b"\0" * (64 << 10))
+        path = full / "r.mcap"
+        with pytest.raises(RecorderFailed, match=rf"cannot write {path}: No space left on device"):
+            run_in_threads(PAPER, initial_states(PAPER, 0), 1.0, path)

@@ -12,9 +12,10 @@ import pytest
 
 from tests.signals import signal_try, timeout_try
 
-pytestmark = [pytest.mark.processes, pytest.mark.slow]
+pytestmark = pytest.mark.processes
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("phase", "gap_ms", "sigs"),
     [("join", 0.0, (signal.SIGINT, signal.SIGINT)), ("steps", 20.0, (signal.SIGTERM, signal.SIGTERM)),
@@ -31,9 +32,24 @@ def test_two_signals_end_the_run_and_leave_nothing(
     assert "Traceback" not in t.stderr, t.stderr
 
 
+@pytest.mark.slow
 def test_timeout_around_run_ends_it_and_leaves_nothing(tmp_path: Path) -> None:
     """`timeout 5 etswarm run random-50`: timeout's 124 in bounded time, nothing left."""
     t = timeout_try(5.0, tmp_path / "out")
     assert t.status == 124, t.line() + "\n" + t.stderr
     assert not t.left and not t.port_open, t.line()
     assert "Traceback" not in t.stderr, t.stderr
+
+
+@pytest.mark.parametrize("stuck", ["time.sleep(60)", "threading.Event().wait()"])
+def test_a_clean_up_that_never_ends_is_ended_after_its_bound_with_one_line(stuck: str) -> None:
+    """The last resort: a shielded clean-up still running after its bound ends the process with
+    the status given and one line naming what did not stop (no Python thread needed)."""
+    import subprocess
+    import sys
+
+    code = ("import threading, time; from etswarm.bus.shutdown import shielded; "
+            f"shielded(lambda: {stuck}, 'the stuck part', bound=1.0, status=7)")  # fmt: skip
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 7
+    assert proc.stderr == "etswarm: error: the stuck part did not stop within 1 s; exiting anyway\n"
