@@ -2,8 +2,8 @@
 
 This is what the coordinator hands each agent (in-process, or over the config queryable):
 its neighbours with the signed weights A_ij, its input edges B_il with the values w_l, its
-gain and the protocol. The agent core derives everything else from it, so the in-process and
-the distributed agents compute with the very same floats. Plain tuples of floats: an agent
+gain, the protocol and the triggering law. The agent core derives everything else from it, so
+the in-process and the distributed agents compute with the very same floats. Plain tuples of floats: an agent
 process needs no numpy.
 """
 
@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, NamedTuple, TypedDict
 
+from etswarm.topology.laws import DYNAMIC, LawSpec, law_from_document
 from etswarm.topology.protocol import Protocol
 
 if TYPE_CHECKING:
@@ -47,6 +48,7 @@ class ConfigDict(TypedDict):
     gain: float
     protocol: ProtocolDict
     t_end: float
+    law: dict[str, Any]
 
 
 def _matrix(rows: Any, d: int) -> Matrix:
@@ -79,6 +81,8 @@ class AgentConfig(NamedTuple):
     input_signs : tuple of int, length m_i
     input_values : tuple of m_i vectors (length d)
         w_l for each input edge.
+    law : LawSpec
+        The triggering law and its parameters (:mod:`etswarm.topology.laws`).
     """
 
     agent: str
@@ -92,6 +96,7 @@ class AgentConfig(NamedTuple):
     gain: float
     protocol: Protocol
     t_end: float
+    law: LawSpec = DYNAMIC
 
     def to_dict(self) -> ConfigDict:
         """Plain data (lists and floats), exact under msgpack or JSON round trips."""
@@ -116,6 +121,7 @@ class AgentConfig(NamedTuple):
                 "gain": p.gain,
             },
             "t_end": self.t_end,
+            "law": self.law.as_dict(),
         }
 
     @classmethod
@@ -144,6 +150,7 @@ class AgentConfig(NamedTuple):
             gain=float(data["gain"]),
             protocol=Protocol(**data["protocol"]),
             t_end=float(data["t_end"]),
+            law=law_from_document(data["law"], "config law"),
         )
 
 
@@ -184,4 +191,5 @@ def _config(
         gain=float(topology.gains[i]),
         protocol=topology.protocol,
         t_end=float(topology.horizon if t_end is None else t_end),
+        law=topology.law,
     )

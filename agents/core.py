@@ -29,7 +29,9 @@ Rules (the core enforces them; the shells only move bytes and clocks):
    (a crash is a finish at the crash time).
 8. ``since_saturation`` holds ``(t, x, s)`` at every input change since the agent's input was
    last saturated: enough to give its state exactly at any time from its own ``saturated_until``
-   on (:func:`etswarm.agents.report.state_at`), hence at T_sf, for the gauge drift.
+   on (:func:`etswarm.agents.report.state_at`), hence at T_sf, for the gauge drift. The core
+   keeps them as C doubles (56 bytes a point at d = 3, against 384 as tuples of floats): a long
+   run, or one whose inter-event times collapse, holds a few million of them.
 9. ``restart_psi`` is for clocks that can fire late (real time): the paper's Lemma keeps
    psi > 0 only while every trigger fires on time; an agent that woke late (a paused process)
    can find psi <= 0 after its broadcast, when F(0) = -theta g - psi >= 0 would make it fire
@@ -42,6 +44,7 @@ Rules (the core enforces them; the shells only move bytes and clocks):
 from __future__ import annotations
 
 import math
+from array import array
 from collections.abc import Iterable
 from typing import Final
 
@@ -49,8 +52,8 @@ from etswarm.agents.acceptance import state_acceptable
 from etswarm.agents.config import AgentConfig, Vector
 from etswarm.agents.laws.base import TriggerLaw
 from etswarm.agents.laws.registry import make_law
-from etswarm.agents.report import AgentReport, FlowPoint
-from etswarm.agents.vectors import InputRows, dot, flow, matvec, saturate
+from etswarm.agents.report import AgentReport, FlowPoint, flow_points
+from etswarm.agents.vectors import InputRows, dot, float_vector, flow, matvec, saturate
 
 TracePoint = tuple[float, Vector, Vector]  # (t, x, u_hat) at an input change
 
@@ -97,30 +100,21 @@ class _Neighbour:
         self.applied = 0  # copies applied from it
 
 
-def _float_vector(values: Iterable[float]) -> Vector | None:
-    """``values`` as a tuple of floats, or None."""
-    if type(values) is tuple and all(type(v) is float for v in values):
-        return values  # already one (every clock passes a broadcast's own tuple): no copy
-    try:
-        return tuple(map(float, values))
-    except (TypeError, ValueError):
-        return None
-
-
 class AgentCore:
     """The state machine of one agent (rules at the top of this module).
 
-    Pass ``trace=[]`` to collect ``(t, x, u_hat)`` at every input change (for the figures).
+    Pass ``trace=True`` to collect ``(t, x, u_hat)`` at every input change (for the figures),
+    kept as C doubles like ``since_saturation`` and read as a list from :attr:`trace`.
     A plain class, not a dataclass: the compiled kernel builds a thousand per run, and a
     dataclass's generated ``__init__`` runs as interpreted Python.
     """
 
     def __init__(
-        self, config: AgentConfig, max_silence: float | None = None, trace: list[TracePoint] | None = None
+        self, config: AgentConfig, max_silence: float | None = None, trace: bool = False
     ) -> None:
         self.config = config
         self.max_silence = max_silence
-        self.trace = trace
+        self._trace: array[float] | None = array("d") if trace else None  # each [t, *x, *u_hat]
         self.t_ref = 0.0
         self.seq = 0
         self.rejected = 0
@@ -128,7 +122,7 @@ class AgentCore:
         self.keepalives = 0
         self.psi_restarts = 0
         self.trigger_times: list[float] = []
-        self.since_saturation: list[FlowPoint] = []
+        self._flow: array[float] = array("d")  # since_saturation's points, each [t, *x, *s] (rule 8)
         self.saturated_until = 0.0
         self._started = False
         self._running = False
@@ -210,6 +204,16 @@ class AgentCore:
         return bound
 
     @property
+    def since_saturation(self) -> list[FlowPoint]:
+        """``(t, x, s)`` at every input change since the input was last saturated (rule 8)."""
+        return flow_points(self._flow, self._d)
+
+    @property
+    def trace(self) -> list[TracePoint] | None:
+        """``(t, x, u_hat)`` at every input change, when traced; None otherwise."""
+        return None if self._trace is None else flow_points(self._trace, self._d)
+
+    @property
     def psi(self) -> float | None:
         """The law's internal variable now (psi of the dynamic law), or None for a law without one."""
         return self.law.internal()
@@ -231,7 +235,7 @@ class AgentCore:
         """Take x(0) and return the broadcast at t = 0 (rule 1)."""
         if self._started:
             raise ProtocolViolation(f"agent {self.agent}: started twice")
-        values = _float_vector(x0)
+        values = float_vector(x0)
         d = self.config.dimension
         if values is None or not state_acceptable(1, values, d, 0):
             raise ProtocolViolation(f"agent {self.agent}: x0 must be {self.config.dimension} finite floats")
@@ -250,7 +254,7 @@ class AgentCore:
         self._require_started()
         nb = self._nb.get(sender)
         d = self._d
-        values = _float_vector(x_hat) if nb is not None else None
+        values = float_vector(x_hat) if nb is not None else None
         if nb is None or values is None or not state_acceptable(seq, values, d, nb.seq):
             self.rejected += 1
             return False
@@ -314,7 +318,7 @@ class AgentCore:
             keepalives=self.keepalives,
             psi_restarts=self.psi_restarts,
             finished_at=t,
-            since_saturation=list(self.since_saturation),
+            since_saturation=self.since_saturation,
         )
 
     # -- internals -----------------------------------------------------------------------
@@ -363,12 +367,18 @@ class AgentCore:
         self.u_hat = tuple(u)
         self._s = tuple(s)
         if not self._saturated:
-            self.since_saturation.append((t, self.x, self._s))
-        elif self.since_saturation:
-            self.since_saturation.clear()  # its end, a later input change, starts the record
+            flow_record = self._flow
+            flow_record.append(t)
+            flow_record.extend(self.x)
+            flow_record.extend(self._s)
+        elif len(self._flow):
+            del self._flow[:]  # its end, a later input change, starts the record
         self._start_interval(t)
-        if self.trace is not None:
-            self.trace.append((t, self.x, self.u_hat))
+        trace = self._trace
+        if trace is not None:
+            trace.append(t)
+            trace.extend(self.x)
+            trace.extend(self.u_hat)
         self._plan_from = t  # the plan is due; see next_event_time
 
     def _start_interval(self, t: float) -> None:

@@ -22,6 +22,10 @@ and ``tau`` the time since the last such event everything is explicit:
 
 The event time returned is a float ``t`` with ``F(t - t_ref) > 0`` and ``F`` not positive at
 the float just below ``t``: exact to floating point.
+
+The search serves every law whose trigger function has this shape (``F''`` never decreasing, so
+concave then convex: the static law's quadratic, the time-dependent threshold's quadratic minus
+exponentials): it asks only for :class:`TriggerFunction`'s five methods.
 """
 
 from __future__ import annotations
@@ -62,8 +66,38 @@ def sat(u: FloatArray, level: float) -> FloatArray:
     return np.clip(u, -level, level)
 
 
-class Interval:
-    """The trigger function of one agent over one inter-event interval.
+class TriggerFunction:
+    """A law's trigger function F on one interval, as :func:`trigger_time` searches it.
+
+    ``F'' `` must never decrease (F concave, then convex): F then has at most three roots, and the
+    pieces between the zero of F'' and the zeros of F' are monotone and convex or concave.
+    """
+
+    __slots__ = ()
+
+    def trigger(self, tau: float) -> float:
+        """``F(tau)``; the agent fires once F > 0."""
+        raise NotImplementedError
+
+    def trigger_derivatives(self, tau: float) -> tuple[float, float, float]:
+        """``(F, F', F'')`` at ``tau``."""
+        raise NotImplementedError
+
+    def at_zero(self) -> tuple[float, float, float]:
+        """``(F, F', F'')`` at ``tau = 0``, F exactly ``trigger(0.0)``."""
+        raise NotImplementedError
+
+    def trigger_slope(self, tau: float) -> tuple[float, float]:
+        """``(F, F')`` at ``tau``."""
+        raise NotImplementedError
+
+    def inflection(self, f2_0: float | None = None) -> float | None:
+        """The zero of F'' (``f2_0`` is F''(0) when the caller has it), or None if it has none."""
+        raise NotImplementedError
+
+
+class Interval(TriggerFunction):
+    """The trigger function of one agent over one inter-event interval (eqs. 9-10).
 
     Parameters
     ----------
@@ -182,7 +216,7 @@ def _quadratic_step(f: float, d: float, dd: float) -> float | None:
 
 
 def _halley(
-    iv: Interval, lo: float, hi: float, x: float, known: tuple[float, float, float] | None = None
+    iv: TriggerFunction, lo: float, hi: float, x: float, known: tuple[float, float, float] | None = None
 ) -> float:
     """A zero of F in [lo, hi] (F(lo) <= 0 < F(hi)) by Halley's method kept inside the bracket.
 
@@ -207,7 +241,7 @@ def _halley(
     return hi
 
 
-def _slope_zero(iv: Interval, lo: float, hi: float) -> float:
+def _slope_zero(iv: TriggerFunction, lo: float, hi: float) -> float:
     """The zero of F' in (lo, hi) on a concave piece: F'(lo) > 0 > F'(hi), F' decreasing."""
     for _ in range(200):
         mid = 0.5 * (lo + hi)
@@ -220,7 +254,7 @@ def _slope_zero(iv: Interval, lo: float, hi: float) -> float:
     return 0.5 * (lo + hi)
 
 
-def _crossing(iv: Interval, horizon: float) -> float | None:
+def _crossing(iv: TriggerFunction, horizon: float) -> float | None:
     """tau within a few ulps of the first upward crossing of F in [0, horizon], or None."""
     f_lo, d_lo, dd_lo = iv.at_zero()
     if f_lo > 0.0:
@@ -257,7 +291,7 @@ def _crossing(iv: Interval, horizon: float) -> float | None:
     return None
 
 
-def first_crossing(iv: Interval, horizon: float) -> float | None:
+def first_crossing(iv: TriggerFunction, horizon: float) -> float | None:
     """The first tau in ``[0, horizon]`` at which F becomes positive, or None.
 
     Returns 0.0 when ``F(0) > 0`` (a neighbour's broadcast can cause this). A tangency
@@ -270,7 +304,7 @@ def first_crossing(iv: Interval, horizon: float) -> float | None:
     return tau if tau <= horizon else None
 
 
-def trigger_time(iv: Interval, t_ref: float, t_end: float) -> float | None:
+def trigger_time(iv: TriggerFunction, t_ref: float, t_end: float) -> float | None:
     """The absolute event time: the first float t > t_ref with F(t - t_ref) > 0, or None.
 
     Exact to floating point: F is positive at the returned t and not positive at the float
@@ -292,12 +326,12 @@ _nextafter: Final = math.nextafter
 _INF: Final = math.inf
 
 
-def _positive(iv: Interval, t_ref: float, u: float) -> bool:
+def _positive(iv: TriggerFunction, t_ref: float, u: float) -> bool:
     """Whether F is positive at absolute time ``u`` (a function, not a closure: called natively)."""
     return iv.trigger(u - t_ref) > 0.0
 
 
-def _settle(iv: Interval, t_ref: float, t: float, t_end: float) -> float:
+def _settle(iv: TriggerFunction, t_ref: float, t: float, t_end: float) -> float:
     """The float boundary near ``t``: F > 0 at the result, not at the float below it.
 
     Usually one or two evaluations (the estimate is within an ulp or two); otherwise the

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import bisect
 import itertools
+from array import array
 from typing import ClassVar
 
 from etswarm.agents.config import Vector
@@ -69,3 +70,12 @@ def state_at(report: AgentReport, t: float) -> list[float]:
     t_k, x, s = points[max(k, 0)]
     tau = t - t_k
     return [xv + sv * tau for xv, sv in zip(x, s, strict=True)] if tau > 0.0 else list(x)
+
+
+def flow_points(record: array[float], d: int) -> list[tuple[float, Vector, Vector]]:
+    """A record of ``[t, *v, *w]`` rows as ``(t, v, w)`` tuples."""
+    width = 1 + 2 * d
+    return [
+        (record[k], tuple(record[k + 1 : k + 1 + d]), tuple(record[k + 1 + d : k + width]))
+        for k in range(0, len(record), width)
+    ]

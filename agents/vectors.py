@@ -8,6 +8,8 @@ as an index loop on tuples and lists (not sequences) so that the compiled kernel
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 Vector = tuple[float, ...]
 Matrix = tuple[Vector, ...]
 
@@ -98,3 +100,13 @@ class InputRows:
                 row.append(acc)
             degree.append(tuple(row))
         return tuple(degree)
+
+
+def float_vector(values: Iterable[float]) -> Vector | None:
+    """``values`` as a tuple of floats, or None."""
+    if type(values) is tuple and all(type(v) is float for v in values):
+        return values  # already one (every clock passes a broadcast's own tuple): no copy
+    try:
+        return tuple(map(float, values))
+    except (TypeError, ValueError):
+        return None

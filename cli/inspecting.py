@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from etswarm.bus.data import JSONObject
+from etswarm.topology.laws import law_from_document, law_text
 
 if TYPE_CHECKING:
     from etswarm.coordinator.summary import LinkRow
@@ -165,6 +166,7 @@ def inspect_info(rec: Recording, path: Path) -> tuple[JSONObject, list[str]]:
         "run_id": rec.run["run_id"],
         "topology": rec.run["topology"].get("name"),
         "clock": rec.run["clock"],
+        "law": law_from_document(rec.run.get("law")).as_dict(),  # checked on reading (mcap_checks)
         "t_end": rec.run["t_end"],
         "messages": sum(rec.topic_counts.values()),
         "topics": dict(sorted(rec.topic_counts.items())),
@@ -220,6 +222,7 @@ def _header(info: JSONObject) -> list[str]:
         f"{info['messages']} messages on {len(info['topics'])} topics, {complete}",
         f"run:         {info['run_id']}: {info['topology']}, {len(info['broadcasts'])} agents, "
         f"{info['clock']} clock, t_end {info['t_end']:g}, security {info['security']}",
+        f"law:         {law_text(info['law'])}",
     ]
     w0, w1 = info["wall_start_ns"], info["wall_end_ns"]
     if info["stable_topics"] and info["sim_start_s"] is not None:

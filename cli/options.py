@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 from etswarm.bus.clock import ClockKind
 from etswarm.bus.options import in_range, seed
 from etswarm.topology.errors import TopologyError
+from etswarm.topology.laws import LawError, LawSpec, parse_law
 from etswarm.topology.limits import MAX_DIMENSION
 
 if TYPE_CHECKING:
@@ -87,11 +88,28 @@ def add_topology(p: argparse.ArgumentParser) -> None:
     for name in _PROTOCOL:
         g.add_argument(f"--{name}", type=float, metavar="X", help=f"{name} of every agent")
     g.add_argument("--gain", choices=("paper", "local"), help="gain rule: paper (default) or local")
+    p.add_argument(
+        "--law", type=law_option, metavar="SPEC",
+        help="the triggering law: dynamic (the paper's, default), static, threshold:c0=C0,c1=C1,alpha=A, "
+        "periodic:h=H or petc:h=H (default: the topology's law: section)",
+    )  # fmt: skip
 
 
-def overrides(args: argparse.Namespace) -> dict[str, float | str | None]:
-    """The protocol overrides and ``--t-end`` (the run's horizon, checked as the topology's)."""
-    out: dict[str, float | str | None] = {k: getattr(args, k) for k in (*_PROTOCOL, "gain")}
+def law_option(text: str) -> LawSpec:
+    """An argparse type: ``--law SPEC`` checked (:func:`etswarm.topology.laws.parse_law`)."""
+    try:
+        return parse_law(text)
+    except LawError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--law ")) from None
+
+
+def overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The protocol overrides, ``--law`` (the ``law:`` section it replaces) and ``--t-end`` (the
+    run's horizon, checked as the topology's)."""
+    out: dict[str, Any] = {k: getattr(args, k) for k in (*_PROTOCOL, "gain")}
+    law = getattr(args, "law", None)
+    if law is not None:
+        out["law"] = law.as_dict()
     if getattr(args, "t_end", None) is not None:
         out["horizon"] = args.t_end
     return out

@@ -12,6 +12,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from etswarm.topology.laws import LawError, law_from_document, law_text, zeno_free
+
 if TYPE_CHECKING:
     from rich.console import Console
 
@@ -45,6 +47,9 @@ def print_check(rep: CheckReport) -> None:
     print(f"gains ({symbol}, rule {rep['gain_rule']}):")
     for a, g in rep["gains"].items():
         print(f"  agent {a:>4}: {g:.6g}")
+    law = rep["law"]
+    print(f"law {law_text(law)}: fire when {law['rule']}")
+    print(f"  conditions: {law['conditions']}: hold; {law['zeno']}")
 
 
 def print_summary(
@@ -71,14 +76,24 @@ def print_run(summary: Summary, verbose: bool = False) -> None:
     """The run's summary; past :data:`SMALL` agents, the broadcasts as statistics (``verbose``:
     a table of every agent first)."""
     print(f"{summary['topology']} on the {summary['clock']} clock to t = {summary['t_end']:g}")
+    print(f"law: {law_text(summary.get('law') or {'kind': 'dynamic'})}")
     if verbose:
         print_agents(summary)
     for line in broadcast_lines(summary, verbose):
         print(line)
     mins = [v for v in summary["min_inter_event"].values() if v is not None]
     if mins:
-        print(f"shortest inter-event time: {min(mins):.6g} s (Zeno-free)")
+        proven = " (Zeno-free)" if _proven_zeno_free(summary.get("law")) else ""
+        print(f"shortest inter-event time: {min(mins):.6g} s{proven}")
     print(f"T_sf = {summary['t_sf']:.6g}; consensus error at t_end = {summary['consensus_error']:.3g}")
+
+
+def _proven_zeno_free(law: object) -> bool:
+    """Whether the law of a summary is Zeno-free by proof or by construction (no law: the paper's)."""
+    try:
+        return zeno_free(law_from_document(law))
+    except LawError:
+        return False
 
 
 def broadcast_stats(counts: dict[str, int]) -> tuple[int, float, int, list[tuple[str, int]]]:

@@ -8,7 +8,7 @@ from typing import Any
 from etswarm.bus.clock import ClockKind
 from etswarm.cli.files import Staging, check_out_dir, clear_run, stage_run_outputs
 from etswarm.cli.options import (
-    UsageError,
+    Failed,
     add_faults,
     add_force,
     add_initial_state,
@@ -44,8 +44,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     check_out_dir(args.out, runs=True, force=args.force)
     try:
         result = simulate_request(request, trace=args.out is not None)
-    except EventBudgetExceeded as exc:
-        raise UsageError(f"{topology.name}: {exc}") from None
+    except EventBudgetExceeded as exc:  # a ZenoBudget: the law, the agent, the time (exit 1)
+        raise Failed(f"{topology.name}: {exc}") from None
     summary = build_summary(topology, ClockKind.EXACT, result.t_end, result.reports, links=result.links)
     print_summary(summary, as_json=args.json, verbose=args.verbose, faults=faults_shown(request))
     if args.out is not None:

@@ -171,6 +171,7 @@ def make_run_document(
         "faults": plan_document(faults),
         "security": security,
         "max_silence": max_silence,
+        "law": topology.law.as_dict(),
     }
 
 

@@ -5,7 +5,7 @@ serves (:class:`RunDocument`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, TypedDict
+from typing import TYPE_CHECKING, Any, TypedDict
 
 from etswarm.bus.clock import ClockKind
 from etswarm.coordinator.sequencer import MAX_EVENTS
@@ -30,6 +30,7 @@ class RunDocument(TypedDict):
     faults: PlanDocument | None
     security: str
     max_silence: float | None
+    law: dict[str, Any]  # {"kind": ..., <params>} (etswarm.topology.laws; also in the topology's law:)
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ Rules:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Final, NamedTuple
 
@@ -90,6 +91,7 @@ class Sequencer:
         self.awaiting: dict[int, Tag] = dict.fromkeys(range(n), START_TAG)
         self.events = 0
         self.grants = 0  # firings given (the initial broadcasts are not grants)
+        self.t_over = math.nan  # the time of the event past the budget (rule 5)
 
     def answer(self, agent: int, tag: Tag, plan: Plan | None) -> bool:
         """Take ``agent``'s answer ``tag`` with its fresh plan (rules 1, 3); False if not due."""
@@ -149,6 +151,10 @@ class Sequencer:
             self.awaiting = {j: tag for j in self.replanners(agent)}
             return _new_tuple(Event, (t, FIRE, agent, -1, q))
 
+    def broadcasts(self) -> list[int]:
+        """Each agent's broadcasts so far, the initial one included (who fired most, at a budget)."""
+        return list(self._seq)
+
     def replanners(self, agent: int) -> tuple[int, ...]:
         """The agents that answer a firing of ``agent``: itself, then its live neighbours."""
         if self._answering:
@@ -160,6 +166,7 @@ class Sequencer:
     def _count(self, t: float) -> None:
         """One more event given (rule 5)."""
         if self.events >= self.max_events:
+            self.t_over = t
             raise EventBudgetExceeded(
                 f"more than {self.max_events} events before t = {self.t_end:g} (the run had reached "
                 f"t = {t:.6g}); raise --max-events if the network really needs them"

@@ -13,8 +13,9 @@ from etswarm.agents.core import AgentCore, Broadcast, TracePoint
 from etswarm.agents.report import AgentReport
 from etswarm.agents.runtime import AgentRuntime, CopyOutcome
 from etswarm.bus.plan import Cause, EventKind, Tag
-from etswarm.coordinator.sequencer import MAX_EVENTS, Sequencer
+from etswarm.coordinator.sequencer import MAX_EVENTS, EventBudgetExceeded, Sequencer
 from etswarm.coordinator.summary import LinkRow
+from etswarm.coordinator.zeno import zeno_budget
 from etswarm.faults.inbox import Fates
 from etswarm.topology.model import FloatArray, Topology
 
@@ -99,7 +100,9 @@ def simulate(
     max_silence : float, optional
         Keepalive: an agent also broadcasts when it has not for this long.
     max_events : int
-        The event budget (:class:`etswarm.coordinator.sequencer.EventBudgetExceeded` past it).
+        The event budget: past it :class:`etswarm.coordinator.zeno.ZenoBudget` (an
+        ``EventBudgetExceeded``) names the law, the busiest agent and where its inter-event
+        times collapsed.
     """
     horizon = topology.horizon if t_end is None else float(t_end)
     # The run makes no reference cycles (refcounting frees all it drops), and with a thousand
@@ -126,7 +129,7 @@ def _run(
     n = topology.n
     index = {a: i for i, a in enumerate(topology.agents)}
     cores = [
-        AgentCore(config, max_silence=max_silence, trace=[] if trace else None)
+        AgentCore(config, max_silence=max_silence, trace=trace)
         for config in agent_configs(topology, horizon)
     ]
     runtimes = [AgentRuntime(core, index, faults) for core in cores]
@@ -144,31 +147,37 @@ def _run(
     for i, rt in enumerate(runtimes):
         rt.core.begin()
         sequencer.answer(i, sequencer.awaiting[i], rt.plan())
-    while (ev := sequencer.next_event()) is not None:
-        i = ev.agent
-        rt = runtimes[i]
-        if ev.kind == _CRASH:
-            reports[i] = rt.crash(ev.t)
-            sequencer.answer(i, Tag(Cause.CRASH, i, 0), None)
-        elif ev.kind == _DELIVER:
-            copy, outcome = rt.deliver()
-            row = (copy.t_apply, rt.agent, copy.sender, copy.seq)
-            (result.stale if outcome == CopyOutcome.STALE else result.delayed_applied).append(row)
-            sequencer.answer(i, sequencer.awaiting[i], rt.plan())
-        else:
-            b = rt.fire(ev.t)
-            log.append(b)
-            awaiting = sequencer.awaiting
-            for j in nbrs[i]:
-                if j not in awaiting:
-                    continue  # crashed
-                if faults is None:  # every copy applied at once: straight to the core
-                    cores[j].receive(b.t, b.agent, b.seq, b.x_hat)
-                else:
-                    runtimes[j].on_copy(b.t, b.agent, b.seq, b.t, b.x_hat)
-            tag = awaiting[i]
-            for j in list(awaiting):
-                sequencer.answer(j, tag, runtimes[j].plan())
+    try:
+        while (ev := sequencer.next_event()) is not None:
+            i = ev.agent
+            rt = runtimes[i]
+            if ev.kind == _CRASH:
+                reports[i] = rt.crash(ev.t)
+                sequencer.answer(i, Tag(Cause.CRASH, i, 0), None)
+            elif ev.kind == _DELIVER:
+                copy, outcome = rt.deliver()
+                row = (copy.t_apply, rt.agent, copy.sender, copy.seq)
+                (result.stale if outcome == CopyOutcome.STALE else result.delayed_applied).append(row)
+                sequencer.answer(i, sequencer.awaiting[i], rt.plan())
+            else:
+                b = rt.fire(ev.t)
+                log.append(b)
+                awaiting = sequencer.awaiting
+                for j in nbrs[i]:
+                    if j not in awaiting:
+                        continue  # crashed
+                    if faults is None:  # every copy applied at once: straight to the core
+                        cores[j].receive(b.t, b.agent, b.seq, b.x_hat)
+                    else:
+                        runtimes[j].on_copy(b.t, b.agent, b.seq, b.t, b.x_hat)
+                tag = awaiting[i]
+                for j in list(awaiting):
+                    sequencer.answer(j, tag, runtimes[j].plan())
+    except EventBudgetExceeded:
+        times = [core.trigger_times for core in cores]
+        raise zeno_budget(
+            topology.law.text(), max_events, horizon, sequencer.t_over, topology.agents, times
+        ) from None
     for i, rt in enumerate(runtimes):
         if reports[i] is None:
             reports[i] = rt.core.finish(horizon)

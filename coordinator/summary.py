@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import NotRequired, TypedDict
+from typing import Any, NotRequired, TypedDict
 
 import numpy as np
 
@@ -62,6 +62,7 @@ class Summary(TypedDict):
 
     topology: str
     clock: str
+    law: dict[str, Any]  # {"kind": ..., <params>}: the triggering law (etswarm.topology.laws)
     t_end: float
     agents: list[str]
     broadcasts: dict[str, int]
@@ -176,6 +177,7 @@ def build_summary(
     summary: Summary = {
         "topology": topology.name,
         "clock": clock,
+        "law": topology.law.as_dict(),
         "t_end": t_end,
         "agents": agents,
         "broadcasts": {r.agent: r.broadcasts for r in ordered},

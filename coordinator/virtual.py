@@ -26,6 +26,7 @@ from etswarm.coordinator.lifecycle import Phase, RunCoordinator
 from etswarm.coordinator.request import RunRequest
 from etswarm.coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
 from etswarm.coordinator.spec import RunFailed, crashes_of
+from etswarm.coordinator.zeno import ZenoBudget
 from etswarm.topology.model import Topology
 
 _KINDS = {EventKind.FIRE: "fire", EventKind.DELIVER: "deliver", EventKind.CRASH: "crash"}
@@ -116,8 +117,8 @@ class VirtualClock:
             run.mark("events")  # every initial plan is in: the start is over
         try:
             ev = seqr.next_event()
-        except EventBudgetExceeded as exc:
-            raise RunFailed(str(exc)) from None
+        except EventBudgetExceeded:
+            raise RunFailed(str(self._over_budget())) from None
         if ev is None:
             run.steps_over()
             return
@@ -126,6 +127,15 @@ class VirtualClock:
         run.progressed()
         sender = None if ev.sender < 0 else self.topology.agents[ev.sender]
         self._grant_msg(ev.agent, _KINDS[ev.kind], ev.t, ev.seq, sender)
+
+    def _over_budget(self) -> ZenoBudget:
+        """The budget's end as :mod:`etswarm.coordinator.zeno` says it: the law, the agent with the
+        most broadcasts (its trigger times are in the agents, not here), the time reached."""
+        seqr = self.sequencer
+        counts = seqr.broadcasts()
+        busiest = max(range(len(counts)), key=lambda i: counts[i])
+        law, agent = self.topology.law.text(), self.topology.agents[busiest]
+        return ZenoBudget(law, seqr.max_events, seqr.t_end, seqr.t_over, agent, counts[busiest], None, None)
 
     def _grant_msg(self, agent: int, kind: str, t: float, seq: int, sender: str | None) -> None:
         name = self.topology.agents[agent]

@@ -15,6 +15,7 @@ from etswarm.bus.keys import check_chunk
 from etswarm.bus.messages import MAX_ID, FaultMsg, StateMsg
 from etswarm.recorder.mcap_records import Msg
 from etswarm.recorder.topics import agent_of_topic
+from etswarm.topology.laws import LawError, law_from_document
 
 
 class RecordingError(ValueError):
@@ -91,6 +92,10 @@ def run_description(run: JSONObject) -> JSONObject:
             raise _bad(f"run metadata '{key}' is not a positive number" + (" or null" if may_be_null else ""))
     if not isinstance(run.get("security", "off"), str):
         raise _bad("run metadata 'security' is not a string")
+    try:
+        law_from_document(run.get("law"))  # a recording made before the laws has none: the paper's
+    except LawError as exc:
+        raise _bad(f"run metadata 'law' is not a law: {exc}") from None
     return run
 
 

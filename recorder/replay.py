@@ -45,7 +45,7 @@ def replay(
     """Replay ``(agent, state message)`` pairs and the fault records; initial broadcasts are seq 1."""
     index = {a: i for i, a in enumerate(topology.agents)}
     cores = [
-        AgentCore(agent_config(topology, i, t_end), max_silence=max_silence, trace=[])
+        AgentCore(agent_config(topology, i, t_end), max_silence=max_silence, trace=True)
         for i in range(topology.n)
     ]
     nbrs = [[j for j, _ in topology.neighbours(i)] for i in range(topology.n)]
@@ -129,7 +129,7 @@ def replay_applied(
     for i, a in enumerate(topology.agents):
         if (a, 1) not in x_hat_of:
             raise ValueError(f"the recording has no initial broadcast of agent {a}")
-        core = AgentCore(agent_config(topology, i, t_end), max_silence=max_silence, trace=[])
+        core = AgentCore(agent_config(topology, i, t_end), max_silence=max_silence, trace=True)
         core.start(x_hat_of[(a, 1)])
         events: list[tuple[float, int, str, int]] = [(t, 0, s, q) for s, q, t in applied.get(a, [])]
         events += [(m["t"], 1, a, m["seq"]) for b, m in states if b == a and m["seq"] != 1]

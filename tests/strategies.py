@@ -209,3 +209,25 @@ recording_batches = st.lists(
     ),
     max_size=60,
 )
+
+
+@st.composite
+def condition_coefficients(draw: st.DrawFn) -> tuple[float, float, float, float]:
+    """``(a, b, c, g)`` of an interval as the core makes them: ``||e||^2 = a tau^2 + b tau + c``
+    from e0 and s in R^3 (``a = s.s``, ``b = -2 e0.s``, ``c = e0.e0``), ``g = rho u.s >= 0``."""
+    d = 3
+    level = draw(st.floats(0.05, 2.0))
+    s = np.array(draw(st.lists(st.floats(-1.0, 1.0, **finite), min_size=d, max_size=d))) * level
+    e0 = np.array(draw(st.lists(st.floats(-0.2, 0.2, **finite), min_size=d, max_size=d)))
+    if draw(st.booleans()):
+        e0 = np.zeros(d)  # just after the agent's own broadcast
+    a = float(s @ s)
+    return a, -2.0 * float(e0 @ s), float(e0 @ e0), draw(st.floats(0.0, 0.99)) * a
+
+
+@st.composite
+def threshold_laws(draw: st.DrawFn) -> tuple[float, float, float]:
+    """``(c0, c1, alpha)`` of a threshold law: c0 often 0 (the shrinking threshold), c1 and alpha
+    over the range where the threshold and the error meet within a few seconds."""
+    c0 = draw(st.sampled_from([0.0, 0.0, 1e-3, 0.02, 0.1]))
+    return c0, draw(st.floats(1e-3, 1.0)), draw(st.floats(0.05, 8.0))

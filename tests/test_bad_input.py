@@ -307,21 +307,18 @@ CASES = [
         heavy=True,
     ),
     Case("t-end-1001", lambda tmp: ["simulate", "paper-g1", "--t-end", "1001"], "ETSWARM_MAX_HORIZON"),
-    # the event budget: within every input limit a network can still ask for endless events
-    Case(
-        "events-over-budget",
-        lambda tmp: ["simulate", "paper-g1", "--max-events", "50"],
-        "more than 50 events before t = 6",
-    ),
+    # the event budget (a run past it is exit 1: tests/test_laws_cli.py)
     Case(
         "events-budget-zero",
         lambda tmp: ["simulate", "paper-g1", "--max-events", "0"],
         "--max-events: must be an integer from 1",
     ),
+    # the law (every parameter at its boundary: tests/test_law_params.py)
+    Case("law-unknown", lambda tmp: ["simulate", "paper-g1", "--law", "fast"], "unknown law 'fast'"),
     Case(
-        "keepalive-every-1e-300-s",
-        lambda tmp: ["simulate", "paper-g1", "--max-silence", "1e-300", "--max-events", "2000"],
-        "more than 2000 events",
+        "law-grid-finer-than-the-floats",
+        lambda tmp: ["simulate", "paper-g1", "--law", "petc:h=1e-300"],
+        "more than 10^12 grid instants",
     ),
     Case("t-end-nan", lambda tmp: ["simulate", "paper-g1", "--t-end", "nan"], "horizon"),
     Case("t-end-inf", lambda tmp: ["simulate", "paper-g1", "--t-end", "inf"], "horizon must be finite"),

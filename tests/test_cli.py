@@ -14,7 +14,7 @@ from tests.procs import run_cli
 pytestmark = pytest.mark.processes
 
 SUMMARY_KEYS = {
-    "topology", "clock", "t_end", "agents", "broadcasts", "total_broadcasts", "trigger_times",
+    "topology", "clock", "law", "t_end", "agents", "broadcasts", "total_broadcasts", "trigger_times",
     "gains", "t_sf", "min_inter_event", "final_state", "bipartition", "consensus_error",
     "links", "crashed", "keepalives", "gauge_drift",
 }  # fmt: skip

@@ -119,7 +119,7 @@ def test_the_flow_and_the_interval_between_events_are_in_closed_form() -> None:
 
 def _paired(max_silence: float | None = None, t_end: float = 5.0) -> tuple[AgentCore, AgentCore]:
     t = load_topology("paper-g1", {"horizon": t_end})
-    a = AgentCore(agent_config(t, 0), max_silence=max_silence, trace=[])
+    a = AgentCore(agent_config(t, 0), max_silence=max_silence, trace=True)
     b = AgentCore(agent_config(t, 1))
     return a, b
 

@@ -8,6 +8,7 @@ import pytest
 
 from etswarm.coordinator.sequencer import EventBudgetExceeded
 from etswarm.coordinator.simulate import link_rows, simulate
+from etswarm.coordinator.zeno import ZenoBudget
 from etswarm.faults.plan import Delay, FaultPlan, LinkRule
 from etswarm.topology import load_topology
 from etswarm.topology.initial import initial_states
@@ -30,11 +31,14 @@ def test_the_result_holds_its_inputs() -> None:
 
 
 def test_the_event_budget_reaches_the_sequencer() -> None:
-    """max_events 40: paper-g1 needs more in 1 s, so the run stops, saying where it had got to."""
+    """max_events 40: paper-g1 needs more in 1 s, so the run stops, saying where it had got to, which
+    law ran and which agent fired most (coordinator/zeno.py)."""
     with pytest.raises(
-        EventBudgetExceeded, match=r"^more than 40 events before t = 1 \(the run had reached t = "
-    ):
+        EventBudgetExceeded, match=r"^dynamic: more than 40 events before t = 1 \(the run had reached t = "
+    ) as info:
         simulate(PAPER, initial_states(PAPER, 0), 1.0, max_events=40)
+    assert isinstance(info.value, ZenoBudget)
+    assert (info.value.law, info.value.agent, info.value.budget) == ("dynamic", "3", 40)
     r = simulate(PAPER, initial_states(PAPER, 0), 0.25)
     n = len(r.broadcasts) - PAPER.n  # the firings after the initial broadcasts: one event each
     assert n > 5

@@ -13,7 +13,10 @@ The rules, in the order they are checked (each names the offending agent, edge o
    leaders (Assumption 2); otherwise a cycle with an odd number of negative edges is named;
 6. Assumption 1: null(D* L D*) = range(1_n (x) I_d);
 7. Assumption 2 (leader-follower): sum_il |B_il| is positive definite and the inputs agree
-   after the gauge (the paper's homogeneous w_l = w0).
+   after the gauge (the paper's homogeneous w_l = w0);
+8. the ``law:`` section names a law with its parameters, each within its conditions
+   (:mod:`etswarm.topology.laws`; checked after the protocol and the horizon, which a grid's
+   ``h`` is checked against).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from numpy.typing import NDArray
 from etswarm.bus.keys import check_chunk
 from etswarm.topology.errors import TopologyError
 from etswarm.topology.gains import compute_gains
+from etswarm.topology.laws import LawError, LawSpec, check_grid, law_from_document
 from etswarm.topology.limits import (
     HORIZON,
     MAX_DENSE_STATES,
@@ -80,6 +84,16 @@ def _check_weight(
     lam = float(np.max(np.abs(eig)))
     definite = bool(np.min(np.abs(eig)) > tol)
     return w, sign, eig, lam, definite
+
+
+def _check_law(doc: object, horizon: float) -> LawSpec:
+    """Rule 8: the ``law:`` section as a checked :class:`LawSpec` (None: the paper's law)."""
+    try:
+        law = law_from_document(doc)
+        check_grid(law, horizon)
+    except LawError as exc:
+        raise TopologyError(str(exc)) from None
+    return law
 
 
 def _check_protocol(p: Protocol) -> None:
@@ -281,6 +295,7 @@ def build_topology(spec: TopologySpec, source: str = "") -> Topology:
         raise TopologyError(
             f"horizon {spec.horizon:g} s is over the limit of {HORIZON.value():g} s ({HORIZON.hint()})"
         )
+    law = _check_law(spec.law, float(spec.horizon))
 
     n = len(agents)
     if n > 1:
@@ -327,5 +342,6 @@ def build_topology(spec: TopologySpec, source: str = "") -> Topology:
         input_sigma=input_sigma,
         gains=gains,
         source=source,
+        law=law,
         _neighbours=tuple(tuple(nb) for nb in neighbours),
     )

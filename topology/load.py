@@ -90,8 +90,8 @@ def effective_document(doc: Document, overrides: Document | None = None) -> Docu
     for key, value in (overrides or {}).items():
         if value is None:
             continue
-        if key == "horizon":
-            doc["horizon"] = value
+        if key in ("horizon", "law"):  # the law: a LawSpec's as_dict(), checked with the rest
+            doc[key] = value
         else:
             protocol = dict(doc.get("protocol") or {})
             protocol[key] = value
@@ -129,7 +129,8 @@ def load_topology(ref: str, overrides: Document | None = None) -> Topology:
     """Load, override and check the topology at path or built-in name ``ref``.
 
     ``overrides`` maps protocol keys (``saturation``, ``rho``, ``delta``, ``beta``, ``theta``,
-    ``psi0``, ``gain``) and ``horizon`` to values; ``None`` values are ignored.
+    ``psi0``, ``gain``), ``horizon`` and ``law`` (the ``law:`` section, ``LawSpec.as_dict()``) to
+    values; ``None`` values are ignored.
     """
     doc, label = load_document(ref)
     return topology_from_document(doc, label, overrides)

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from etswarm.topology.laws import DYNAMIC, LawSpec
 from etswarm.topology.protocol import GainRule, Protocol
 
 FloatArray = NDArray[np.float64]
@@ -73,6 +74,8 @@ class Topology:
         The gauge of the input nodes in the balanced graph G-bar (Assumption 2).
     gains : ndarray, shape (n,)
         varpi_i (leaderless) or omega_i (leader-follower) for the chosen gain rule.
+    law : LawSpec
+        The triggering law every agent runs (the ``law:`` section; default ``dynamic``).
     """
 
     name: str
@@ -88,6 +91,7 @@ class Topology:
     input_sigma: NDArray[np.int64]
     gains: FloatArray
     source: str = ""
+    law: LawSpec = DYNAMIC
     _neighbours: tuple[tuple[tuple[int, Edge], ...], ...] = field(default=(), repr=False)
     # the effective document it was built from (what a run hands its recorder)
     document: Document = field(default_factory=dict, repr=False, compare=False)

@@ -3,9 +3,11 @@ data (docs/design.md: it shares ``agents``, ``gains`` and ``bipartition`` with t
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, TypedDict
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
+
+from etswarm.topology.laws import describe
 
 if TYPE_CHECKING:
     from etswarm.topology.model import Topology
@@ -68,6 +70,7 @@ class CheckReport(TypedDict):
     gain_rule: str
     gains: dict[str, float]
     protocol: ProtocolReport
+    law: dict[str, Any]  # the law's spec, rule, conditions and Zeno behaviour (etswarm.topology.laws)
     horizon: float
     n: int
 
@@ -113,6 +116,7 @@ def check_report(topology: Topology) -> CheckReport:
         "gain_rule": topology.protocol.gain,
         "gains": {a: float(g) for a, g in zip(agents, topology.gains, strict=True)},
         "protocol": _protocol(topology),
+        "law": {**topology.law.as_dict(), **describe(topology.law)},
         "horizon": topology.horizon,
         "n": n,
     }

@@ -12,6 +12,10 @@ from etswarm.bus.native import extend
 COMPILED = (
     "base",
     "dynamic",
+    "static",
+    "threshold",
+    "periodic",
+    "petc",
     "registry",
 )
 extend(__path__, __name__)  # the compiled laws, when built from these sources
