@@ -12,6 +12,8 @@ from numpy.typing import ArrayLike
 
 from etswarm.topology import model
 from etswarm.topology.arrays import arrays_document
+from etswarm.topology.errors import TopologyError
+from etswarm.topology.laws import LawError, parse_law
 from etswarm.topology.load import load_topology, topology_from_document
 from etswarm.topology.protocol import GainRule, Protocol
 from etswarm.topology.report import CheckReport, check_report
@@ -34,13 +36,14 @@ class Topology(model.Topology):
         cls, name_or_path: str | os.PathLike[str], *, horizon: float | None = None,
         gain: GainRule | None = None, saturation: float | None = None, rho: float | None = None,
         delta: float | None = None, beta: float | None = None, theta: float | None = None,
-        psi0: float | None = None,
+        psi0: float | None = None, law: str | None = None,
     ) -> Topology:  # fmt: skip
         """Load and check a topology: a YAML file, or a built-in name (``paper-g1``,
         ``paper-g1-leader``, ``random-N``, ``random-N-SEED``).
 
-        The keyword arguments override the file's ``horizon`` and protocol parameters (None:
-        the file's), exactly as ``etswarm check/simulate/run``'s options do.
+        The keyword arguments override the file's ``horizon``, protocol parameters and triggering
+        law (None: the file's), exactly as ``etswarm check/simulate/run``'s options do; ``law`` is
+        ``--law``'s spec (``"static"``, ``"petc:h=0.01"``; docs/design.md, Trigger laws).
 
         Raises
         ------
@@ -49,7 +52,12 @@ class Topology(model.Topology):
         """
         given = {"horizon": horizon, "gain": gain, "saturation": saturation, "rho": rho, "delta": delta,
                  "beta": beta, "theta": theta, "psi0": psi0}  # fmt: skip
-        overrides = {k: v for k, v in given.items() if v is not None}
+        overrides: dict[str, object] = {k: v for k, v in given.items() if v is not None}
+        if law is not None:
+            try:
+                overrides["law"] = parse_law(law).as_dict()
+            except LawError as exc:
+                raise TopologyError(str(exc).replace("--law ", "law ", 1)) from None
         return cls.of(load_topology(os.fspath(name_or_path), overrides))
 
     @classmethod

@@ -134,7 +134,7 @@ def test_the_api_raises_the_clis_lines() -> None:
         etswarm.simulate(PAPER, drop=1.5)
     with pytest.raises(etswarm.FaultPlanError, match="unknown agent"):
         etswarm.simulate(PAPER, faults={"agents": [{"agent": "9", "crash": 1.0}]})
-    with pytest.raises(etswarm.EventBudgetExceeded, match=r"^paper-g1: more than 50 events"):
+    with pytest.raises(etswarm.EventBudgetExceeded, match=r"^paper-g1: dynamic: more than 50 events"):
         etswarm.simulate(PAPER, max_events=50)
 
 

@@ -164,3 +164,13 @@ def test_the_spec_reads_back_exactly() -> None:
     assert MAX_VALUE == MAX_MAGNITUDE
     assert law_text({"kind": "periodic", "h": 0.05, "rule": "x"}) == "periodic:h=0.05"
     assert law_text({}) == "?" and law_from_document(None).kind == "dynamic"
+
+
+def test_the_api_takes_the_law_as_the_cli_does() -> None:
+    """etswarm.Topology.load(..., law=SPEC): the run's law; a bad one is the CLI's line."""
+    import etswarm
+
+    run = etswarm.simulate(etswarm.Topology.load("paper-g1", law="petc:h=0.01", horizon=1.0))
+    assert run.summary["law"] == {"kind": "petc", "h": 0.01}
+    with pytest.raises(etswarm.TopologyError, match=r"^law petc:h=0: h must be > 0, got 0$"):
+        etswarm.Topology.load("paper-g1", law="petc:h=0")

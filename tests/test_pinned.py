@@ -281,6 +281,9 @@ def test_the_inflection_is_the_zero_of_f_second(iv: Interval) -> None:
         assert all(f2(t) >= -1e-9 * scale for t in (0.5, 2.0, 8.0)) or iv.a == 0.0
         return
     assert tc > 0.0 and f2(0.0) < 0.0
+    if tc == math.inf:  # q2 so small that -F''(0) / 2 q2 overflows: concave on every window
+        assert iv.inflection(f2(0.0)) == tc
+        return
     assert abs(f2(tc)) <= 1e-9 * abs(f2(0.0))
     assert f2(tc * 0.9) <= 1e-12 * scale and f2(tc * 1.1 + 1e-9) >= -1e-12 * scale
     assert iv.inflection(f2(0.0)) == tc

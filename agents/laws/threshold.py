@@ -79,7 +79,7 @@ class ThresholdCondition(TriggerFunction):
         y_star = 2.0 * r / (self.c0 + _sqrt(self.c0 * self.c0 + 8.0 * r))
         if not 0.0 < y_star < self.q:
             return None  # rounding at F''(0) ~ 0: convex from the start
-        return _log(self.q / y_star) / self.alpha
+        return (_log(self.q) - _log(y_star)) / self.alpha  # q / y* can overflow: a subnormal y*
 
 
 class ThresholdLaw(TriggerLaw):
