@@ -2,8 +2,10 @@
 and the recorder each judge a message by the same function, so that what one of them takes
 the others take too.
 
-- :func:`refuse_state`: a neighbour's state broadcast (the receivers and the recorder), so that
-  only real broadcasts are applied and counted.
+- :func:`refuse_state`: a neighbour's state broadcast, so that only real broadcasts are applied
+  and counted; :func:`refuse_wire_state` is it off the wire (the receivers' shells, the recorder,
+  the live view), where a sender's broadcasts arrive every one and in order, so the seq must be
+  exactly the next: one that skips ahead, repeats or goes back is the sender's violation.
 - :func:`refuse_summary`: an agent's end-of-run summary (the coordinator and the recorder), so
   that both verify against the same summary of every agent.
 """
@@ -45,6 +47,28 @@ def refuse_state(
     if t is not None and not (not_before <= t <= t_end):
         return f"sim time {t!r} outside [{not_before!r}, {t_end!r}]"
     return None
+
+
+def refuse_wire_state(
+    seq: int,
+    x_hat: Sequence[float],
+    *,
+    dimension: int | None,
+    last_seq: int,
+    t: float | None = None,
+    not_before: float = -math.inf,
+    t_end: float = math.inf,
+) -> str | None:
+    """:func:`refuse_state` for a broadcast as it comes off the wire, where nothing is lost or
+    reordered (reliable, one publisher per key): its seq must also be ``last_seq + 1``. A seq far
+    ahead used to be taken, after which every genuine broadcast of that sender was refused as
+    "not above" and the run stalled waiting for its honest neighbours (issue 29); refused here,
+    it changes nothing, and the sender's next genuine broadcast is taken."""
+    why = refuse_state(seq, x_hat, dimension=dimension, last_seq=last_seq, t=t, not_before=not_before,
+                       t_end=t_end)  # fmt: skip
+    if why is None and seq != last_seq + 1:
+        return f"seq {seq} skips ahead of the next, {last_seq + 1} (the sender's own violation)"
+    return why
 
 
 def state_acceptable(seq: int, x_hat: tuple[float, ...], dimension: int, last_seq: int) -> bool:

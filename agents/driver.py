@@ -16,7 +16,7 @@ import threading
 from collections.abc import Callable
 from typing import ClassVar, NamedTuple
 
-from etswarm.agents.acceptance import refuse_state
+from etswarm.agents.acceptance import refuse_wire_state
 from etswarm.agents.core import Broadcast
 from etswarm.agents.report import AgentReport
 from etswarm.agents.runtime import AgentRuntime, CopyOutcome
@@ -109,7 +109,7 @@ class Driver:
     def accept(self, sender: str, msg: State, not_before: float) -> bool:
         """The acceptance rule at the wire (:mod:`etswarm.agents.acceptance`); a refusal is counted."""
         config = self.core.config
-        why = refuse_state(
+        why = refuse_wire_state(
             msg.seq, msg.x_hat, dimension=config.dimension, last_seq=self._wire_seq.get(sender, 0),
             t=msg.t, not_before=not_before, t_end=config.t_end,
         )  # fmt: skip

@@ -8,8 +8,8 @@ it answers with :class:`Frame` s, each a message for one Foxglove channel at a s
    recording's message on that topic, :mod:`etswarm.recorder.topics`) and one on
    ``/swarm`` (broadcasts so far, and the consensus error of the last broadcasts:
    max_i ||sigma_i x_hat_i - mean_j sigma_j x_hat_j||, or - w0 with a leader; docs/design.md).
-2. A broadcast is accepted by the receivers' own rule (:func:`etswarm.agents.acceptance.refuse_state`):
-   a seq not above the agent's last, a wrong dimension, a stamp before its last or past the
+2. A broadcast is accepted by the receivers' own rule (:func:`etswarm.agents.acceptance.refuse_wire_state`):
+   a seq other than the agent's next, a wrong dimension, a stamp before its last or past the
    horizon is counted in ``/swarm``'s ``rejected`` and shown nowhere else.
 3. Every fault record (a receiver's claim about its own inbox) adds to ``/faults``: copies
    dropped, delayed, stale in all, and the crashes, at the time it happened (a stale copy's
@@ -26,7 +26,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from etswarm.agents.acceptance import refuse_state
+from etswarm.agents.acceptance import refuse_wire_state
 from etswarm.bus.data import JSONObject
 from etswarm.bus.messages import FaultMsg, SummaryMsg
 from etswarm.bus.wire import State
@@ -128,7 +128,7 @@ class LiveView:
         i = self.index.get(agent)
         seq, t = self.last.get(agent, (0, 0.0))
         why = None if i is not None else "not an agent of the run"
-        why = why or refuse_state(
+        why = why or refuse_wire_state(
             msg.seq, msg.x_hat, dimension=self.topology.dimension, last_seq=seq, t=msg.t,
             not_before=t, t_end=self.t_end,
         )  # fmt: skip

@@ -9,7 +9,8 @@ Rules:
    :mod:`etswarm.recorder.topics`). A message refused is written to ``<topic>/rejected`` with the reason
    and counted, never as a broadcast: one that fails its schema (a ``wall`` outside [0, 1e10] s,
    so every MCAP time fits its 64 bits), a state a receiver would refuse
-   (:func:`etswarm.agents.acceptance.refuse_state`, within the horizon and not before the sender's last),
+   (:func:`etswarm.agents.acceptance.refuse_wire_state`: the next seq, within the horizon and not
+   before the sender's last),
    a summary the coordinator would refuse (:func:`etswarm.agents.acceptance.refuse_summary`: before the
    stop, a second one, the wrong dimension), a fault record beyond what its receiver can claim
    (:class:`etswarm.recorder.verify.FaultClaims`), an agent's log line past MAX_LOG_LINES + 1. Fault
@@ -39,7 +40,7 @@ from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
-from etswarm.agents.acceptance import come, refuse_state, refuse_summary
+from etswarm.agents.acceptance import come, refuse_summary, refuse_wire_state
 from etswarm.bus.data import JSONObject
 from etswarm.bus.keys import KeyParts, RunKeys
 from etswarm.bus.messages import (
@@ -237,8 +238,8 @@ class RecorderNode:
     def _check_state(self, agent: str, msg: State) -> None:
         """The receivers' acceptance rule, so that only real broadcasts are counted."""
         last_seq, last_t = self._last.get(agent, (0, 0.0))
-        why = refuse_state(msg.seq, msg.x_hat, dimension=self.dimension, last_seq=last_seq, t=msg.t,
-                           not_before=last_t, t_end=self.t_end)  # fmt: skip
+        why = refuse_wire_state(msg.seq, msg.x_hat, dimension=self.dimension, last_seq=last_seq, t=msg.t,
+                                not_before=last_t, t_end=self.t_end)  # fmt: skip
         if why is not None:
             raise BadMessage(why)
         self._last[agent] = (msg.seq, msg.t)

@@ -399,3 +399,16 @@ def test_each_condition_at_its_bound(key: str, value: float, ok: bool) -> None:
     else:
         with pytest.raises(TopologyError):
             topology_from_document(doc, "t.yaml")
+
+
+@pytest.mark.parametrize(
+    ("seq", "why"),
+    [(2, None), (3, "seq 3 skips ahead of the next, 2 (the sender's own violation)"),
+     (10**6, "seq 1000000 skips ahead of the next, 2 (the sender's own violation)"),
+     (1, "seq 1 not above the last seen, 1")],
+)  # fmt: skip
+def test_off_the_wire_only_the_next_seq_is_taken(seq: int, why: str | None) -> None:
+    """The wire loses and reorders nothing: after seq 1 only 2 is taken, with the reason said."""
+    from etswarm.agents.acceptance import refuse_wire_state
+
+    assert refuse_wire_state(seq, [0.0], dimension=1, last_seq=1) == why

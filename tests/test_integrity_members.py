@@ -324,3 +324,19 @@ def test_on_the_real_time_clock_a_summary_before_the_horizon_is_refused(tmp_path
     _verified(run)
     assert run.rejected_on(KEYS.summary("1")) == 1
     assert run.outcome.summaries["1"].broadcasts == run.recording.broadcasts["1"] != 384
+
+
+@pytest.mark.parametrize("seq", [10**6, 5, 2, 0], ids=["far-ahead", "skips-one", "goes-back", "zero"])
+def test_a_state_whose_seq_is_not_the_next_is_agent_1s_violation_and_stalls_nobody(
+    seq: int, tmp_path: Path
+) -> None:
+    """A state on agent 1's key whose seq skips ahead (10^6, or 5 after 3) or goes back (2, 0),
+    within the horizon and ahead of every receiver's time: refused and counted by the receivers
+    and the recorder as agent 1's, and the run goes on as if it had never been sent (it used
+    to stall with "no answer ... from agent(s) 2, 5", the honest ones)."""
+    forged = {"seq": seq, "t": 0.95, "x_hat": [9.0, 9.0, 9.0], "wall": 1.0}
+    run = run_attacked(tmp_path, mid=lambda publish: publish(KEYS.state("1"), forged))
+    _verified(run)
+    assert {r.agent: r.trigger_times for r in run.outcome.reports} == _exact()
+    assert run.rejected_on(KEYS.state("1")) == 1
+    assert run.outcome.summaries["2"].rejected == run.outcome.summaries["5"].rejected == 1

@@ -195,10 +195,12 @@ def test_the_consensus_error_is_the_largest_norm_exactly(name: str) -> None:
     rng = np.random.default_rng(5)
     sigma = topology.sigma.astype(np.float64)
     last: dict[int, np.ndarray] = {}
+    seqs = [0] * topology.n  # each agent's broadcasts are numbered 1, 2, ... (the wire's rule)
     for k in range(4 * topology.n):
         i = k if k < topology.n else int(rng.integers(topology.n))
         x = rng.standard_normal(topology.dimension) * 10.0 ** rng.integers(-8, 8)
-        view.on_state(topology.agents[i], State(seq=k + 1, t=0.5, x_hat=x.tolist(), wall=0.0))
+        seqs[i] += 1
+        view.on_state(topology.agents[i], State(seq=seqs[i], t=0.5, x_hat=x.tolist(), wall=0.0))
         last[i] = sigma[i] * x
         rows = np.array([last[j] for j in sorted(last)])
         target = topology.consensus_target()

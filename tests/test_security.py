@@ -26,8 +26,9 @@ from tests.procs import CLI, end_group, fresh_endpoint, run_cli, start_run
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
-# A forgery every receiver's acceptance rule lets through: a high seq, a stamp ahead of any
-# receiver's time (the run is somewhere before t = 29 when it arrives) and within the horizon (30).
+# A forgery every receiver's acceptance rule lets through with the sender's next seq: a stamp ahead
+# of any receiver's time (the run is somewhere before t = 29 when it arrives) and within the horizon
+# (30); its seq of 10^6 (far ahead) is refused off the wire, so a test gives it the next one.
 FORGED = StateMsg(seq=10**6, t=29.0, x_hat=[9.0, 9.0, 9.0], wall=0.0)
 
 
@@ -126,15 +127,20 @@ def _cmdlines(run_id: str) -> list[str]:
 
 
 def test_without_secure_anyone_joins_and_a_forged_state_silences_an_agent(tmp_path: Path) -> None:
-    """The other column: no credentials are needed, and a state forged on agent 2's key is
-    accepted by its neighbours, which jump to its time and refuse what the run sends them next:
-    the run stalls and fails (exit 1)."""
+    """The other column: no credentials are needed, and a state forged on agent 2's key with the
+    next seq (one that skips ahead is refused) is accepted by its neighbours, which jump to its
+    time and refuse what the run sends them next: the run stalls and fails (exit 1)."""
     endpoint, run_id = fresh_endpoint(), "open1"
     proc = start_run(["paper-g1", "--x0-seed", "0", "--t-end", "30", "--json", "--listen", endpoint,
                       "--run-id", run_id, "--step-timeout", "3"], tmp_path / "run")  # fmt: skip
     try:
         outsider = _started(endpoint, run_id, None)  # (a) joins with no credentials at all
-        outsider.publish(RunKeys(run_id).state("2"), encode(FORGED))
+        seen: list[int] = []
+        outsider.subscribe(RunKeys(run_id).state("2"), lambda k, p: seen.append(msgpack.unpackb(p)["seq"]))
+        wait_until(lambda: bool(seen), 30, "a broadcast of agent 2")
+        last = max(seen)  # the next few seqs: one of them is agent 2's next whatever it sent meanwhile
+        for seq in range(last + 1, last + 4):
+            outsider.publish(RunKeys(run_id).state("2"), encode(FORGED.model_copy(update={"seq": seq})))
         time.sleep(0.2)
         _, stderr = proc.communicate(timeout=120)
         outsider.close()
