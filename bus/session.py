@@ -79,12 +79,15 @@ def open_session(
     connect: list[str] | None = None,
     connect_timeout_ms: int = 10_000,
     credentials: Credentials | None = None,
+    log: Path | None = None,
 ) -> zenoh.Session:
     """Open a zenoh session (close it, or use it as a context manager). With RUST_LOG set (for
-    example ``RUST_LOG=zenoh_transport=debug``) zenoh's own log goes to stderr, into the logs."""
+    example ``RUST_LOG=zenoh_transport=debug``) zenoh's own log goes to ``log``, or to stderr
+    (a child of `run`: its log file), never onto stdout and never blocking
+    (:mod:`etswarm.bus.streams`); the first session of a process decides where."""
     import zenoh
 
-    _zenoh_log()
+    _zenoh_log(log)
     return zenoh.open(
         session_config(
             mode, listen=listen, connect=connect, connect_timeout_ms=connect_timeout_ms,
@@ -94,11 +97,15 @@ def open_session(
 
 
 @functools.cache
-def _zenoh_log() -> None:
-    """zenoh's own log on stderr if RUST_LOG asks for it: once a process, whatever it opens."""
+def _zenoh_log(log: Path | None = None) -> None:
+    """zenoh's own log, if RUST_LOG asks for it, off stdout (:mod:`etswarm.bus.streams`): once a
+    process, whatever it opens."""
     import zenoh
 
     if os.environ.get("RUST_LOG"):
+        from etswarm.bus.streams import divert_native_stdout
+
+        divert_native_stdout(log)
         zenoh.init_log_from_env_or("error")
 
 
@@ -119,14 +126,18 @@ def zenoh_error_text(exc: BaseException) -> str:
     return str(exc).split(" at ", 1)[0]
 
 
-def connect_bus(connect: str, timeout_s: float, credentials: Credentials | None = None) -> ZenohBus:
-    """A :class:`etswarm.bus.transport.ZenohBus` on a client session to the router at ``connect``."""
+def connect_bus(
+    connect: str, timeout_s: float, credentials: Credentials | None = None, log: Path | None = None
+) -> ZenohBus:
+    """A :class:`etswarm.bus.transport.ZenohBus` on a client session to the router at ``connect``
+    (``log``: where zenoh's own log goes, :func:`open_session`)."""
     from etswarm.bus.transport import ZenohBus
 
     try:
         session = open_session(
-            "client", connect=[connect], connect_timeout_ms=int(timeout_s * 1000), credentials=credentials
-        )
+            "client", connect=[connect], connect_timeout_ms=int(timeout_s * 1000), credentials=credentials,
+            log=log,
+        )  # fmt: skip
     except Exception as exc:  # zenoh.ZError is the only kind raised here
         why = zenoh_error_text(exc)
         if credentials is not None:  # a router that refuses a login looks the same as none

@@ -17,12 +17,15 @@ carriage return.
 from __future__ import annotations
 
 import contextlib
+import io
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 
 from rich.console import Console, RenderableType
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
+
+from etswarm.bus.streams import write_bounded
 
 PLAIN_EVERY = 5.0  # seconds between two plain lines
 REFRESH = 8.0  # terminal refreshes a second
@@ -133,9 +136,18 @@ class RunProgress:
         if now - self._last_line < self.every:
             return
         self._last_line = now
+        line = f"etswarm: [{now - self._began:.0f} s] {self.current()}\n"
         try:
-            self.console.file.write(f"etswarm: [{now - self._began:.0f} s] {self.current()}\n")
             self.console.file.flush()
+            fd = self.console.file.fileno()
+        except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+            fd = None
+        try:
+            if fd is None:
+                self.console.file.write(line)
+                self.console.file.flush()
+            else:  # a paused `2>&1 | less` never holds the run up: a line it cannot take is dropped
+                write_bounded(fd, line.encode("utf-8", "replace"))
         except (OSError, ValueError):  # stderr closed under us (`2>&-`, a reader gone): stop saying
             self.every = float("inf")
 
@@ -175,7 +187,7 @@ class RunProgress:
         """Ends the display (a terminal's leaves nothing behind); safe to call twice."""
         self._stop.set()
         if self._ticker is not None:
-            self._ticker.join()
+            self._ticker.join(timeout=5.0)  # its writes are bounded; never wait for ever
             self._ticker = None
         if self._display is not None:
             self._display.stop()

@@ -216,11 +216,12 @@ def run_swarm(request: RunRequest, opts: RunOptions) -> Summary:
         check_chunk("agent id", a)
     recording = opts.out / "recording.mcap"
     folder = secure_folder(opts, run_id, topology) if opts.secure else None
+    log = opts.out / "logs" / "launcher.log"  # zenoh's own log, if RUST_LOG is set
     if opts.connect is not None:
         endpoint = opts.connect
         try:
             member = None if folder is None else read_member(folder / "coordinator.json5")
-            bus = connect_bus(endpoint, 10.0, member)
+            bus = connect_bus(endpoint, 10.0, member, log)
         except RouterUnreachable as exc:
             raise ValueError(f"--connect: {exc}") from None
     else:
@@ -229,7 +230,7 @@ def run_swarm(request: RunRequest, opts: RunOptions) -> Summary:
         if router_doc is not None and kind_of(router_doc) == "tls" and endpoint.startswith("tcp/"):
             endpoint = "tls/" + endpoint[len("tcp/") :]  # every link of a TLS run is on tls/
         try:
-            bus = ZenohBus(open_session("router", listen=[endpoint], credentials=router_doc))
+            bus = ZenohBus(open_session("router", listen=[endpoint], credentials=router_doc, log=log))
         except Exception as exc:  # zenoh.ZError: a bad endpoint, or the port is taken
             raise ValueError(f"--listen {endpoint}: cannot listen ({zenoh_error_text(exc)})") from None
     connect_to = endpoint.replace("0.0.0.0", "127.0.0.1")
