@@ -107,7 +107,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.credentials is not None and not (args.secure or args.tls):
         raise UsageError("--credentials: only a --secure run uses credentials")
     if args.live is not None and (args.secure or args.tls):
-        raise UsageError("--live: not on a secure run yet (the live view has no credentials of its own)")
+        from etswarm.recorder.live_server import NOT_SECURE
+
+        raise UsageError(f"--live: {NOT_SECURE}")
     if args.live is not None and not 0 <= args.live <= 65535:
         raise UsageError(f"--live {args.live}: a port is from 0 to 65535")
     listen = None if args.listen is None else listen_endpoint("--listen", args.listen)

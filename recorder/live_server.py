@@ -43,6 +43,15 @@ class CannotServe(Exception):
     """The live view cannot listen where it was told (the port is taken, the host not ours)."""
 
 
+# foxglove-sdk's WebSocket server has TLS for the transport but no way to authenticate a client:
+# whoever reaches its port gets every channel. So a secure run is never served (issue 29).
+NOT_SECURE = (
+    "the live view does not serve a secure run: foxglove-sdk's WebSocket server authenticates no "
+    "client, so it would hand every state of the run to anyone who reaches its port (a member's "
+    "credentials never make a reader of the whole run); watch the run's recording instead"
+)
+
+
 def check_free(host: str, port: int) -> None:
     """CannotServe at once if ``host:port`` cannot be bound now (0: any port, nothing to check)."""
     if port == 0:
@@ -90,6 +99,8 @@ class LiveServer:
 
         try:
             run = fetch_run(self.bus, self.keys, self.run_timeout)
+            if run.get("security", "off") != "off":
+                raise CannotServe(NOT_SECURE)
             topology = topology_from_document(run["topology"], "the run's topology")
             self.view = LiveView(topology, float(run["t_end"]))
             for topic in self.view.topics():  # advertised before the first frame: none is lost
@@ -191,6 +202,9 @@ def live_main(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         print(error_line(f"--port {args.port}: must be from 0 to 65535"), file=sys.stderr)
         return 2
+    if m.credentials is not None:
+        print(error_line(f"--credentials {m.credentials}:", NOT_SECURE), file=sys.stderr)
+        return 2
     bus = join_as("live view", m.connect, m.timeout, {"run id": m.run_id}, m.credentials)
     if bus is None:
         return 2
@@ -206,7 +220,8 @@ def live_main(args: argparse.Namespace) -> int:
         check_free(args.host, args.port)
         frames = server.run(listening)
     except CannotServe as exc:
-        print(error_line(f"live view: cannot serve on {args.host}:{args.port}:", exc), file=sys.stderr)
+        where = "" if str(exc) == NOT_SECURE else f" cannot serve on {args.host}:{args.port}:"
+        print(error_line(f"live view:{where}", exc), file=sys.stderr)
         return 2
     except RecorderSetupError as exc:
         print(error_line("live view:", exc), file=sys.stderr)
