@@ -122,7 +122,10 @@ def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> JoinInf
         )
     ok, payload = reply
     if not ok:
-        raise AgentSetupError(payload.decode("utf-8", "replace"))
+        text = payload.decode("utf-8", "replace")
+        if "has joined run" in text:  # a second process for this id: both named
+            text += f"; this second process for it (pid {os.getpid()}) is refused"
+        raise AgentSetupError(text)
     try:
         data = decode_obj(payload)
         config = AgentConfig.from_dict(data["config"])
@@ -152,8 +155,12 @@ def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> JoinInf
 
 
 def claim_id(bus: Bus, keys: RunKeys, timeout: float) -> str:
-    """An agent id nobody has claimed, from the coordinator (``etswarm agent --claim``)."""
-    reply = ask(bus, keys.claim, timeout)
+    """An agent id nobody has claimed, from the coordinator (``etswarm agent --claim``): held for
+    this process while its session lives (its ``alive/claimer/<nonce>`` token), freed when it goes
+    (:mod:`etswarm.coordinator.claims`, rule 2)."""
+    nonce = f"{os.getpid()}-{os.urandom(4).hex()}"
+    bus.declare_token(keys.alive("claimer", nonce))
+    reply = ask(bus, f"{keys.claim}/{nonce}", timeout)
     if reply is None:
         raise AgentSetupError(
             f"no coordinator for run '{keys.run_id}' answered within {timeout:g} s (asked {keys.claim})"

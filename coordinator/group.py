@@ -34,6 +34,7 @@ from etswarm.bus import shutdown
 from etswarm.bus.shutdown import Terminated
 from etswarm.coordinator.processes import ProcessGroup
 
+CLAIMING = "claim-"  # a --count process's name in the group (its log: agent-claim-K.log): not an id
 MAX_COUNT = 1_000_000  # the agent limit's ceiling (ETSWARM_MAX_AGENTS)
 MIN_RATE, MAX_RATE = 0.01, 10_000.0  # starts a second: a start at most every 100 s, at least 0.1 ms apart
 
@@ -151,7 +152,6 @@ def group_main(
     the coordinator) and supervise them (rules 1 to 4). ``say`` takes the group's report lines
     (:attr:`AgentGroup.say`; None: each on stderr)."""
     from etswarm.agents.driver import AgentSetupError
-    from etswarm.agents.node import claim_id
     from etswarm.bus.keys import RunKeys
     from etswarm.bus.options import error_line
     from etswarm.recorder.node import RecorderSetupError, fetch_run
@@ -176,11 +176,16 @@ def group_main(
         return 2
     keys = RunKeys(run_id)
     try:
+        run = fetch_run(bus, keys, timeout)
+        agents = [str(a) for a in run["agents"]]
+        if isinstance(spec, int) and spec > len(agents):
+            raise SelectionError(f"--count {spec}: run '{run_id}' has {len(agents)} agents")
+        # --count: each process claims its own id as it starts (held while it lives, freed when it
+        # exits: a group never holds claims for processes it has not started, or that failed)
         if isinstance(spec, int):
-            ids = [claim_id(bus, keys, timeout) for _ in range(spec)]
+            ids = [f"{CLAIMING}{k}" for k in range(1, spec + 1)]
         else:
-            run = fetch_run(bus, keys, timeout)
-            ids = select_ids(spec, [str(a) for a in run["agents"]])
+            ids = select_ids(spec, agents)
     except (RecorderSetupError, SelectionError, AgentSetupError) as exc:
         print(error_line(exc), file=sys.stderr)
         return 2
@@ -227,7 +232,8 @@ def _start_and_supervise(
         return 2
     argvs = {}
     for a in ids:
-        argv = [sys.executable, "-m", "etswarm.agents.process", "--run-id", run_id, "--id", a]
+        who = ["--claim"] if a.startswith(CLAIMING) else ["--id", a]
+        argv = [sys.executable, "-m", "etswarm.agents.process", "--run-id", run_id, *who]
         argv += ["--connect", connect, "--timeout", f"{timeout:g}"]
         if credentials is not None:
             argv += ["--credentials", str(credentials / f"agent-{a}.json5")]

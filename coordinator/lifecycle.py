@@ -46,6 +46,7 @@ from etswarm.bus.keys import RunKeys
 from etswarm.bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
 from etswarm.bus.transport import Bus
 from etswarm.coordinator import spec as run_spec
+from etswarm.coordinator.claiming import ClaimDesk
 from etswarm.coordinator.claims import Claims
 from etswarm.coordinator.guard import guard
 from etswarm.coordinator.request import RunRequest
@@ -169,7 +170,7 @@ class RunCoordinator:
         keys = self.keys
         self.bus.serve(f"{keys.root}/config/*", self._config_reply)
         self.bus.serve(keys.run, lambda _k: (True, encode_obj(self.run_document)))
-        self.bus.serve(keys.claim, self._claim_reply)
+        ClaimDesk(self).serve()
         self.bus.subscribe(f"{keys.root}/agent/*/summary", self.guarded(self._on_summary))
         self.bus.subscribe(keys.recorder_report, self.guarded(self._on_recorder_report))
         self.bus.watch_tokens(f"{keys.root}/alive/*/*", self.guarded(self._on_token))
@@ -184,15 +185,10 @@ class RunCoordinator:
             topo = self.topology
             known = ", ".join(topo.agents[:10]) + (", ..." if topo.n > 10 else "")
             return False, f"agent '{agent}' is not in topology '{topo.name}' (agents: {known})".encode()
+        if agent in self._alive:  # a second process for an id that holds its token: refused, named
+            first = f"pid {self.pids[agent]}" if agent in self.pids else "its pid is the launcher's to tell"
+            return False, f"agent '{agent}' has joined run '{self.keys.run_id}' already ({first})".encode()
         return True, encode_obj(config_document(self.spec, i, self.driver.clock_name, self.driver.speed))
-
-    def _claim_reply(self, key: str) -> tuple[bool, bytes]:
-        """An agent id for a process that does not know its own (:mod:`etswarm.coordinator.claims`)."""
-        with self.lock:
-            agent = self.claims.claim(self.clock.monotonic()) if self.phase == Phase.JOIN else None
-        if agent is None:
-            return False, f"no agent of run '{self.keys.run_id}' is left to claim".encode()
-        return True, agent.encode()
 
     # -- the run (watchdog) --------------------------------------------------------------
     def run(self) -> CoordinatorOutcome:
@@ -263,6 +259,7 @@ class RunCoordinator:
             missing = [a for a in topo.agents if a not in self._alive]
             shown = ", ".join(missing[:10]) + (", ..." if len(missing) > 10 else "")
             extra = "" if self._recorder_alive or not self.expect_recorder else "; the recorder is missing"
+            extra += self.claims.unjoined()  # a rogue claimer is named
             return f"agents did not join within {limit:g} s (missing: {shown or 'none'}{extra})"
         if self.phase == Phase.STEPS:
             return self.driver.stalled(limit)

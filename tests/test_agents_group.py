@@ -172,3 +172,50 @@ def test_a_group_joins_a_secure_run_with_each_agent_on_its_own_credentials(tmp_p
     summary = json.loads(text)
     assert summary["security"] == "usrpwd" and summary["verification"]["ok"]
     assert summary["trigger_times"] == exact_trigger_times("paper-g1")
+
+
+def test_a_group_too_large_takes_no_claims_and_the_right_one_given_next_runs(tmp_path: Path) -> None:
+    """`agents --count 6` on a 5-agent run is refused before anything starts (it used to claim all
+    5 ids, fail, and keep them leased, so the right command was refused and the run died at its
+    join timeout); `agents --count 5` given next claims one id per process and the run verifies."""
+    import json
+
+    endpoint, run_id = fresh_endpoint(), "counted"
+    host = Host(tmp_path)
+    try:
+        run = _coordinator(host, endpoint, run_id)
+        member = ["--run-id", run_id, "--connect", endpoint]
+        host.start("recorder", [sys.executable, "-m", "etswarm.recorder.process", *member,
+                                "--out", str(tmp_path / "out" / "recording.mcap")])  # fmt: skip
+        count = [*GROUP, *member, "--logs", str(tmp_path / "group-logs"), "--count"]
+        too_many = host.start("six", [*count, "6"])
+        assert too_many.wait(timeout=60) == 2
+        right = host.start("five", [*count, "5"])
+        text, _ = run.communicate(timeout=120)
+        assert run.returncode == 0, host.log("run")
+        assert right.wait(timeout=60) == 0, host.log("five")
+    finally:
+        host.close()
+    assert "--count 6: run 'counted' has 5 agents" in host.log("six")
+    summary = json.loads(text)
+    assert summary["trigger_times"] == exact_trigger_times("paper-g1")
+    assert summary["verification"]["ok"]
+
+
+def test_a_second_process_for_a_joined_id_is_refused_naming_both(tmp_path: Path) -> None:
+    """Two `agent --id 1` on one run: the second is refused in one line naming the id and its own
+    pid, and does not join (two processes would otherwise run as one agent)."""
+    endpoint, run_id = fresh_endpoint(), "twice"
+    host = Host(tmp_path)
+    try:
+        _coordinator(host, endpoint, run_id)
+        agent = [*CLI, "agent", "--id", "1", "--run-id", run_id, "--connect", endpoint, "--timeout", "20"]
+        host.start("first", agent)
+        time.sleep(5)  # it has joined (its token is up) by now on any machine this suite runs on
+        second = host.start("second", agent)
+        assert second.wait(timeout=60) == 2
+    finally:
+        host.close()
+    line = host.log("second").strip().splitlines()[-1]
+    assert "agent '1' has joined run 'twice' already" in line
+    assert f"this second process for it (pid {second.pid}) is refused" in line
