@@ -48,7 +48,7 @@ def main() -> int:
     table: dict[str, tuple[int, int]] = {}
     with tempfile.TemporaryDirectory(prefix="etswarm-signals-") as tmp:
         out = Path(tmp) / "out"
-        for phase in args.phases.split(","):
+        for phase in [p for p in args.phases.split(",") if p]:  # --phases "": only the timeout case
             for name, sigs in PAIRS.items():
                 for k in range(args.tries):
                     gap = GAPS_MS[k % len(GAPS_MS)]
