@@ -34,7 +34,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, Final, NamedTuple
+from typing import TYPE_CHECKING, Final, NamedTuple, TypeVar
 
 from etswarm.agents.config import AgentConfig
 from etswarm.agents.core import AgentCore
@@ -86,6 +86,8 @@ def kill_this_process() -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
+_P = TypeVar("_P")  # what a handler is given: a payload, or a token's presence
+
 class CoordinatorLost(Exception):
     """The coordinator left before stopping the run."""
 
@@ -128,6 +130,8 @@ def fetch_config(bus: Bus, keys: RunKeys, agent: str, timeout: float) -> JoinInf
         raise AgentSetupError(text)
     try:
         data = decode_obj(payload)
+        if not isinstance(data, dict):
+            raise TypeError(f"a {type(data).__name__}, not a map")
         config = AgentConfig.from_dict(data["config"])
         x0 = [float(v) for v in data["x0"]]
         ranks = {str(j): int(k) for j, k in data["ranks"].items()}
@@ -285,11 +289,11 @@ class AgentNode:
             return min(IDLE_WAIT_S, max(self._released_by - self.clock.monotonic(), 0.0))
 
     def _guarded(
-        self, handler: Callable[[str, Any], None], timed: bool = False
-    ) -> Callable[[str, Any], None]:
+        self, handler: Callable[[str, _P], None], timed: bool = False
+    ) -> Callable[[str, _P], None]:
         """``handler`` run under the lock; an error ends the run instead of the bus thread."""
 
-        def deliver(key: str, payload: Any) -> None:
+        def deliver(key: str, payload: _P) -> None:
             with self._lock:
                 if self._finished.is_set():
                     return
@@ -380,13 +384,13 @@ class AgentNode:
         timing = self._driver.timing()
         peak_kb, anon_kb = process_memory_kb()
         total_rejected = self.rejected + report.rejected
+        received_from = {s: c["delivered"] for s, c in links.items()}
         fields = summary_fields(
-            report, rejected=total_rejected, pid=os.getpid(),
-            received_from={s: c["delivered"] for s, c in links.items()}, links=links,
+            report, rejected=total_rejected, pid=os.getpid(), received_from=received_from, links=links,
             lateness=timing.lateness, delivery_delay=timing.delivery_delay, applied=timing.applied,
             handled=self.handled, handler_cpu_s=self.handler_cpu_s, max_rss_kb=peak_kb,
             rss_anon_kb=anon_kb, wall=self.clock.wall(),
         )  # fmt: skip
         self.log.close(self._sim_time())  # the lines it did not send, said before the summary
         self.bus.publish(self.keys.summary(self.agent), encode_obj(fields))
-        return AgentOutcome(report, total_rejected, fields["received_from"], list(self.reasons))
+        return AgentOutcome(report, total_rejected, received_from, list(self.reasons))

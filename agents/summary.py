@@ -8,7 +8,7 @@ The agent builds the message's fields without the model (an agent process import
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from etswarm.agents.report import AgentReport
 from etswarm.bus.wire import REQUIRED, SUMMARY_FIELDS
@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 REPORT_FIELDS = tuple(name for name in AgentReport.FIELDS if name != "agent")
 
 
-def summary_fields(report: AgentReport, **shell: Any) -> dict[str, Any]:
+def summary_fields(report: AgentReport, **shell: object) -> dict[str, object]:
     """The summary of ``report``, with what the shell adds (pid, timing, memory, links, wall):
     every field of a ``SummaryMsg``, in its order, the defaults filled in."""
     fields = {name: getattr(report, name) for name in REPORT_FIELDS}

@@ -6,13 +6,13 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from etswarm.agents.core import TracePoint
 from etswarm.api.run import event_dtype, states_at
+from etswarm.recorder.records import RunDocument, Verdict
 from etswarm.topology.model import FloatArray, Topology
 
 
@@ -46,8 +46,8 @@ class Recording:
     """
 
     path: Path
-    run: dict[str, Any]
-    verification: dict[str, Any] | None
+    run: RunDocument
+    verification: Verdict | None
     topology: Topology
     broadcasts: NDArray[np.void]
     x_hat: FloatArray
@@ -78,7 +78,7 @@ class Recording:
         x_hat = np.array([m["x_hat"] for _, m in rec.states], dtype=np.float64).reshape(len(rows), -1)
         ends = np.array([r.finished_at for r in rep.reports], dtype=np.float64)
         traces = tuple(rep.traces)
-        run, verification, cut = dict(rec.run), rec.verification, rec.truncated
+        run, verification, cut = rec.run, rec.verification, rec.truncated
         return cls(file, run, verification, topology, broadcasts, x_hat, traces, ends, cut)
 
     @property

@@ -14,13 +14,14 @@ import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from etswarm.agents.core import TracePoint
 from etswarm.bus.clock import ClockKind
+from etswarm.bus.data import JSONValue
 from etswarm.coordinator.request import RunRequest
 from etswarm.coordinator.sequencer import MAX_EVENTS, EventBudgetExceeded
 from etswarm.coordinator.summary import Summary, Verification
@@ -33,7 +34,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 # What `faults=` takes: a plan, its document (the YAML file's content as a mapping), or a file.
-Faults = FaultPlan | Mapping[str, object] | str | os.PathLike[str] | None
+Faults = FaultPlan | Mapping[str, JSONValue] | str | os.PathLike[str] | None
 
 
 def event_dtype(agents: Sequence[str]) -> np.dtype[np.void]:
@@ -239,12 +240,12 @@ def fault_plan(
     if isinstance(faults, FaultPlan):
         if drop is not None or delay is not None or fault_seed is not None:
             raise TypeError("drop, delay and fault_seed go with a plan document or file, not a FaultPlan")
-        doc: dict[str, object] | None = faults.to_dict()  # type: ignore[assignment]
+        doc: dict[str, JSONValue] | None = cast("dict[str, JSONValue]", faults.to_dict())
         label = "faults"
     elif isinstance(faults, str | os.PathLike):
         doc, label = load_fault_document(Path(faults)), str(faults)
     else:
-        doc, label = (None if faults is None else dict(faults)), "faults"
+        doc, label = (None if faults is None else cast("dict[str, JSONValue]", dict(faults))), "faults"
     plan = build_plan(doc, drop=drop, delay=delay, seed=fault_seed, agents=topology.agents,
                       horizon=t_end, clock=clock, label=label)  # fmt: skip
     return plan if plan.active else None

@@ -10,6 +10,7 @@ from collections.abc import Mapping, Sequence
 
 from numpy.typing import ArrayLike
 
+from etswarm.bus.data import JSONValue
 from etswarm.topology import model
 from etswarm.topology.arrays import arrays_document
 from etswarm.topology.errors import TopologyError
@@ -50,9 +51,11 @@ class Topology(model.Topology):
         TopologyError
             One line naming the offending item, the message ``etswarm`` prints.
         """
-        given = {"horizon": horizon, "gain": gain, "saturation": saturation, "rho": rho, "delta": delta,
-                 "beta": beta, "theta": theta, "psi0": psi0}  # fmt: skip
-        overrides: dict[str, object] = {k: v for k, v in given.items() if v is not None}
+        given: dict[str, JSONValue] = {
+            "horizon": horizon, "gain": gain, "saturation": saturation, "rho": rho, "delta": delta,
+            "beta": beta, "theta": theta, "psi0": psi0,
+        }  # fmt: skip
+        overrides: dict[str, JSONValue] = {k: v for k, v in given.items() if v is not None}
         if law is not None:
             try:
                 overrides["law"] = parse_law(law).as_dict()

@@ -10,16 +10,17 @@ import math
 import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple, TypeVar
 
 MAX_SEED = 2**64 - 1
+_T = TypeVar("_T")
 MAX_WAIT_S = 1e6  # threading waits refuse timeouts past about 9e9 s; no wait needs days
 
 
-def in_range(parse: Callable[[str], Any], ok: Callable[[Any], bool], want: str) -> Callable[[str], Any]:
+def in_range(parse: Callable[[str], _T], ok: Callable[[_T], bool], want: str) -> Callable[[str], _T]:
     """An argparse type: ``parse`` the text and refuse it unless ``ok``, saying what is wanted."""
 
-    def convert(text: str) -> Any:
+    def convert(text: str) -> _T:
         try:
             value = parse(text)
         except ValueError:

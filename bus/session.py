@@ -11,14 +11,16 @@ import json
 import os
 import socket
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Literal
+
+from etswarm.bus.data import at
 
 if TYPE_CHECKING:
     import zenoh
 
     from etswarm.bus.transport import ZenohBus
 
-Credentials = dict[str, Any]  # a credentials document as zenoh reads it (etswarm.security.credentials)
+Credentials = dict[str, object]  # a credentials document as zenoh reads it (etswarm.security.credentials)
 
 Mode = Literal["router", "peer", "client"]
 
@@ -156,22 +158,23 @@ def exit_on_sigterm() -> None:
 
 def kind_of(doc: Credentials) -> str:
     """``usrpwd`` or ``tls``: how a credentials document authenticates."""
-    return "tls" if "link" in doc.get("transport", {}) else "usrpwd"
+    transport = doc.get("transport")
+    return "tls" if isinstance(transport, dict) and "link" in transport else "usrpwd"
 
 
 def who(doc: Credentials) -> str:
     """The member a fragment names (its user, or its certificate's file name)."""
-    transport = doc["transport"]
-    if "link" in transport:
-        return Path(transport["link"]["tls"]["connect_certificate"]).stem
-    return str(transport["auth"]["usrpwd"]["user"])
+    if kind_of(doc) == "tls":
+        return Path(str(at(doc, "transport", "link", "tls", "connect_certificate"))).stem
+    return str(at(doc, "transport", "auth", "usrpwd", "user"))
 
 
 def apply_credentials(cfg: zenoh.Config, doc: Credentials) -> None:
     """Insert a credentials document (member or router) into a ``zenoh.Config``."""
     section = "link/tls" if kind_of(doc) == "tls" else "auth/usrpwd"
     a, b = section.split("/")
-    for key, value in doc["transport"][a][b].items():
+    fields = at(doc, "transport", a, b)
+    for key, value in fields.items() if isinstance(fields, dict) else ():
         cfg.insert_json5(f"transport/{section}/{key}", json.dumps(value))
     if "access_control" in doc:
         cfg.insert_json5("access_control", json.dumps(doc["access_control"]))

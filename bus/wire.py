@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any, Final, NamedTuple
+from typing import Final, NamedTuple, TypeVar, cast
 
 import msgpack
 
@@ -106,27 +106,28 @@ _pack: Final = msgpack.Packer().pack
 _new_tuple: Final = tuple.__new__
 
 
-def as_dict(msg: State | Grant | Control | Answer) -> dict[str, Any]:
+def as_dict(msg: State | Grant | Control | Answer) -> dict[str, object]:
     """A decoded message's fields as a map, in their order (NamedTuple's ``_asdict`` is a Python
     frame; the recorder writes one per message)."""
     return dict(zip(msg._fields, msg, strict=True))
 
 
-def encode_obj(obj: Any) -> bytes:
+def encode_obj(obj: object) -> bytes:
     """msgpack of plain data (configs and run descriptions)."""
     out: bytes = _pack(obj)
     return out
 
 
-def decode_obj(payload: bytes) -> Any:
+def decode_obj(payload: bytes) -> object:
     """Plain data from msgpack, or BadMessage."""
     try:
-        return msgpack.unpackb(payload, raw=False, strict_map_key=True)
+        data: object = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+        return data
     except Exception as exc:  # msgpack raises several unrelated types on garbage
         raise BadMessage(f"not msgpack ({exc.__class__.__name__})") from None
 
 
-def unpack_map(name: str, payload: bytes) -> dict[Any, Any]:
+def unpack_map(name: str, payload: bytes) -> dict[object, object]:
     """Rule 1: the payload's map, after its size (``name``: the model's name)."""
     limit = MAX_PAYLOAD.get(name, 1 << 20)
     if len(payload) > limit:
@@ -135,6 +136,9 @@ def unpack_map(name: str, payload: bytes) -> dict[Any, Any]:
     if not isinstance(data, dict):
         raise BadMessage(f"expected a map for {name}, got {type(data).__name__}")
     return data
+
+
+_T = TypeVar("_T")
 
 
 # -- field checks (rule 2): each returns the value or the reason it is refused ------------------
@@ -147,7 +151,7 @@ def _refusal(name: str, r: _Refused) -> BadMessage:
     return BadMessage(f"{name}.{r.where or name}: {r.why}")  # an empty key: pydantic names the model
 
 
-def _int(v: Any, lo: int, hi: int, where: str) -> int:
+def _int(v: object, lo: int, hi: int, where: str) -> int:
     if type(v) is not int:
         raise _Refused(where, "Input should be a valid integer")
     if v < lo:
@@ -157,18 +161,19 @@ def _int(v: Any, lo: int, hi: int, where: str) -> int:
     return v
 
 
-def _number(v: Any, where: str) -> float:
+def _number(v: object, where: str) -> float:
     kind = type(v)
     if kind is float:
-        if not math.isfinite(v):
+        x = cast(float, v)
+        if not math.isfinite(x):
             raise _Refused(where, "Input should be a finite number")
-        return v  # type: ignore[no-any-return]
+        return x
     if kind is int:
-        return float(v)
+        return float(cast(int, v))
     raise _Refused(where, "Input should be a valid number")
 
 
-def _time(v: Any, where: str) -> float:
+def _time(v: object, where: str) -> float:
     """A sim time: a number >= 0."""
     x = _number(v, where)
     if x < 0.0:
@@ -176,21 +181,21 @@ def _time(v: Any, where: str) -> float:
     return x
 
 
-def _wall(v: Any, where: str) -> float:
+def _wall(v: object, where: str) -> float:
     x = _time(v, where)
     if x > MAX_WALL:
         raise _Refused(where, "Input should be less than or equal to 10000000000")
     return x
 
 
-def _positive(v: Any, where: str) -> float:
+def _positive(v: object, where: str) -> float:
     x = _number(v, where)
     if not x > 0.0:
         raise _Refused(where, "Input should be greater than 0")
     return x
 
 
-def _ident(v: Any, where: str) -> str:
+def _ident(v: object, where: str) -> str:
     if type(v) is not str:
         raise _Refused(where, "Input should be a valid string")
     if not v:
@@ -200,14 +205,14 @@ def _ident(v: Any, where: str) -> str:
     return v
 
 
-def _choice(v: Any, choices: tuple[str, ...], where: str) -> str:
+def _choice(v: object, choices: tuple[str, ...], where: str) -> str:
     if type(v) is str and v in choices:
         return v
     quoted = [f"'{c}'" for c in choices]
     raise _Refused(where, f"Input should be {', '.join(quoted[:-1])} or {quoted[-1]}")
 
 
-def _vector(v: Any, where: str) -> list[float]:
+def _vector(v: object, where: str) -> list[float]:
     if type(v) is not list:
         raise _Refused(where, "Input should be a valid list")
     if len(v) > MAX_VECTOR:
@@ -221,7 +226,7 @@ def _vector(v: Any, where: str) -> list[float]:
     return out
 
 
-def _field(data: dict[Any, Any], name: str, default: Any = _MISSING) -> Any:
+def _field(data: dict[object, object], name: str, default: object = _MISSING) -> object:
     v = data.get(name, _MISSING)
     if v is _MISSING:
         if default is _MISSING:
@@ -230,7 +235,7 @@ def _field(data: dict[Any, Any], name: str, default: Any = _MISSING) -> Any:
     return v
 
 
-def _no_extra(data: dict[Any, Any], fields: frozenset[str]) -> None:
+def _no_extra(data: dict[object, object], fields: frozenset[str]) -> None:
     for key in data:
         if key not in fields:
             raise _Refused(str(key), "Extra inputs are not permitted")
@@ -278,7 +283,7 @@ def decode_grant(payload: bytes) -> Grant:
     return msg
 
 
-def _optional(check: Callable[..., Any], v: Any, *args: Any) -> Any:
+def _optional(check: Callable[..., _T], v: object, *args: object) -> _T | None:
     return None if v is None else check(v, *args)
 
 
@@ -363,8 +368,8 @@ def encode_log(t: float | None, level: str, text: str) -> bytes:
 
 # Every field of a summary (:class:`etswarm.bus.messages.SummaryMsg`), in its order, with its default
 # (REQUIRED: none); the agent fills them in (etswarm.agents.summary), the coordinator validates the model.
-REQUIRED: Any = _MISSING
-SUMMARY_FIELDS: dict[str, Any] = {
+REQUIRED: object = _MISSING
+SUMMARY_FIELDS: dict[str, object] = {
     "pid": REQUIRED, "broadcasts": REQUIRED, "trigger_times": REQUIRED, "final_state": REQUIRED,
     "psi": REQUIRED, "saturated_until": REQUIRED, "rejected": REQUIRED, "received": REQUIRED,
     "received_from": REQUIRED, "lateness": REQUIRED, "max_rss_kb": REQUIRED, "rss_anon_kb": REQUIRED,

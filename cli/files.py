@@ -24,12 +24,12 @@ import shutil
 import tempfile
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypedDict
 
 if TYPE_CHECKING:
     from etswarm.coordinator.summary import Summary
 
-from etswarm.bus.data import JSONObject
+
 from etswarm.bus.files import not_a_file
 from etswarm.cli.options import UsageError
 
@@ -38,6 +38,15 @@ RUN_FILES = ("summary.json", "events.jsonl", "recording.mcap", "trajectories.png
              "triggers.png", "timing.png")  # fmt: skip
 RUN_FOLDERS = ("logs", "credentials")
 FIGURES = tuple(n for n in RUN_FILES if n.endswith(".png"))
+
+
+class EventLine(TypedDict):
+    """A line of events.jsonl: one broadcast (docs/design.md, Run summary)."""
+
+    t: float
+    agent: str
+    seq: int
+    x_hat: list[float]
 
 
 def why_os(exc: OSError) -> str:
@@ -244,7 +253,7 @@ def write_atomic(path: Path, text: str) -> None:
         raise UsageError(f"{path}: cannot write ({why_os(exc)})") from None
 
 
-def stage_run_outputs(stage: Staging, summary: Summary, events: list[JSONObject] | None) -> None:
+def stage_run_outputs(stage: Staging, summary: Summary, events: list[EventLine] | None) -> None:
     """summary.json (and events.jsonl), staged."""
     stage.write_text("summary.json", json.dumps(summary, indent=2) + "\n")
     if events is not None:

@@ -15,13 +15,13 @@ import statistics
 from collections import Counter
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, NotRequired, TypedDict, cast
 
-from etswarm.bus.data import JSONObject
+from etswarm.coordinator.summary import LinkRow, Percentiles
+from etswarm.recorder.records import Verdict
 from etswarm.topology.laws import law_from_document, law_text
 
 if TYPE_CHECKING:
-    from etswarm.coordinator.summary import LinkRow
     from etswarm.recorder.mcap_io import Recording
 
 SMALL = 10  # up to this many agents, every topic and every agent's count
@@ -43,7 +43,77 @@ def recorded_links(rec: Recording) -> list[LinkRow] | None:
     return link_rows(topology, sent, {a: s["links"] for a, s in sums.items()})
 
 
-def recorded_timing(rec: Recording) -> JSONObject:
+class TopicRow(TypedDict):
+    """One row of inspect's topic table: a topic, or a group of per-agent topics."""
+
+    topics: int
+    messages: int
+    rate_hz: float | None
+    kind: str
+    schema: str
+    schema_encoding: str
+    message_encoding: str
+
+
+class Compression(TypedDict):
+    chunks: int
+    compressed_bytes: int
+    uncompressed_bytes: int
+
+
+class RecordedTiming(TypedDict, total=False):
+    """A real-time run's figures, from its recorded summaries."""
+
+    lateness_ms: Percentiles
+    delivery_delay_ms: Percentiles
+
+
+class FileFacts(TypedDict):
+    """What ``mcap info`` shows of the file, and which conventions it follows."""
+
+    file_bytes: int
+    stable_topics: bool
+    conventions: dict[str, str] | None
+    duration_s: float
+    sim_start_s: float | None
+    sim_end_s: float | None
+    wall_start_ns: int | None
+    wall_end_ns: int | None
+    wall_duration_s: float | None
+    compression: dict[str, Compression]
+    channels: dict[str, TopicRow]
+    topic_groups: dict[str, TopicRow]
+    log: dict[str, int]
+    x_records: int
+    derived_topics: int
+
+
+class InspectInfo(RecordedTiming, FileFacts):
+    """Everything ``etswarm inspect`` says (``--json``: all of it but ``verification_line``)."""
+
+    recording: str
+    run_id: str
+    topology: object
+    clock: str
+    t_end: float
+    messages: int
+    topics: dict[str, int]
+    broadcasts: dict[str, int]
+    total_broadcasts: int
+    control_messages: int
+    rejected: int
+    truncated: bool
+    verification: Verdict | None
+    recount: Verdict
+    verification_agrees: bool
+    security: str
+    law: dict[str, object]
+    faults: dict[str, int]
+    links: list[LinkRow] | None
+    verification_line: NotRequired[str]
+
+
+def recorded_timing(rec: Recording) -> RecordedTiming:
     """lateness_ms and delivery_delay_ms {p50, p99, max} from a real-time run's recorded summaries."""
     from etswarm.coordinator.summary import percentiles
 
@@ -51,12 +121,12 @@ def recorded_timing(rec: Recording) -> JSONObject:
         return {}
     sums = list(rec.summaries.values())
     return {
-        key: percentiles([1e3 * float(v) for s in sums for v in s[name]])
-        for key, name in (("lateness_ms", "lateness"), ("delivery_delay_ms", "delivery_delay"))
+        "lateness_ms": percentiles([1e3 * float(v) for s in sums for v in s["lateness"]]),
+        "delivery_delay_ms": percentiles([1e3 * float(v) for s in sums for v in s["delivery_delay"]]),
     }
 
 
-def recount(rec: Recording) -> JSONObject:
+def recount(rec: Recording) -> Verdict:
     """The verification as the recorded messages give it: each agent's recorded seqs against
     the count in its recorded summary (the recorder's own proof, redone from the file)."""
     from etswarm.recorder.verify import verify_counts
@@ -77,13 +147,14 @@ def recount(rec: Recording) -> JSONObject:
 _COMPARED = ("recorded_broadcasts", "sent_broadcasts", "ok")
 
 
-def disagreements(claimed: JSONObject, counted: JSONObject) -> list[str]:
+def disagreements(claimed: Verdict, counted: Verdict) -> list[str]:
     """What the verification metadata says that the messages do not, one phrase each."""
 
     def differ(what: str, said: object, found: object) -> str:
         return f"{what} {json.dumps(said)} in the metadata, {json.dumps(found)} in the messages"
 
-    out = [differ(k, claimed[k], counted[k]) for k in _COMPARED if k in claimed and claimed[k] != counted[k]]
+    out = [differ(k, claimed[k], counted[k])  # type: ignore[literal-required]
+           for k in _COMPARED if k in claimed and claimed[k] != counted[k]]  # type: ignore[literal-required]
     for agent, check in (claimed.get("agents") or {}).items():
         mine = counted["agents"].get(agent)
         if mine is None:
@@ -94,7 +165,7 @@ def disagreements(claimed: JSONObject, counted: JSONObject) -> list[str]:
     return out
 
 
-def verification_line(v: JSONObject, counted: JSONObject, wrong: list[str], truncated: bool) -> str:
+def verification_line(v: Verdict, counted: Verdict, wrong: list[str], truncated: bool) -> str:
     said = "ok" if v["ok"] else "FAILED"
     line = f"{said} ({v['recorded_broadcasts']} recorded, {v['sent_broadcasts']} sent)"
     if not wrong:
@@ -106,9 +177,9 @@ def verification_line(v: JSONObject, counted: JSONObject, wrong: list[str], trun
     return f"the metadata says {line}, which DISAGREES with the messages: they give {found}"
 
 
-def _rows(rec: Recording, topics: dict[str, list[str]], duration: float) -> JSONObject:
+def _rows(rec: Recording, topics: dict[str, list[str]], duration: float) -> dict[str, TopicRow]:
     """One row per name: its topics, messages, rate (per second of log time), schema, encodings."""
-    out: JSONObject = {}
+    out: dict[str, TopicRow] = {}
     for name, members in topics.items():
         infos = {rec.channels[t] for t in members if t in rec.channels}
         info = next(iter(infos)) if len(infos) == 1 else None
@@ -122,7 +193,7 @@ def _rows(rec: Recording, topics: dict[str, list[str]], duration: float) -> JSON
     return out
 
 
-def file_facts(rec: Recording) -> JSONObject:
+def file_facts(rec: Recording) -> FileFacts:
     """What ``mcap info`` shows of the file, and which conventions it follows."""
     from etswarm.recorder.topics import group_of_topic
 
@@ -155,13 +226,13 @@ def file_facts(rec: Recording) -> JSONObject:
     }  # fmt: skip
 
 
-def inspect_info(rec: Recording, path: Path) -> tuple[JSONObject, list[str]]:
+def inspect_info(rec: Recording, path: Path) -> tuple[InspectInfo, list[str]]:
     """Everything ``inspect`` says, and what the verification metadata says that the messages do not."""
     fault_counts = Counter(str(m["kind"]) for m in rec.faults)
     counts = dict(rec.broadcasts)
     counted = recount(rec)
     wrong = [] if rec.verification is None else disagreements(rec.verification, counted)
-    info: JSONObject = {
+    info = cast(InspectInfo, {
         "recording": str(path),
         "run_id": rec.run["run_id"],
         "topology": rec.run["topology"].get("name"),
@@ -183,7 +254,7 @@ def inspect_info(rec: Recording, path: Path) -> tuple[JSONObject, list[str]]:
         "links": recorded_links(rec),
         **recorded_timing(rec),
         **file_facts(rec),
-    }
+    })
     if rec.verification is not None:
         info["verification_line"] = verification_line(rec.verification, counted, wrong, rec.truncated)
     return info, wrong
@@ -202,7 +273,7 @@ def _wall(ns: int) -> str:
     return datetime.fromtimestamp(ns / 1e9, tz=UTC).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3]
 
 
-def _broadcasts(info: JSONObject, verbose: bool) -> str:
+def _broadcasts(info: InspectInfo, verbose: bool) -> str:
     counts: dict[str, int] = info["broadcasts"]
     total = info["total_broadcasts"]
     if len(counts) <= SMALL or verbose:
@@ -215,7 +286,7 @@ def _broadcasts(info: JSONObject, verbose: bool) -> str:
             f"{statistics.median(values):g}, max {values[-1]}; busiest {named}")  # fmt: skip
 
 
-def _header(info: JSONObject) -> list[str]:
+def _header(info: InspectInfo) -> list[str]:
     complete = "cut short (no footer)" if info["truncated"] else "complete"
     lines = [
         f"recording:   {info['recording']}: {info['file_bytes']:,} bytes ({_size(info['file_bytes'])}), "
@@ -230,7 +301,7 @@ def _header(info: JSONObject) -> list[str]:
                      f"(duration {info['duration_s']:g} s; the log times)")  # fmt: skip
     elif not info["stable_topics"]:
         lines.append("format:      an older recording: the run id in every topic, log time = receive time")
-    if w0 is not None:
+    if w0 is not None and w1 is not None:
         lines.append(f"wall time:   {_wall(w0)} to {_wall(w1)[11:]} UTC ({info['wall_duration_s']:.3f} s; "
                      f"{'receive' if info['stable_topics'] else 'log'} times)")  # fmt: skip
     for name, c in info["compression"].items():
@@ -241,7 +312,7 @@ def _header(info: JSONObject) -> list[str]:
     return lines
 
 
-def _facts(info: JSONObject, verbose: bool) -> list[str]:
+def _facts(info: InspectInfo, verbose: bool) -> list[str]:
     f = info["faults"]
     lines = [
         _broadcasts(info, verbose),
@@ -249,9 +320,10 @@ def _facts(info: JSONObject, verbose: bool) -> list[str]:
         f"faults (each receiver's claim about its own inbox): {f['drop']} dropped, {f['delay']} delayed, "
         f"{f['stale']} stale, {f['crash']} crashed",
     ]
-    for key, what in (("lateness_ms", "lateness (ms)"), ("delivery_delay_ms", "delivery delay (ms)")):
-        if info.get(key) and info[key]["p50"] is not None:
-            q = info[key]
+    late, delay = info.get("lateness_ms"), info.get("delivery_delay_ms")
+    timing = ((late, "lateness (ms)"), (delay, "delivery delay (ms)"))
+    for q, what in timing:
+        if q and q["p50"] is not None:
             lines.append(f"{what}: p50 {q['p50']:.3f}, p99 {q['p99']:.3f}, max {q['max']:.3f}")
     if info["links"] is None:
         lines.append("links: not every agent's summary is recorded")
@@ -266,9 +338,9 @@ def _facts(info: JSONObject, verbose: bool) -> list[str]:
     return lines
 
 
-def _table(info: JSONObject, verbose: bool) -> list[str]:
+def _table(info: InspectInfo, verbose: bool) -> list[str]:
     grouped = len(info["broadcasts"]) > SMALL and not verbose
-    rows: JSONObject = info["topic_groups"] if grouped else info["channels"]
+    rows = info["topic_groups"] if grouped else info["channels"]
     names = {t: (f"{t}: {r['topics']} topics" if r["topics"] > 1 else t) for t, r in rows.items()}
     width = min(48, max((len(n) for n in names.values()), default=5))
     rate = "per sim s" if info["stable_topics"] else "per s"
@@ -280,7 +352,7 @@ def _table(info: JSONObject, verbose: bool) -> list[str]:
     return [f"topics{' (per agent: grouped; --verbose lists each)' if grouped else ''}:", *out]
 
 
-def print_inspect(info: JSONObject, verbose: bool = False) -> None:
+def print_inspect(info: InspectInfo, verbose: bool = False) -> None:
     """``etswarm inspect`` without ``--json``: compact at any size (module docstring)."""
     if info["verification"] is None:
         cut = "the file was cut short (no footer)" if info["truncated"] else "the recorder did not finish"
@@ -296,7 +368,7 @@ def print_inspect(info: JSONObject, verbose: bool = False) -> None:
                   f"{row['dropped']:8d} {row['delayed']:8d} {row['stale']:6d}")  # fmt: skip
 
 
-def json_text(info: JSONObject) -> str:
+def json_text(info: InspectInfo) -> str:
     """``inspect --json``: every fact (the verification line is the text's)."""
-    out: dict[str, Any] = {k: v for k, v in info.items() if k != "verification_line"}
+    out = {k: v for k, v in info.items() if k != "verification_line"}
     return json.dumps(out, indent=2)

@@ -5,15 +5,18 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from etswarm.agents.process import add_agent_options
 from etswarm.bus.options import endpoint_type, member_of
-from etswarm.cli.options import UsageError, add_verbose
+from etswarm.cli.options import SubParsers, UsageError, add_verbose
 from etswarm.recorder.process import add_record_options
 
+if TYPE_CHECKING:
+    from etswarm.bus.session import Credentials
 
-def add_parsers(sub: Any) -> None:
+
+def add_parsers(sub: SubParsers) -> None:
     p = sub.add_parser("agent", help="one agent process (started by `run`, or by hand to join a run)")
     add_agent_options(p)
     p.set_defaults(handler=cmd_agent)
@@ -199,7 +202,7 @@ def router_count(text: str) -> int:
     return int(text)
 
 
-def check_links(path: Path, doc: dict[str, Any], connect: list[str]) -> None:
+def check_links(path: Path, doc: Credentials, connect: list[str]) -> None:
     """A secure router linked to others: only over TLS, with a linked router's file."""
     from etswarm.bus.session import kind_of
     from etswarm.security.chain import can_link

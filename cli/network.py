@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
 
 from etswarm.bus.options import seed
 from etswarm.cli.files import write_atomic
 from etswarm.cli.options import (
+    SubParsers,
     UsageError,
     add_json,
     add_topology,
@@ -21,7 +21,7 @@ from etswarm.cli.options import (
 from etswarm.cli.printing import print_check
 
 
-def add_parsers(sub: Any) -> None:
+def add_parsers(sub: SubParsers) -> None:
     p = sub.add_parser("check", help="check a topology: edges, bipartition, assumptions, gains")
     add_topology(p)
     add_json(p, "the check")
@@ -64,5 +64,6 @@ def cmd_generate(args: argparse.Namespace) -> int:
         )
     doc = random_network_document(n, seed=args.seed, dimension=d, mean_degree=args.degree)
     write_atomic(args.out, yaml.safe_dump(doc, sort_keys=False))
-    print(f"wrote {args.out}: {n} agents, {len(doc['edges'])} edges")
+    edges = doc["edges"]
+    print(f"wrote {args.out}: {n} agents, {len(edges) if isinstance(edges, list) else 0} edges")
     return 0

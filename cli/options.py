@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from etswarm.bus.clock import ClockKind
+from etswarm.bus.data import JSONValue
 from etswarm.bus.options import in_range, seed
 from etswarm.topology.errors import TopologyError
 from etswarm.topology.laws import LawError, LawSpec, parse_law
@@ -47,6 +48,9 @@ class Parser(argparse.ArgumentParser):
         # argparse prints the usage block; keep the one-line contract instead.
         raise UsageError(message)
 
+
+# What a command group adds its parsers to (etswarm.cli.main: one per group module)
+SubParsers = argparse._SubParsersAction[Parser]
 
 # a mean degree above the agent limit's ceiling (10^6) is the complete graph anyway; 1e308 made round(inf)
 degree = in_range(float, lambda v: 0 <= v <= 1e6, "a finite number >= 0, at most 10^6")
@@ -103,10 +107,10 @@ def law_option(text: str) -> LawSpec:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("--law ")) from None
 
 
-def overrides(args: argparse.Namespace) -> dict[str, Any]:
+def overrides(args: argparse.Namespace) -> dict[str, JSONValue]:
     """The protocol overrides, ``--law`` (the ``law:`` section it replaces) and ``--t-end`` (the
     run's horizon, checked as the topology's)."""
-    out: dict[str, Any] = {k: getattr(args, k) for k in (*_PROTOCOL, "gain")}
+    out: dict[str, JSONValue] = {k: getattr(args, k) for k in (*_PROTOCOL, "gain")}
     law = getattr(args, "law", None)
     if law is not None:
         out["law"] = law.as_dict()

@@ -9,16 +9,16 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from etswarm.cli.files import FIGURES, Staging, check_out_files
-from etswarm.cli.options import Failed, UsageError, add_json, add_verbose
+from etswarm.cli.options import Failed, SubParsers, UsageError, add_json, add_verbose
 
 if TYPE_CHECKING:
     from etswarm.faults.plan import FaultPlan
     from etswarm.recorder.mcap_io import Recording
 
-def add_parsers(sub: Any) -> None:
+def add_parsers(sub: SubParsers) -> None:
     p = sub.add_parser("inspect", help="what a recording holds: topics, counts, faults, verification")
     p.add_argument("recording", type=Path, metavar="FILE.mcap", help="a recording of `etswarm run`")
     add_json(p, "what the recording holds")

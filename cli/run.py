@@ -7,7 +7,7 @@ import math
 import signal
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from etswarm.bus import shutdown
 from etswarm.bus.clock import ClockKind
@@ -16,6 +16,7 @@ from etswarm.bus.shutdown import Terminated
 from etswarm.cli.files import Staging, check_out_dir, clear_run, make_dirs, remove_dirs, stage_run_outputs
 from etswarm.cli.options import (
     Failed,
+    SubParsers,
     UsageError,
     add_faults,
     add_force,
@@ -38,7 +39,7 @@ speed = in_range(
 )
 
 
-def add_parsers(sub: Any) -> None:
+def add_parsers(sub: SubParsers) -> None:
     p = sub.add_parser("run", help="run the swarm as OS processes over zenoh (virtual or real-time clock)")
     add_topology(p)
     p.add_argument(

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 from etswarm.bus.clock import ClockKind
-from etswarm.cli.files import Staging, check_out_dir, clear_run, stage_run_outputs
+from etswarm.cli.files import EventLine, Staging, check_out_dir, clear_run, stage_run_outputs
 from etswarm.cli.options import (
     Failed,
+    SubParsers,
     add_faults,
     add_force,
     add_initial_state,
@@ -22,7 +22,7 @@ from etswarm.cli.options import (
 from etswarm.cli.printing import print_summary
 
 
-def add_parsers(sub: Any) -> None:
+def add_parsers(sub: SubParsers) -> None:
     p = sub.add_parser("simulate", help="run the whole swarm in one process on the exact clock")
     add_topology(p)
     add_initial_state(p)
@@ -53,7 +53,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from etswarm.figures.data import figure_data
         from etswarm.figures.plots import draw_figures
 
-        events = [
+        events: list[EventLine] = [
             {"t": b.t, "agent": b.agent, "seq": b.seq, "x_hat": list(b.x_hat)} for b in result.broadcasts
         ]
         crashed = {r.agent: r.crashed for r in result.reports if r.crashed is not None}

@@ -177,7 +177,8 @@ def group_main(
     keys = RunKeys(run_id)
     try:
         run = fetch_run(bus, keys, timeout)
-        agents = [str(a) for a in run["agents"]]
+        listed_agents = run["agents"]
+        agents = [str(a) for a in listed_agents] if isinstance(listed_agents, list) else []
         if isinstance(spec, int) and spec > len(agents):
             raise SelectionError(f"--count {spec}: run '{run_id}' has {len(agents)} agents")
         # --count: each process claims its own id as it starts (held while it lives, freed when it

@@ -24,12 +24,13 @@ from etswarm.bus.transport import Bus
 from etswarm.coordinator.lifecycle import Phase, RunCoordinator
 from etswarm.coordinator.processes import Pauses, ProcessGroup
 from etswarm.coordinator.realtime import RealtimeClock, RealtimeCoordinator
-from etswarm.coordinator.request import RunDocument, RunRequest
+from etswarm.coordinator.request import RunRequest
 from etswarm.coordinator.simulate import link_rows
 from etswarm.coordinator.spec import CoordinatorOutcome, RunFailed, Waits, plan_document
 from etswarm.coordinator.summary import Latency, LinkRow, Summary, Timing, build_summary, percentiles
 from etswarm.coordinator.virtual import VirtualCoordinator
 from etswarm.faults.plan import FaultPlan
+from etswarm.recorder.records import RunDocument
 from etswarm.security.chain import run_router_file
 from etswarm.security.credentials import read_member, read_router
 from etswarm.security.ids import check_run_id

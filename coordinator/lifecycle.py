@@ -36,12 +36,11 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from enum import StrEnum
-from typing import TYPE_CHECKING, Any, Protocol, cast
+from typing import TYPE_CHECKING, Protocol, TypedDict, TypeVar, Unpack, cast
 
 from etswarm.agents.acceptance import come, refuse_summary
 from etswarm.agents.summary import report_of
 from etswarm.bus.clock import Clock, SystemClock, Wake
-from etswarm.bus.data import JSONObject
 from etswarm.bus.keys import RunKeys
 from etswarm.bus.messages import BadMessage, ControlMsg, ReportMsg, SummaryMsg, decode, encode, encode_obj
 from etswarm.bus.transport import Bus
@@ -50,12 +49,20 @@ from etswarm.coordinator.claiming import ClaimDesk
 from etswarm.coordinator.claims import Claims
 from etswarm.coordinator.guard import guard
 from etswarm.coordinator.request import RunRequest
-from etswarm.coordinator.spec import CoordinatorOutcome, Progress, RunFailed, Waits, config_document
+from etswarm.coordinator.spec import (
+    CoordinatorOutcome,
+    Progress,
+    RunFailed,
+    StartFields,
+    Waits,
+    config_document,
+)
 from etswarm.coordinator.summary import cross_check
 
 if TYPE_CHECKING:
-    from etswarm.coordinator.summary import RecorderReport
+    from etswarm.recorder.records import Verdict
 
+_P = TypeVar("_P")  # what a handler is given: a payload, or a token's presence
 CLAIM_LEASE_S = 30.0  # a claimed id not joined within it may be claimed again
 RECORDER_GRACE_S = 1.0  # how long a vanished recorder's last words may take to arrive
 RECORDER_LEFT = "the recorder left the run before its verification (liveliness lost)"
@@ -96,7 +103,7 @@ class ClockDriver(Protocol):
     clock_name: str
     speed: float
 
-    def start_fields(self) -> JSONObject:
+    def start_fields(self) -> StartFields:
         """What the start message carries for this clock (the real-time clock's t0 and speed)."""
 
     def begin(self) -> None:
@@ -110,6 +117,15 @@ class ClockDriver(Protocol):
 
     def stalled(self, limit: float) -> str:
         """What the driver has waited for in vain for ``limit`` seconds."""
+
+
+class CoordinatorOptions(TypedDict, total=False):
+    """The keyword arguments of :class:`RunCoordinator` beyond its bus, request and driver."""
+
+    waits: Waits | None
+    expect_recorder: bool
+    progress: Progress | None
+    clock: Clock | None
 
 
 class RunCoordinator:
@@ -160,7 +176,7 @@ class RunCoordinator:
         self._t0: float | None = None  # the real-time clock's start, and its speed
         self._speed = 1.0
         self.crashed: dict[str, float] = {}
-        self.recorder_report: RecorderReport | None = None
+        self.recorder_report: Verdict | None = None
         self.control = 0
         self._beat = self.clock.monotonic()  # the main loop's last look (a stopped launcher's gap)
 
@@ -269,7 +285,7 @@ class RunCoordinator:
         return f"the recorder sent no verification within {limit:g} s"
 
     # -- the lifecycle (under the lock) --------------------------------------------------
-    def guarded(self, handler: Callable[[str, Any], None]) -> Callable[[str, Any], None]:
+    def guarded(self, handler: Callable[[str, _P], None]) -> Callable[[str, _P], None]:
         """``handler`` run under the lock; a RunFailed it raises ends the run (drivers use it too)."""
         return guard(self.lock, self._finished, handler, self.fail)
 
@@ -287,7 +303,7 @@ class RunCoordinator:
         self.mark("join")
         self._advance_phase(Phase.STEPS)
         fields = self.driver.start_fields()
-        self._t0, self._speed = fields.get("t0"), float(fields.get("speed", 1.0))
+        self._t0, self._speed = fields.get("t0"), fields.get("speed", 1.0)
         self._publish_control("start", **fields)
         self.driver.begin()
 
@@ -303,7 +319,7 @@ class RunCoordinator:
         self._publish_control("stop")
         self._maybe_finish()
 
-    def _publish_control(self, kind: str, **fields: Any) -> None:
+    def _publish_control(self, kind: str, **fields: Unpack[StartFields]) -> None:
         msg = ControlMsg(kind=kind, t_end=self.t_end, wall=self.clock.wall(), **fields)  # type: ignore[arg-type]
         self.bus.publish(self.keys.control, encode(msg))
         self.control += 1
@@ -356,7 +372,7 @@ class RunCoordinator:
             return  # a verdict before the stop is forged: the recorder waits for it
         if report.error is not None:
             raise RunFailed(f"the recorder failed: {report.error}")
-        self.recorder_report = cast("RecorderReport", report.model_dump())
+        self.recorder_report = cast("Verdict", report.model_dump())
         self._maybe_finish()
 
     def _come(self, t: float) -> bool:

@@ -17,14 +17,13 @@ The clock driver of :class:`etswarm.coordinator.lifecycle.RunCoordinator`. Rules
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Unpack
 
-from etswarm.bus.data import JSONObject
 from etswarm.bus.messages import GrantMsg, encode
 from etswarm.bus.transport import Bus
-from etswarm.coordinator.lifecycle import RunCoordinator
+from etswarm.coordinator.lifecycle import CoordinatorOptions, RunCoordinator
 from etswarm.coordinator.request import RunRequest
-from etswarm.coordinator.spec import BROADCASTS_UNSEEN, crashes_of
+from etswarm.coordinator.spec import BROADCASTS_UNSEEN, StartFields, crashes_of
 from etswarm.topology.model import Topology
 
 PROGRESS_EVERY_S = 0.1  # the progress is said at most ten times a second
@@ -62,7 +61,7 @@ class RealtimeClock:
     def attach(self, run: RunCoordinator) -> None:
         self.run = run
 
-    def start_fields(self) -> JSONObject:
+    def start_fields(self) -> StartFields:
         """Rule 1."""
         self.t0 = self.run.clock.wall() + start_lead(self.topology.n)
         return {"t0": self.t0, "speed": self.speed}
@@ -104,7 +103,9 @@ class RealtimeClock:
         return f"the real-time run made no progress for {limit:g} s"
 
 
-def RealtimeCoordinator(bus: Bus, spec: RunRequest, *, speed: float = 1.0, **options: Any) -> RunCoordinator:
+def RealtimeCoordinator(
+    bus: Bus, spec: RunRequest, *, speed: float = 1.0, **options: Unpack[CoordinatorOptions]
+) -> RunCoordinator:
     """The coordinator of a real-time run: the lifecycle with a :class:`RealtimeClock`.
     ``options``: :class:`RunCoordinator`'s."""
     driver = RealtimeClock(spec.topology, spec.t_end, speed, crashes_of(spec.faults))

@@ -1,36 +1,19 @@
 """The one request of a run (:class:`RunRequest`), built once from the CLI's options or the API's
-arguments and passed as it is to the exact clock or the launcher; and what the ``run`` queryable
-serves (:class:`RunDocument`)."""
+arguments and passed as it is to the exact clock or the launcher."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import TYPE_CHECKING
 
 from etswarm.bus.clock import ClockKind
 from etswarm.coordinator.sequencer import MAX_EVENTS
+from etswarm.recorder.records import RunDocument
 from etswarm.topology.model import Document, FloatArray, Topology
 
 if TYPE_CHECKING:
     from etswarm.coordinator.simulate import SimulationResult
-    from etswarm.faults.plan import FaultPlan, PlanDocument
-
-
-class RunDocument(TypedDict):
-    """What the ``run`` queryable serves: enough for a recording to stand on its own
-    (docs/design.md, The recording: the ``etswarm.run`` metadata)."""
-
-    run_id: str
-    clock: str
-    speed: float
-    topology: Document
-    agents: list[str]
-    x0: dict[str, list[float]]
-    t_end: float
-    faults: PlanDocument | None
-    security: str
-    max_silence: float | None
-    law: dict[str, Any]  # {"kind": ..., <params>} (etswarm.topology.laws; also in the topology's law:)
+    from etswarm.faults.plan import FaultPlan
 
 
 @dataclass(frozen=True)

@@ -13,8 +13,8 @@ from etswarm.coordinator.request import RunRequest
 
 if TYPE_CHECKING:
     from etswarm.agents.config import ConfigDict
-    from etswarm.coordinator.summary import RecorderReport
     from etswarm.faults.plan import FaultPlan, PlanDocument
+    from etswarm.recorder.records import Verdict
 
 Progress = Callable[[float, int], None]  # (sim time, broadcasts so far), on the terminal
 BROADCASTS_UNSEEN = -1  # a Progress's broadcasts when they are not known (the real-time clock)
@@ -28,6 +28,13 @@ def plan_document(faults: FaultPlan | None) -> PlanDocument | None:
 def crashes_of(faults: FaultPlan | None) -> tuple[tuple[str, float], ...]:
     """The crashes of a fault plan: the clock driver's events."""
     return tuple(faults.crashes) if faults is not None else ()
+
+
+class StartFields(TypedDict, total=False):
+    """What a clock's ``control`` start carries beyond the kind: the real-time clock's t0 and speed."""
+
+    t0: float
+    speed: float
 
 
 class ConfigDocument(TypedDict):
@@ -65,7 +72,7 @@ class CoordinatorOutcome:
     plans: int
     control: int
     wall_seconds: float
-    recorder_report: RecorderReport | None = None
+    recorder_report: Verdict | None = None
     step_walls: list[float] = field(default_factory=list)
     join_seconds: float = 0.0
     start_seconds: float | None = None  # virtual clock: the start, up to the first grant

@@ -8,6 +8,7 @@ from typing import Any, NotRequired, TypedDict
 import numpy as np
 
 from etswarm.agents.report import AgentReport, state_at
+from etswarm.recorder.records import Verdict
 from etswarm.topology.model import FloatArray, Topology
 
 # One row of the links table: what became of the copies on one directed link.
@@ -98,32 +99,6 @@ class Summary(TypedDict):
     delivery_delay_ms: NotRequired[Latency]
 
 
-class AgentCheck(TypedDict):
-    """One agent's row of the recorder's verification (:func:`etswarm.recorder.verify.check_agent`)."""
-
-    recorded: int
-    sent: int | None
-    missing_seqs: list[int]
-    repeated: int
-    ok: bool
-    missing: int
-    above_sent: int
-
-
-class RecorderReport(TypedDict):
-    """The recorder's verification as it reports it on ``recorder/report`` (``ReportMsg``)."""
-
-    ok: bool
-    recorded_broadcasts: int
-    sent_broadcasts: int
-    agents: dict[str, AgentCheck]
-    disagreement: str | None
-    rejected: NotRequired[int]
-    complete: NotRequired[bool]
-    recording: NotRequired[str]
-    error: NotRequired[str | None]
-
-
 def consensus_error(topology: Topology, states: FloatArray, agents: Sequence[int] | None = None) -> float:
     """Leaderless: ``max_i ||sigma_i x_i - mean_j sigma_j x_j||``; leader-follower:
     ``max_i ||sigma_i x_i - w0||`` (w0 in the gauge of the +1 part). ``states``: (m, d), the
@@ -205,7 +180,7 @@ def percentiles(values: Sequence[float]) -> Percentiles:
     return {"p50": v[(len(v) - 1) // 2], "p99": v[min(len(v) - 1, int(0.99 * len(v)))], "max": v[-1]}
 
 
-def cross_check(report: RecorderReport, sent: Mapping[str, int], agents: Sequence[str]) -> None:
+def cross_check(report: Verdict, sent: Mapping[str, int], agents: Sequence[str]) -> None:
     """Hold the recorder's verification (``report``, changed in place) against the summaries
     the coordinator took (``sent``: agent -> broadcasts): it stays ok only if every agent's
     row is ok with the same count and the recorded total equals the total sent. Otherwise

@@ -15,17 +15,16 @@ The clock driver of :class:`etswarm.coordinator.lifecycle.RunCoordinator`. Rules
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Unpack
 
 from etswarm.bus.answers import decode_answer
-from etswarm.bus.data import JSONObject
 from etswarm.bus.plan import Cause, EventKind, Tag
 from etswarm.bus.transport import Bus
 from etswarm.bus.wire import BadMessage, decode_plan, encode_grant
-from etswarm.coordinator.lifecycle import Phase, RunCoordinator
+from etswarm.coordinator.lifecycle import CoordinatorOptions, Phase, RunCoordinator
 from etswarm.coordinator.request import RunRequest
 from etswarm.coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
-from etswarm.coordinator.spec import RunFailed, crashes_of
+from etswarm.coordinator.spec import RunFailed, StartFields, crashes_of
 from etswarm.coordinator.zeno import ZenoBudget
 from etswarm.topology.model import Topology
 
@@ -62,7 +61,7 @@ class VirtualClock:
         self._clock_keys = [run.keys.clock(a) for a in self.topology.agents]
         run.bus.subscribe(f"{run.keys.root}/agent/*/plan", run.guarded(self._on_plan))
 
-    def start_fields(self) -> JSONObject:
+    def start_fields(self) -> StartFields:
         return {}
 
     def begin(self) -> None:
@@ -144,7 +143,7 @@ class VirtualClock:
 
 
 def VirtualCoordinator(
-    bus: Bus, spec: RunRequest, *, max_events: int = MAX_EVENTS, **options: Any
+    bus: Bus, spec: RunRequest, *, max_events: int = MAX_EVENTS, **options: Unpack[CoordinatorOptions]
 ) -> RunCoordinator:
     """The coordinator of a virtual-clock run: the lifecycle with a :class:`VirtualClock`;
     the fault plan's crashes are the sequencer's. ``options``: :class:`RunCoordinator`'s."""

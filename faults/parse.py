@@ -8,11 +8,11 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TypeGuard, cast
 
 import yaml
 
-from etswarm.bus.data import JSONObject
+from etswarm.bus.data import JSONValue
 from etswarm.faults.plan import Delay, FaultPlan, FaultPlanError, LinkRule
 
 CLOCKS = ("exact", "virtual", "realtime")
@@ -31,11 +31,11 @@ _AGENT_KEYS = ("agent", "crash", "pause")
 _SEED_LIMIT = 1 << 63  # the seed travels in msgpack and JSON: keep it a signed 64-bit integer
 
 try:  # the C loader is several times faster; PyYAML built without libyaml lacks it
-    _Loader: Any = yaml.CSafeLoader
+    _Loader: type[yaml.CSafeLoader] | type[yaml.SafeLoader] = yaml.CSafeLoader
 except AttributeError:  # pragma: no cover - depends on how PyYAML was built
     _Loader = yaml.SafeLoader
 
-def load_fault_document(path: Path) -> JSONObject:
+def load_fault_document(path: Path) -> dict[str, JSONValue]:
     """Read a YAML plan file: its raw document, not yet checked (see :func:`parse_fault_plan`).
 
     Raises FaultPlanError naming the file if it cannot be read, is not a regular file (a named
@@ -111,7 +111,7 @@ class _Checker:
 
     # structure -------------------------------------------------------------------------------
 
-    def mapping(self, value: object, where: str, known: tuple[str, ...]) -> dict[Any, Any]:
+    def mapping(self, value: object, where: str, known: tuple[str, ...]) -> dict[object, object]:
         if not isinstance(value, dict):
             raise self.fail(where, f"expected a mapping, got {_kind(value)}")
         for key in value:
@@ -119,7 +119,7 @@ class _Checker:
                 raise self.fail(where, f"unknown key {_show(key)} (known: {', '.join(known)})")
         return value
 
-    def entries(self, doc: dict[Any, Any], key: str, limit: int, noun: str) -> list[Any]:
+    def entries(self, doc: dict[object, object], key: str, limit: int, noun: str) -> list[object]:
         value = doc.get(key)
         if value is None:  # `links:` with nothing under it reads as null: no entries
             return []
@@ -160,7 +160,7 @@ class _Checker:
 
     # the parts of a plan ---------------------------------------------------------------------
 
-    def seed(self, doc: dict[Any, Any]) -> int:
+    def seed(self, doc: dict[object, object]) -> int:
         value = doc.get("seed", 0)
         if not _is_seed(value):
             raise self.fail("seed", f"{_show(value)} is not an integer in [0, 2**63)")
@@ -181,7 +181,7 @@ class _Checker:
         if kind == "uniform":
             lo, hi = self.pair(arg, where, "[low, high]")
             if lo < 0.0:
-                raise self.fail(where, f"low bound {_show(arg[0])} is negative")
+                raise self.fail(where, f"low bound {_show(cast('list[object]', arg)[0])} is negative")
             if lo > hi:
                 raise self.fail(where, f"bounds {_show(arg)} are inverted (low > high)")
             return Delay("uniform", lo, self.at_most_max_delay(hi, where))
@@ -233,17 +233,18 @@ class _Checker:
         if self.clock != "realtime":
             raise self.fail(p, f"pausing needs the realtime clock (this run uses the {self.clock} clock)")
         at, duration = self.pair(raw["pause"], p, "[at, duration]")
+        given = cast("list[object]", raw["pause"])  # a pair: pair() checked it
         self.sim_time(at, f"{p}[0]")
         if duration <= 0.0:
-            raise self.fail(f"{p}[1]", f"duration {_show(raw['pause'][1])} is not positive")
+            raise self.fail(f"{p}[1]", f"duration {_show(given[1])} is not positive")
         if duration > self.horizon:  # and so its wall time is within the run's (t_end / speed)
-            longer = f"duration {_show(raw['pause'][1])} is longer than the run ({_show(self.horizon)})"
+            longer = f"duration {_show(given[1])} is longer than the run ({_show(self.horizon)})"
             raise self.fail(f"{p}[1]", longer)
         return agent, at, duration
 
 
 def parse_fault_plan(
-    doc: Any,
+    doc: object,
     *,
     agents: Sequence[str],
     horizon: float,
@@ -298,14 +299,14 @@ def parse_fault_plan(
     return FaultPlan(seed=seed, links=links, crashes=tuple(crashes), pauses=tuple(pauses))
 
 
-def shorthand_rule(drop: float | None, delay: float | None) -> JSONObject | None:
+def shorthand_rule(drop: float | None, delay: float | None) -> dict[str, JSONValue] | None:
     """The raw rule that ``--drop P`` and ``--delay S`` stand for (None when neither is given).
 
     ``{from: "*", to: "*", drop: P, delay: {constant: S}}``, with only the keys given.
     """
     if drop is None and delay is None:
         return None
-    rule: JSONObject = {"from": "*", "to": "*"}
+    rule: dict[str, JSONValue] = {"from": "*", "to": "*"}
     if drop is not None:
         rule["drop"] = drop
     if delay is not None:
@@ -314,7 +315,7 @@ def shorthand_rule(drop: float | None, delay: float | None) -> JSONObject | None
 
 
 def build_plan(
-    doc: JSONObject | None,
+    doc: dict[str, JSONValue] | None,
     *,
     drop: float | None,
     delay: float | None,
@@ -343,7 +344,7 @@ def build_plan(
         check.at_most_max_delay(delay, "--delay")
     if seed is not None and not _is_seed(seed):
         raise check.fail("--fault-seed", f"{_show(seed)} is not an integer in [0, 2**63)")
-    merged: JSONObject = dict(doc) if doc is not None else {}
+    merged: dict[str, JSONValue] = dict(doc) if doc is not None else {}
     rule = shorthand_rule(drop, delay)
     if rule is not None:
         links = merged.get("links")
@@ -375,7 +376,7 @@ def shadowed_shorthand(plan: FaultPlan, drop: float | None, delay: float | None,
 # --- message helpers --------------------------------------------------------------------------
 
 
-def _is_seed(value: object) -> bool:
+def _is_seed(value: object) -> TypeGuard[int]:
     return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < _SEED_LIMIT
 
 

@@ -9,13 +9,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TypedDict
 
 import numpy as np
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
+from matplotlib.axis import Axis
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+from numpy.typing import ArrayLike, NDArray
 
 from etswarm.figures.data import FaultWindow, FigureData
 
@@ -27,16 +31,29 @@ WINDOW_STYLE = {
     "lossy": ("tab:orange", "lossy link window"),
     "pause": ("tab:blue", "pause window"),
 }
-CRASH_STYLE: dict[str, Any] = {"marker": "x", "ms": 8, "mew": 2, "ls": "none", "zorder": 5}
+class CrashStyle(TypedDict):
+    """How a crash is marked: a cross (matplotlib's ``marker``, ``ms``, ``mew``, ``ls``, ``zorder``)."""
+
+    marker: str
+    ms: float
+    mew: float
+    ls: str
+    zorder: float
 
 
-def figure(width: float, height: float, rows: int = 1, cols: int = 1, **kwargs: Any) -> tuple[Figure, Any]:
+CRASH_STYLE: CrashStyle = {"marker": "x", "ms": 8, "mew": 2, "ls": "none", "zorder": 5}
+
+
+def figure(
+    width: float, height: float, rows: int = 1, cols: int = 1, sharex: bool = False,
+    height_ratios: Sequence[float] | None = None,
+) -> tuple[Figure, NDArray[np.object_]]:
     """A figure of rows x cols panels in constrained layout, and its axes as a flat array.
 
     A plain :class:`matplotlib.figure.Figure`, not one of pyplot's: nothing global is touched (no
     backend chosen, no figure kept open), so a notebook shows it and a long process frees it."""
     fig = Figure(figsize=(width, height), layout="constrained", dpi=DPI)
-    axes = fig.subplots(rows, cols, squeeze=False, **kwargs)
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=sharex, height_ratios=height_ratios)
     return fig, axes.ravel()
 
 
@@ -50,29 +67,32 @@ def save(fig: Figure, path: Path, dpi: float = DPI) -> Path:
     return path
 
 
-def shade(ax: Any, windows: Sequence[FaultWindow], over: bool = False) -> None:
+def shade(ax: Axes, windows: Sequence[FaultWindow], over: bool = False) -> None:
     """The fault windows as bands over the whole height of ``ax`` (one artist per kind);
     ``over``: hatched outlines above what is drawn (over an image), else tinted behind it."""
     for kind, (color, _) in WINDOW_STYLE.items():
         spans = [(w.start, w.end - w.start) for w in windows if w.kind == kind]
         if not spans:
             continue
-        style: dict[str, Any] = {"facecolor": color, "alpha": 0.13, "zorder": 0}
+        where = ax.get_xaxis_transform()
         if over:
-            style = {"facecolor": "none", "hatch": "//", "zorder": 3}
-        ax.broken_barh(spans, (0, 1), transform=ax.get_xaxis_transform(), edgecolor=color, lw=0.8, **style)
+            ax.broken_barh(spans, (0, 1), transform=where, edgecolor=color, lw=0.8, facecolor="none",
+                           hatch="//", zorder=3)  # fmt: skip
+        else:
+            ax.broken_barh(spans, (0, 1), transform=where, edgecolor=color, lw=0.8, facecolor=color,
+                           alpha=0.13, zorder=0)  # fmt: skip
 
 
-def mark_t_sf(ax: Any, data: FigureData) -> None:
+def mark_t_sf(ax: Axes, data: FigureData) -> None:
     """T_sf as the paper draws it: a black vertical line (none when nothing ever saturated)."""
     if data.t_sf > 0:
         ax.axvline(data.t_sf, color="k", lw=1)
 
 
-def legend_extras(data: FigureData, over: bool = False) -> list[Any]:
+def legend_extras(data: FigureData, over: bool = False) -> list[Artist]:
     """Legend handles for what is drawn besides the curves: crashes and each kind of window
     (``over``: as :func:`shade` draws them over an image)."""
-    handles: list[Any] = []
+    handles: list[Artist] = []
     if not np.isnan(data.crashes).all():
         handles.append(Line2D([], [], color="k", label="crash", **CRASH_STYLE))
     for kind in dict.fromkeys(w.kind for w in data.windows):
@@ -88,7 +108,7 @@ def component_note(data: FigureData) -> str:
     return f" (components 1 to {c} of {d})" if c < d else ""
 
 
-def log_axis(axis: Any, values: Any) -> None:
+def log_axis(axis: Axis, values: ArrayLike) -> None:
     """A log scale on ``axis`` (``ax.xaxis`` or ``ax.yaxis``) with labels that never overlap:
     1, 2 and 5 per decade over at most two decades of ``values``, the decades beyond."""
     positive = np.asarray(values, dtype=np.float64)

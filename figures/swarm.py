@@ -15,7 +15,7 @@ are shaded.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import matplotlib
 import numpy as np
@@ -25,6 +25,7 @@ from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from etswarm.figures.common import (
     CRASH_STYLE,
+    CrashStyle,
     component_note,
     figure,
     legend_extras,
@@ -35,21 +36,24 @@ from etswarm.figures.common import (
 from etswarm.figures.data import FigureData
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
+
+    from etswarm.topology.model import FloatArray
 
 _BAND = "tab:blue"
 _NAMED = ["tab:orange", "tab:green", "tab:red", "tab:purple"]
-_SMALL_CROSS = {**CRASH_STYLE, "ms": 5, "mew": 1.2}
+_SMALL_CROSS: CrashStyle = {**CRASH_STYLE, "ms": 5, "mew": 1.2}
 
 
-def _bands(ax: Any, grid: Any, q: Any, label: str) -> None:
+def _bands(ax: Axes, grid: FloatArray, q: FloatArray, label: str) -> None:
     """Quantile bands q (5, m): 5-95% light, 25-75% darker, the median a line."""
     ax.fill_between(grid, q[0], q[4], color=_BAND, alpha=0.18, lw=0, label=f"{label} 5-95%")
     ax.fill_between(grid, q[1], q[3], color=_BAND, alpha=0.4, lw=0, label="25-75%")
     ax.plot(grid, q[2], color=_BAND, lw=1.2, label="median")
 
 
-def _legend(fig: Any, ax: Any, data: FigureData) -> None:
+def _legend(fig: Figure, ax: Axes, data: FigureData) -> None:
     """The bands', named agents' and faults' legend, below the panels (never over them)."""
     handles, _ = ax.get_legend_handles_labels()
     fig.legend(handles=handles + legend_extras(data), fontsize=8, ncol=4, loc="outside lower center",
@@ -124,7 +128,7 @@ def draw_inputs(data: FigureData) -> Figure:
 
 def draw_triggers(data: FigureData) -> Figure:
     """The broadcast rate per agent (heat map, log colours) and the inter-event time histogram."""
-    fig, (ax, hist) = figure(8, 7.2, 2, gridspec_kw={"height_ratios": [3, 1.4]})
+    fig, (ax, hist) = figure(8, 7.2, 2, height_ratios=[3, 1.4])
     rows = data.rates.shape[0]
     positive = data.rates[data.rates > 0]
     lo = float(positive.min()) if positive.size else 1.0

@@ -22,8 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from etswarm.agents.core import ProtocolViolation
-from etswarm.bus.data import JSONObject
 from etswarm.bus.messages import SummaryMsg
+from etswarm.recorder.records import FaultRecord, StateRecord, XRecord
 from etswarm.recorder.replay import Replay, replay, replay_applied
 from etswarm.topology.model import Topology
 
@@ -35,7 +35,7 @@ class Derived:
     """What the replay gives: ``records`` as (agent, t, message) in time order, and one line
     saying what was derived or why not (``ok`` False: nothing was)."""
 
-    records: list[tuple[str, float, JSONObject]]
+    records: list[tuple[str, float, XRecord]]
     line: str
     ok: bool
 
@@ -47,8 +47,8 @@ class XInputs:
     topology: Topology
     realtime: bool
     limit: int = MAX_X_RECORDS
-    states: list[tuple[str, JSONObject]] = field(default_factory=list)
-    faults: list[JSONObject] = field(default_factory=list)
+    states: list[tuple[str, StateRecord]] = field(default_factory=list)
+    faults: list[FaultRecord] = field(default_factory=list)
     applied: dict[str, list[tuple[str, int, float]]] = field(default_factory=dict)
     crashed: dict[str, float] = field(default_factory=dict)
     over: str | None = None  # why the inputs are no longer kept
@@ -68,7 +68,7 @@ class XInputs:
         if agent in self._index and self._keep(1):
             self.states.append((agent, {"seq": seq, "t": t, "x_hat": x_hat}))
 
-    def fault(self, record: JSONObject) -> None:
+    def fault(self, record: FaultRecord) -> None:
         if self._keep(1):
             self.faults.append(record)
 
@@ -113,16 +113,16 @@ class XInputs:
                                 "from the recorded broadcasts through the law", True)  # fmt: skip
 
 
-def x_records(topology: Topology, rep: Replay) -> list[tuple[str, float, JSONObject]]:
+def x_records(topology: Topology, rep: Replay) -> list[tuple[str, float, XRecord]]:
     """Every agent's trace and end point as (agent, t, message), sorted by time (then agent order)."""
-    out: list[tuple[float, int, int, str, JSONObject]] = []
+    out: list[tuple[float, int, int, str, XRecord]] = []
     for i, (report, trace) in enumerate(zip(rep.reports, rep.traces, strict=True)):
         sigma = float(topology.sigma[i])
         points = [(t, list(x), list(u)) for t, x, u in trace]
         if points and report.finished_at > points[-1][0]:
             points.append((report.finished_at, list(report.final_state), points[-1][2]))
         for k, (t, x, u) in enumerate(points):
-            msg = {"t": t, "x": x, "sigma_x": [sigma * v for v in x], "u_hat": u}
+            msg: XRecord = {"t": t, "x": x, "sigma_x": [sigma * v for v in x], "u_hat": u}
             out.append((t, i, k, report.agent, msg))
     out.sort(key=lambda r: r[:3])
     return [(agent, t, msg) for t, _, _, agent, msg in out]

@@ -22,12 +22,13 @@ it answers with :class:`Frame` s, each a message for one Foxglove channel at a s
 from __future__ import annotations
 
 import math
-from typing import Any, Final
+from collections.abc import Mapping
+from typing import Final
 
 import numpy as np
 
 from etswarm.agents.acceptance import refuse_wire_state
-from etswarm.bus.data import JSONObject
+from etswarm.bus.data import JSONValue
 from etswarm.bus.messages import FaultMsg, SummaryMsg
 from etswarm.bus.wire import State
 from etswarm.recorder.schemas import SCHEMAS
@@ -46,7 +47,7 @@ class Frame:
 
     __slots__ = ("message", "t", "topic")
 
-    def __init__(self, topic: str, message: JSONObject, t: float) -> None:
+    def __init__(self, topic: str, message: Mapping[str, object], t: float) -> None:
         self.topic: Final = topic
         self.message: Final = message
         self.t: Final = t
@@ -56,7 +57,7 @@ class Frame:
         return int(self.t * 1e9)
 
 
-def schema_of(topic: str) -> JSONObject:
+def schema_of(topic: str) -> dict[str, JSONValue]:
     """The JSON schema of a live channel: the recording's channel of the same topic has it too
     (Foxglove plots its numbers without configuration)."""
     return SCHEMAS[kind_of(topic)][1]
@@ -77,7 +78,7 @@ def fault_time(kind: str, t: float, t_apply: float | None) -> float:
     return t_apply if kind == "stale" and t_apply is not None else t
 
 
-def _quantiles(values: list[float]) -> JSONObject:
+def _quantiles(values: list[float]) -> dict[str, float | None]:
     if not values:
         return {"p50": None, "p99": None, "max": None}
     ms = np.asarray(values, dtype=np.float64) * 1e3
@@ -169,7 +170,7 @@ class LiveView:
             self.rejected += 1
             return []
         t = msg.crashed if msg.crashed is not None else self.t_end
-        timing: dict[str, Any] = {
+        timing: dict[str, object] = {
             "broadcasts": msg.broadcasts, "lateness_ms": _quantiles(msg.lateness),
             "delivery_delay_ms": _quantiles(msg.delivery_delay), "crashed": msg.crashed,
         }  # fmt: skip

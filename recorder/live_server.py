@@ -101,8 +101,11 @@ class LiveServer:
             run = fetch_run(self.bus, self.keys, self.run_timeout)
             if run.get("security", "off") != "off":
                 raise CannotServe(NOT_SECURE)
-            topology = topology_from_document(run["topology"], "the run's topology")
-            self.view = LiveView(topology, float(run["t_end"]))
+            document, t_end = run["topology"], run["t_end"]
+            if not isinstance(document, dict) or not isinstance(t_end, int | float):
+                run_id = self.keys.run_id
+                raise RecorderSetupError(f"bad run description from the coordinator of run '{run_id}'")
+            self.view = LiveView(topology_from_document(document, "the run's topology"), float(t_end))
             for topic in self.view.topics():  # advertised before the first frame: none is lost
                 self._channel(topic)
             self._listen()

@@ -5,15 +5,16 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any
+from typing import cast
 
 from mcap.records import Channel, Metadata
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from etswarm.bus.data import JSONObject
+from etswarm.bus.data import JSONValue
 from etswarm.bus.keys import check_chunk
 from etswarm.bus.messages import MAX_ID, FaultMsg, StateMsg
 from etswarm.recorder.mcap_records import Msg
+from etswarm.recorder.records import FaultRecord, RunDocument, StateRecord, Verdict
 from etswarm.recorder.topics import agent_of_topic
 from etswarm.topology.laws import LawError, law_from_document
 
@@ -28,18 +29,19 @@ class RecordingTooLarge(RecordingError):
     ETSWARM_MAX_MESSAGES, or 256 MiB for one chunk)."""
 
 
-def parse_json(text: str | bytes, what: str) -> Any:
+def parse_json(text: str | bytes, what: str) -> JSONValue:
     try:
-        return json.loads(text)
+        value: JSONValue = json.loads(text)
+        return value
     except (ValueError, RecursionError):  # JSONDecodeError, bad UTF-8, 4300-digit ints; nesting
         raise RecordingError(f"not an etswarm recording ({what} is not JSON)") from None
 
 
-def metadata_values(record: Metadata, strings: frozenset[str] = frozenset()) -> JSONObject:
+def metadata_values(record: Metadata, strings: frozenset[str] = frozenset()) -> dict[str, JSONValue]:
     """A metadata record's values: each the JSON its text holds, except for the keys in
     ``strings``, whose text is the value (a recording made before plain strings has them as
     JSON strings, which start with a quote: no run id, clock or security kind does)."""
-    out: JSONObject = {}
+    out: dict[str, JSONValue] = {}
     for k, v in record.metadata.items():
         plain = k in strings and not v.startswith('"')
         out[k] = v if plain else parse_json(v, f"{record.name} metadata '{k}'")
@@ -67,7 +69,7 @@ def _bad(what: str) -> RecordingError:
     return RecordingError(f"not an etswarm recording ({what})")
 
 
-def run_description(run: JSONObject) -> JSONObject:
+def run_description(run: dict[str, JSONValue]) -> RunDocument:
     for key, types in _RUN_FIELDS.items():
         value = run.get(key)
         if key not in run:
@@ -75,13 +77,14 @@ def run_description(run: JSONObject) -> JSONObject:
         if not isinstance(value, types) or isinstance(value, bool):
             got, want = _KIND.get(type(value), type(value).__name__), _KIND[types[0]]
             raise _bad(f"run metadata '{key}' is a {got}, not a {want}")
+    run_id, agents, t_end = run["run_id"], run["agents"], run["t_end"]
     try:
-        check_chunk("run id", run["run_id"])
+        check_chunk("run id", str(run_id))
     except ValueError:
         raise _bad("run metadata 'run_id' is not a run id (a key chunk)") from None
-    if not all(isinstance(a, str) for a in run["agents"]):
+    if not isinstance(agents, list) or not all(isinstance(a, str) for a in agents):
         raise _bad("run metadata 'agents' is not a list of ids")
-    if not (math.isfinite(run["t_end"]) and run["t_end"] > 0):
+    if not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
         raise _bad("run metadata 't_end' is not a positive number")
     for key, kind in (("x0", "a map"), ("faults", "a map or null")):
         if key in run and not (isinstance(run[key], dict) or (key == "faults" and run[key] is None)):
@@ -96,7 +99,7 @@ def run_description(run: JSONObject) -> JSONObject:
         law_from_document(run.get("law"))  # a recording made before the laws has none: the paper's
     except LawError as exc:
         raise _bad(f"run metadata 'law' is not a law: {exc}") from None
-    return run
+    return cast(RunDocument, run)  # the fields and their types checked above
 
 
 def _positive(value: object) -> bool:
@@ -125,12 +128,12 @@ class _Verification(BaseModel):
     complete: bool = True
 
 
-def verification_of(data: JSONObject) -> JSONObject:
+def verification_of(data: dict[str, JSONValue]) -> Verdict:
     try:
         checked = _Verification.model_validate(data)
     except ValidationError as exc:
         raise _bad(f"verification metadata: {_first_error(exc)}") from None
-    return {k: v for k, v in checked.model_dump().items() if k in data}
+    return cast(Verdict, {k: v for k, v in checked.model_dump().items() if k in data})
 
 
 def _first_error(exc: ValidationError) -> str:
@@ -148,42 +151,43 @@ def agent_of(channel: Channel) -> str:
     return agent
 
 
-def _data(channel: Channel, record: Msg) -> JSONObject:
+def _data(channel: Channel, record: Msg) -> dict[str, JSONValue]:
     data = parse_json(record.data, f"a message on {channel.topic}")
     if not isinstance(data, dict):
         raise _bad(f"a message on {channel.topic} is not a map")
     return data
 
 
-def _validated(channel: Channel, data: JSONObject, model: type[BaseModel]) -> JSONObject:
+def _validated(channel: Channel, data: dict[str, JSONValue], model: type[BaseModel]) -> dict[str, JSONValue]:
     """``data`` checked with the wire's model, as the model has it (types as the model says)."""
     try:
-        out: JSONObject = model.model_validate(data).model_dump()
+        out: dict[str, JSONValue] = model.model_validate(data).model_dump()
     except ValidationError as exc:
         raise _bad(f"a message on {channel.topic} is not a {model.__name__}: {_first_error(exc)}") from None
     return out
 
 
-def message(channel: Channel, record: Msg, model: type[BaseModel]) -> JSONObject:
+def message(channel: Channel, record: Msg, model: type[BaseModel]) -> dict[str, JSONValue]:
     """A message checked with the wire's ``model``."""
     return _validated(channel, _data(channel, record), model)
 
 
-def state_message(channel: Channel, record: Msg) -> JSONObject:
+def state_message(channel: Channel, record: Msg) -> StateRecord:
     """A broadcast: a StateMsg, with the recorder's ``sigma_x_hat`` (derived, never counted) set
     aside."""
     data = _data(channel, record)
     data.pop("sigma_x_hat", None)
-    return _validated(channel, data, StateMsg)
+    return cast(StateRecord, _validated(channel, data, StateMsg))
 
 
-def fault_record(channel: Channel, record: Msg) -> JSONObject:
+def fault_record(channel: Channel, record: Msg) -> FaultRecord:
     """A fault record: the receiver (an agent id) and a FaultMsg."""
     data = _data(channel, record)
     receiver = data.pop("receiver", None)
     if not isinstance(receiver, str) or not 0 < len(receiver) <= MAX_ID:
         raise _bad(f"a message on {channel.topic} names no receiver")
-    fault = _validated(channel, data, FaultMsg)
-    if fault["kind"] == "delay" and not (fault["t_apply"] is not None and fault["t_apply"] >= fault["t"]):
+    fault = cast(FaultRecord, {"receiver": receiver, **_validated(channel, data, FaultMsg)})
+    t_apply = fault["t_apply"]
+    if fault["kind"] == "delay" and not (t_apply is not None and t_apply >= fault["t"]):
         raise _bad(f"a delay on {channel.topic} is applied before it was sent (t_apply < t)")
-    return {"receiver": receiver, **fault}
+    return fault

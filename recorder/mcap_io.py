@@ -13,11 +13,10 @@ import json
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 from mcap.records import Channel, Footer, Metadata, Schema
 
-from etswarm.bus.data import JSONObject
 from etswarm.bus.messages import SummaryMsg
 from etswarm.recorder.mcap_checks import (
     RUN_STRINGS,
@@ -41,6 +40,7 @@ from etswarm.recorder.mcap_writer import (
     RecordingWriter,
     metadata_text,
 )
+from etswarm.recorder.records import FaultRecord, RunDocument, StateRecord, SummaryRecord, Verdict
 from etswarm.recorder.schemas import DERIVED_KINDS
 
 __all__ = [
@@ -63,17 +63,17 @@ class Recording:
     """A recording read back: its run description, messages and verification, and what
     ``mcap info`` shows of the file."""
 
-    run: JSONObject
-    verification: JSONObject | None
+    run: RunDocument
+    verification: Verdict | None
     topic_counts: Counter[str]
-    states: list[tuple[str, JSONObject]]  # (agent, message) in file order
+    states: list[tuple[str, StateRecord]]  # (agent, message) in file order
     control_messages: int
     rejected: int
     first_ns: int | None  # the first and last log time
     last_ns: int | None
-    summaries: dict[str, JSONObject] = field(default_factory=dict)
+    summaries: dict[str, SummaryRecord] = field(default_factory=dict)
     truncated: bool = False  # the file ends without a footer (the recorder crashed)
-    faults: list[JSONObject] = field(default_factory=list)  # the fault records, in file order
+    faults: list[FaultRecord] = field(default_factory=list)  # the fault records, in file order
     file_bytes: int = 0
     channels: dict[str, ChannelInfo] = field(default_factory=dict)  # by topic
     chunks: dict[str, list[int]] = field(default_factory=dict)  # compression: [chunks, compressed, size]
@@ -94,11 +94,11 @@ class _Reading:
     """What one pass over the records gathers."""
 
     def __init__(self) -> None:
-        self.rec = Recording({}, None, Counter(), [], 0, 0, None, None, truncated=True)
+        self.rec = Recording(cast(RunDocument, {}), None, Counter(), [], 0, 0, None, None, truncated=True)
         self.channels: dict[int, Channel] = {}
         self.schemas: dict[int, tuple[str, str]] = {}
         self.agents: dict[int, str] = {}
-        self.run: JSONObject | None = None
+        self.run: RunDocument | None = None
 
     def message(self, record: Msg) -> None:
         channel = self.channels.get(record.channel_id)
@@ -121,7 +121,8 @@ class _Reading:
         elif kind in ("plan", "clock", "control"):
             rec.control_messages += 1
         elif kind == "summary":  # the first one counts, as for the recorder
-            rec.summaries.setdefault(agent_of(channel), message(channel, record, SummaryMsg))
+            summary = cast(SummaryRecord, message(channel, record, SummaryMsg))
+            rec.summaries.setdefault(agent_of(channel), summary)
         elif kind == "rejected":
             rec.rejected += 1
         elif kind == "fault":
@@ -197,5 +198,5 @@ def read_recording(path: Path) -> Recording:
         if isinstance(d, int) and len(m["x_hat"]) != d:
             n = f"{len(m['x_hat'])} entries, not {d}"
             raise RecordingError(f"not an etswarm recording (a state of agent {agent} has {n})")
-    rec.run = run or {}
+    rec.run = run if run is not None else cast(RunDocument, {})
     return rec

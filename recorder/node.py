@@ -41,7 +41,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from etswarm.agents.acceptance import come, refuse_summary, refuse_wire_state
-from etswarm.bus.data import JSONObject
+from etswarm.bus.data import JSONValue
 from etswarm.bus.keys import KeyParts, RunKeys
 from etswarm.bus.messages import (
     BadMessage,
@@ -63,6 +63,7 @@ from etswarm.recorder.mcap_writer import (
     RecordingWriter,
     metadata_text,
 )
+from etswarm.recorder.records import FaultRecord, Verdict
 from etswarm.recorder.schemas import ERROR
 from etswarm.recorder.timeline import Timeline, fault_data, topology_of
 from etswarm.recorder.verify import FAULT_NOTE, FaultClaims, crashes_of, neighbours_of, verify_counts
@@ -83,7 +84,7 @@ class RecorderFailed(Exception):
     """The recording broke off (the coordinator vanished, the disk is full); the text says why."""
 
 
-def fetch_run(bus: Bus, keys: RunKeys, timeout: float) -> JSONObject:
+def fetch_run(bus: Bus, keys: RunKeys, timeout: float) -> dict[str, JSONValue]:
     """The run description from the coordinator's ``run`` queryable, retrying until ``timeout``."""
     reply = ask(bus, keys.run, timeout)
     if reply is None:
@@ -94,7 +95,7 @@ def fetch_run(bus: Bus, keys: RunKeys, timeout: float) -> JSONObject:
         data = None
     t_end = data.get("t_end") if isinstance(data, dict) else None
     horizon = isinstance(t_end, int | float) and not isinstance(t_end, bool) and 0 < t_end < math.inf
-    if not isinstance(data, dict) or "agents" not in data or not horizon:
+    if not isinstance(data, dict) or not isinstance(data.get("agents"), list) or not horizon:
         raise RecorderSetupError(f"bad run description from the coordinator of run '{keys.run_id}'")
     return data
 
@@ -127,17 +128,19 @@ class RecorderNode:
         self.faults = 0  # fault records written, and refused
         self.faults_refused = 0
 
-    def run(self) -> JSONObject:
+    def run(self) -> Verdict:
         keys = self.keys
         run = self.run_doc = fetch_run(self.bus, keys, self.run_timeout)
-        agents = [str(a) for a in run["agents"]]
-        self.dimension = int((run.get("topology") or {}).get("dimension", 0)) or None
-        self.t_end = float(run["t_end"])
+        agents = [str(a) for a in run["agents"]]  # type: ignore[union-attr]  # a list: fetch_run checked it
+        document = run.get("topology")
+        dimension = document.get("dimension") if isinstance(document, dict) else None
+        self.dimension = dimension if isinstance(dimension, int) and dimension > 0 else None
+        self.t_end = float(run["t_end"])  # type: ignore[arg-type]  # a number: fetch_run checked it
         self.realtime = run.get("clock") == "realtime"
         self.crashes = crashes_of(run.get("faults"))
         self.claims = FaultClaims(neighbours_of(agents, run.get("topology")), self.crashes, self.t_end)
         self._last: dict[str, tuple[int, float]] = {}
-        self._held: dict[str, list[tuple[int, JSONObject, int]]] = {}  # by sender: (seq, record, received)
+        self._held: dict[str, list[tuple[int, FaultRecord, int]]] = {}  # by sender: (seq, record, received)
         self._holding: dict[tuple[str, str], int] = {}  # held per (receiver, sender)
         self._stopped = False
         self._t0: float | None = None
@@ -180,7 +183,7 @@ class RecorderNode:
         elif self._coordinator_seen:
             self._coordinator_lost = True
 
-    def _record_run(self, writer: RecordingWriter, agents: list[str]) -> JSONObject:
+    def _record_run(self, writer: RecordingWriter, agents: list[str]) -> Verdict:
         keys = self.keys
         drain = self.bus.subscribe_drain(keys.everything)
         self.bus.watch_tokens(keys.alive("coordinator", "*"), self._on_coordinator)
@@ -232,7 +235,7 @@ class RecorderNode:
             time.sleep(self.poll_interval)
         self._refuse_held()
         silence = self.run_doc.get("max_silence")
-        self.timeline.derive(None if silence is None else float(silence))
+        self.timeline.derive(float(silence) if isinstance(silence, int | float) else None)
         return verification
 
     def _check_state(self, agent: str, msg: State) -> None:

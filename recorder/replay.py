@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 from etswarm.agents.config import agent_config
 from etswarm.agents.core import AgentCore, TracePoint
 from etswarm.agents.report import AgentReport
-from etswarm.bus.data import JSONObject
+from etswarm.recorder.records import FaultRecord, StateRecord
 from etswarm.topology.model import Topology
 
 if TYPE_CHECKING:
@@ -37,9 +37,9 @@ class Replay:
 
 def replay(
     topology: Topology,
-    states: Sequence[tuple[str, JSONObject]],
+    states: Sequence[tuple[str, StateRecord]],
     t_end: float,
-    faults: Sequence[JSONObject] = (),
+    faults: Sequence[FaultRecord] = (),
     max_silence: float | None = None,
 ) -> Replay:
     """Replay ``(agent, state message)`` pairs and the fault records; initial broadcasts are seq 1."""
@@ -59,14 +59,14 @@ def replay(
             continue
         if kind == "crash":
             events.append((m["t"], 0, index[receiver]))
-        elif kind in ("drop", "delay") and m.get("sender") in index:
-            copy = (receiver, m["sender"], m["seq"])
+        elif kind in ("drop", "delay") and (sender := m.get("sender")) is not None and sender in index:
+            copy = (receiver, sender, m["seq"])
             not_now.add(copy)
-            x_hat = x_hat_of.get((m["sender"], m["seq"]))
+            x_hat = x_hat_of.get((sender, m["seq"]))
             t_apply = m.get("t_apply")
             due = t_apply is not None and t_apply <= t_end
             if kind == "delay" and copy not in stale and x_hat is not None and due:
-                events.append((m["t_apply"], 1, index[receiver], index[m["sender"]], m["seq"], x_hat))
+                events.append((t_apply, 1, index[receiver], index[sender], m["seq"], x_hat))
     initial = {a: m for a, m in states if m["seq"] == 1 and a in index}
     for a in topology.agents:
         if a not in initial:
@@ -113,7 +113,7 @@ def replay(
 
 def replay_applied(
     topology: Topology,
-    states: Sequence[tuple[str, JSONObject]],
+    states: Sequence[tuple[str, StateRecord]],
     applied: dict[str, list[tuple[str, int, float]]],
     t_end: float,
     crashed: dict[str, float] | None = None,

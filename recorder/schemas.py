@@ -10,28 +10,31 @@ PlotJuggler plot without configuration. Recorded messages use the wire's models
 from __future__ import annotations
 
 import copy
-from typing import Any
 
-from etswarm.bus.data import JSONObject
+from pydantic import BaseModel
+
+from etswarm.bus.data import JSONValue
 from etswarm.bus.messages import ControlMsg, FaultMsg, GrantMsg, PlanMsg, StateMsg, SummaryMsg
 
-_NUMBERS: JSONObject = {"type": "array", "items": {"type": "number"}}
+_NUMBERS: dict[str, JSONValue] = {"type": "array", "items": {"type": "number"}}
 _DERIVED = "DERIVED (computed by the recorder from the recorded messages, never received): "
 
 
-def _model(model: Any, **extra: JSONObject) -> JSONObject:
-    schema: JSONObject = model.model_json_schema()
-    schema["properties"].update(copy.deepcopy(extra))
+def _model(model: type[BaseModel], **extra: dict[str, JSONValue]) -> dict[str, JSONValue]:
+    schema: dict[str, JSONValue] = model.model_json_schema()
+    properties = schema["properties"]
+    assert isinstance(properties, dict)  # pydantic's schema of a model has its fields there
+    properties.update(copy.deepcopy(extra))
     return schema
 
 
-def _state() -> JSONObject:
+def _state() -> dict[str, JSONValue]:
     gauged = {**_NUMBERS, "description": "sigma_i x_hat (the gauge-transformed state; added by the recorder)"}
     return _model(StateMsg, sigma_x_hat=gauged)
 
 
 # kind -> (schema name, schema). The kind is each channel's ``kind`` metadata.
-SCHEMAS: dict[str, tuple[str, JSONObject]] = {
+SCHEMAS: dict[str, tuple[str, dict[str, JSONValue]]] = {
     "state": ("etswarm.StateMsg", _state()),
     "plan": ("etswarm.PlanMsg", _model(PlanMsg)),
     "clock": ("etswarm.GrantMsg", _model(GrantMsg, to={"type": "string", "description": "the key's id"})),
@@ -128,6 +131,6 @@ DERIVED_KINDS = frozenset({"swarm", "faults", "timing", "x"})
 INFO, WARNING, ERROR = 2, 3, 4  # foxglove.LogLevel
 
 
-def schema_of(kind: str) -> tuple[str, JSONObject]:
+def schema_of(kind: str) -> tuple[str, dict[str, JSONValue]]:
     """The schema name and JSON schema of a channel of ``kind``."""
     return SCHEMAS[kind]

@@ -24,14 +24,17 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
+from typing import cast
 
-from etswarm.bus.data import JSONObject
+from etswarm.bus.data import JSONValue
 from etswarm.bus.keys import KeyParts
 from etswarm.bus.messages import FaultMsg, LogMsg, SummaryMsg
 from etswarm.bus.wire import Control, Grant, State, as_dict
 from etswarm.recorder.derived import XInputs
 from etswarm.recorder.live import LiveView, fault_time
 from etswarm.recorder.mcap_writer import RecordingWriter
+from etswarm.recorder.records import FaultRecord, Verdict
 from etswarm.recorder.schemas import ERROR, INFO, WARNING
 from etswarm.recorder.topics import CONTROL, FAULT_RECORDS, GRANTS, LOG, agent_topic, rejected_topic, sim_ns
 from etswarm.topology.model import Topology
@@ -47,24 +50,27 @@ class Timeline:
     load): no derived channels."""
 
     def __init__(
-        self, writer: RecordingWriter, run: JSONObject, topology: Topology | None, why: str = ""
+        self, writer: RecordingWriter, run: dict[str, JSONValue], topology: Topology | None, why: str = ""
     ) -> None:
         self.writer = writer
-        self.t_end = float(run["t_end"])
+        self.t_end = float(run["t_end"])  # type: ignore[arg-type]  # a number: fetch_run checked it
         self.realtime = run.get("clock") == "realtime"
         self.now = 0  # the recording's sim time so far (ns)
         self.refusals = 0
         self.stopped_logging = False
         self.view = LiveView(topology, self.t_end) if topology is not None else None
         self.inputs = XInputs(topology, self.realtime) if topology is not None else None
-        name = (run.get("topology") or {}).get("name")
-        self.log(INFO, f"recording run {run.get('run_id')}: {name} ({len(run['agents'])} agents), "
+        document = run.get("topology")
+        name = document.get("name") if isinstance(document, dict) else None
+        agents = run["agents"]
+        n = len(agents) if isinstance(agents, list) else 0
+        self.log(INFO, f"recording run {run.get('run_id')}: {name} ({n} agents), "
                        f"{run.get('clock')} clock, t_end {self.t_end:g}", 0.0)  # fmt: skip
         if topology is None:
             self.log(WARNING, f"no derived channels: the run's topology does not load ({why})", 0.0)
 
     # -- writing ---------------------------------------------------------------------------
-    def _add(self, topic: str, kind: str, data: JSONObject, log_ns: int, wall_ns: int, seq: int = 0,
+    def _add(self, topic: str, kind: str, data: Mapping[str, object], log_ns: int, wall_ns: int, seq: int = 0,
              derived: dict[str, str] | None = None) -> None:  # fmt: skip
         if derived is not None:
             self.writer.channel(topic, kind, derived)
@@ -99,7 +105,7 @@ class Timeline:
         if self.inputs is not None:
             self.inputs.state(agent, msg.seq, msg.t, list(msg.x_hat))
 
-    def plan(self, agent: str, data: JSONObject, wall_ns: int) -> None:
+    def plan(self, agent: str, data: Mapping[str, object], wall_ns: int) -> None:
         self._add(agent_topic(agent, "plan"), "plan", data, self.now, wall_ns)
 
     def grant(self, to: str, msg: Grant, wall_ns: int) -> None:
@@ -127,9 +133,9 @@ class Timeline:
         line = f"agent {agent}: {crashed}{counts}"
         self.log(WARNING if msg.rejected or msg.crashed is not None else INFO, line, end, f"agent/{agent}")
 
-    def fault(self, record: JSONObject, wall_ns: int) -> None:
+    def fault(self, record: FaultRecord, wall_ns: int) -> None:
         """A fault record taken: ``record`` is the FaultMsg's fields with its ``receiver``."""
-        t = fault_time(str(record["kind"]), float(record["t"]), record.get("t_apply"))
+        t = fault_time(record["kind"], record["t"], record["t_apply"])
         log_ns = sim_ns(t, self.t_end)
         self._add(FAULT_RECORDS, "fault", record, log_ns, wall_ns)
         if self.view is not None and str(record["receiver"]) in self.view.index:
@@ -151,15 +157,15 @@ class Timeline:
                               "<topic>/rejected channels")  # fmt: skip
 
     # -- the end ---------------------------------------------------------------------------
-    def verified(self, verification: JSONObject, unlike: list[str]) -> None:
+    def verified(self, verification: Verdict, unlike: list[str]) -> None:
         """The verification's line (and the fault records unlike their summaries), at the horizon."""
         v = verification
         counts = f"{v['recorded_broadcasts']} broadcasts recorded, {v['sent_broadcasts']} sent by the agents"
         if v["ok"]:
-            self.log(INFO, f"verified: {counts}; {v['rejected']} messages refused", self.t_end)
+            self.log(INFO, f"verified: {counts}; {v.get('rejected')} messages refused", self.t_end)
         else:
-            self.log(ERROR, f"MISMATCH: {counts}: {v['disagreement']}", self.t_end)
-        if not v["complete"]:
+            self.log(ERROR, f"MISMATCH: {counts}: {v.get('disagreement')}", self.t_end)
+        if not v.get("complete"):
             self.log(WARNING, "not every agent's summary came: the verification is incomplete", self.t_end)
         for line in unlike:
             self.log(WARNING, f"fault records unlike the summary: {line}", self.t_end)
@@ -175,7 +181,7 @@ class Timeline:
         self.log(INFO if result.ok else WARNING, result.line, self.t_end)
 
 
-def topology_of(run: JSONObject) -> tuple[Topology | None, str]:
+def topology_of(run: dict[str, JSONValue]) -> tuple[Topology | None, str]:
     """The run's topology, for the derived channels (None and why, if it does not load)."""
     from etswarm.topology.load import topology_from_document
 
@@ -188,6 +194,6 @@ def topology_of(run: JSONObject) -> tuple[Topology | None, str]:
         return None, str(exc).splitlines()[0][:300] if str(exc) else exc.__class__.__name__
 
 
-def fault_data(agent: str, msg: FaultMsg) -> JSONObject:
+def fault_data(agent: str, msg: FaultMsg) -> FaultRecord:
     """A fault record as the recording has it: the receiver (the key's agent) and the FaultMsg."""
-    return {"receiver": agent, **msg.model_dump()}
+    return cast(FaultRecord, {"receiver": agent, **msg.model_dump()})

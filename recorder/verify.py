@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 
-from etswarm.bus.data import JSONObject
+from etswarm.recorder.records import AgentCheck, Verdict
 
 SHOWN_MISSING = 20  # missing seqs listed per agent (all of them are counted)
 SHOWN_AGENTS = 5  # members named in the one-line disagreement
@@ -28,7 +28,7 @@ def first_missing(seqs: set[int], n: int, limit: int = SHOWN_MISSING) -> list[in
     return out
 
 
-def check_agent(seqs: Sequence[int], n_sent: int | None) -> JSONObject:
+def check_agent(seqs: Sequence[int], n_sent: int | None) -> AgentCheck:
     """One agent's verdict: recorded == sent and the seqs are exactly 1..sent (no gap, no
     repeat, none above), without building 1..sent."""
     unique = set(seqs)
@@ -49,7 +49,7 @@ def check_agent(seqs: Sequence[int], n_sent: int | None) -> JSONObject:
     }
 
 
-def _why(agent: str, row: JSONObject) -> str:
+def _why(agent: str, row: AgentCheck) -> str:
     if row["sent"] is None:
         return f"agent '{agent}': {row['recorded']} recorded, no summary"
     parts = [f"{row['missing']} missing"] if row["missing"] else []
@@ -61,11 +61,11 @@ def _why(agent: str, row: JSONObject) -> str:
 
 def verify_counts(
     agents: Iterable[str], recorded_seqs: Mapping[str, Sequence[int]], sent: Mapping[str, int]
-) -> JSONObject:
+) -> Verdict:
     """Per agent: recorded == sent and the seqs are exactly 1..sent. ``ok`` holds only when
     every agent's does (so the totals, their sums, agree too); otherwise ``disagreement``
     names the members, in one line."""
-    per: JSONObject = {a: check_agent(recorded_seqs.get(a, []), sent.get(a)) for a in agents}
+    per: dict[str, AgentCheck] = {a: check_agent(recorded_seqs.get(a, []), sent.get(a)) for a in agents}
     recorded = sum(v["recorded"] for v in per.values())
     total_sent = sum(v["sent"] or 0 for v in per.values())
     bad = [a for a, v in per.items() if not v["ok"]]

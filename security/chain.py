@@ -22,9 +22,13 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
+from etswarm.bus.data import at, list_at
 from etswarm.bus.keys import RunKeys
+
+if TYPE_CHECKING:
+    from etswarm.bus.session import Credentials
 
 MAX_ROUTERS = 100  # a certificate and an access control file each; a chain is a handful
 ROUTERS_SUBJECT = "routers"  # never a member's id: those are coordinator, recorder, agent-<id>
@@ -51,7 +55,7 @@ def router_names(count: int) -> list[str]:
     return [router_name(n) for n in range(1, count + 1)]
 
 
-def add_routers(acl: dict[str, Any], run_id: str, names: list[str]) -> dict[str, Any]:
+def add_routers(acl: Credentials, run_id: str, names: list[str]) -> Credentials:
     """A copy of ``acl`` (the members' rules) that also lets the routers ``names`` pass everything
     of the run, both ways."""
     rule = {
@@ -63,25 +67,25 @@ def add_routers(acl: dict[str, Any], run_id: str, names: list[str]) -> dict[str,
     }
     return {
         **acl,
-        "rules": [*acl["rules"], rule],
-        "subjects": [*acl["subjects"], {"id": ROUTERS_SUBJECT, "cert_common_names": list(names)}],
+        "rules": [*list_at(acl, "rules"), rule],
+        "subjects": [*list_at(acl, "subjects"), {"id": ROUTERS_SUBJECT, "cert_common_names": list(names)}],
         "policies": [
-            *acl["policies"],
+            *list_at(acl, "policies"),
             {"id": ROUTERS_SUBJECT, "rules": [rule["id"]], "subjects": [ROUTERS_SUBJECT]},
         ],
     }
 
 
-def linked_names(acl: dict[str, Any]) -> list[str]:
+def linked_names(acl: Credentials) -> list[str]:
     """The routers an access control lets through (none: a single router's)."""
-    for subject in acl.get("subjects", []):
+    for subject in list_at(acl, "subjects"):
         if isinstance(subject, dict) and subject.get("id") == ROUTERS_SUBJECT:
             names = subject.get("cert_common_names")
             return [str(n) for n in names] if isinstance(names, list) else []
     return []
 
 
-def linked_router_tls(folder: Path, name: str) -> dict[str, Any]:
+def linked_router_tls(folder: Path, name: str) -> Credentials:
     """A linked router's TLS section: its one certificate on both sides of its links, mutual."""
     key, cert = str(folder / f"{name}.key"), str(folder / f"{name}.pem")
     return {
@@ -123,7 +127,10 @@ def run_router_file(folder: Path) -> Path:
     return (linked_files(folder) or [folder / "router.json5"])[0]
 
 
-def can_link(doc: dict[str, Any]) -> bool:
+def can_link(doc: Credentials) -> bool:
     """Whether a router's credentials can link to another router: TLS with a connecting side."""
-    tls = doc.get("transport", {}).get("link", {}).get("tls")
+    try:
+        tls = at(doc, "transport", "link", "tls")
+    except KeyError:
+        return False
     return isinstance(tls, dict) and isinstance(tls.get("connect_certificate"), str)

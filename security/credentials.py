@@ -41,8 +41,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from etswarm.bus.data import at
 from etswarm.bus.keys import RunKeys
-from etswarm.bus.session import kind_of
+from etswarm.bus.session import Credentials, kind_of
 from etswarm.security.errors import CredentialsError
 
 ROUTER_FILE = "router.json5"
@@ -56,7 +57,7 @@ def members(agents: Sequence[str]) -> list[str]:
 
 def _rule(
     rule_id: str, messages: list[str], keys: list[str], flows: tuple[str, ...] = ("ingress",)
-) -> dict[str, Any]:
+) -> Credentials:
     return {
         "id": rule_id,
         "messages": messages,
@@ -68,7 +69,7 @@ def _rule(
 
 def access_control(
     run_id: str, neighbours: Mapping[str, Sequence[str]], subject: str = "usernames"
-) -> dict[str, Any]:
+) -> Credentials:
     """The router's ``access_control`` for a run: least privilege, default deny."""
     k = RunKeys(run_id)
     root = k.root
@@ -184,10 +185,13 @@ def router_file_bytes() -> int:
     return (64 << 20) * max(1, -(-max_agents() // 10_000))
 
 
-def read_member(path: Path) -> dict[str, Any]:
+def read_member(path: Path) -> Credentials:
     """A member's fragment (user and password, or TLS files), checked; CredentialsError names it."""
-    doc: dict[str, Any] = _read(path, MEMBER_FILE_BYTES)
-    transport = doc.get("transport") if isinstance(doc, dict) else None
+    doc = _read(path, MEMBER_FILE_BYTES)
+    usrpwd_needed = f"{path}: not a member's credentials (transport/auth/usrpwd user and password)"
+    if not isinstance(doc, dict):
+        raise CredentialsError(usrpwd_needed)
+    transport = doc.get("transport")
     if isinstance(transport, dict) and isinstance(transport.get("link"), dict):
         tls = transport["link"].get("tls")
         files = ("root_ca_certificate", "connect_private_key", "connect_certificate")
@@ -205,19 +209,23 @@ def read_member(path: Path) -> dict[str, Any]:
     return doc
 
 
-def read_router(path: Path) -> dict[str, Any]:
+def read_router(path: Path) -> Credentials:
     """The router's auth (a user dictionary or TLS files) and access control, checked."""
-    doc: dict[str, Any] = _read(path, router_file_bytes())
+    doc = _read(path, router_file_bytes())
     if not isinstance(doc, dict) or not isinstance(doc.get("access_control"), dict):
         raise CredentialsError(f"{path}: not a router's credentials (no access_control)")
     try:
         if kind_of(doc) == "tls":
-            tls = doc["transport"]["link"]["tls"]
+            tls = at(doc, "transport", "link", "tls")
+            if not isinstance(tls, dict):
+                raise TypeError("transport/link/tls is not a map")
             linked = ("connect_private_key", "connect_certificate") if "connect_certificate" in tls else ()
             for k in ("root_ca_certificate", "listen_private_key", "listen_certificate", *linked):
                 _readable(path, Path(tls[k]), MEMBER_FILE_BYTES)
         else:
-            usrpwd = doc["transport"]["auth"]["usrpwd"]
+            usrpwd = at(doc, "transport", "auth", "usrpwd")
+            if not isinstance(usrpwd, dict):
+                raise TypeError("transport/auth/usrpwd is not a map")
             dictionary = Path(usrpwd["dictionary_file"])
             if not dictionary.is_absolute():
                 dictionary = path.parent / dictionary
@@ -248,7 +256,7 @@ def _readable(source: Path, path: Path, limit: int) -> None:
         raise CredentialsError(f"{source}: {path} cannot be read")
 
 
-def _read(path: Path, limit: int) -> Any:
+def _read(path: Path, limit: int) -> object:
     """A credentials file's JSON: only a regular file, its size checked before it is read."""
     from etswarm.topology.limits import FileRefused, read_regular
 
@@ -259,9 +267,10 @@ def _read(path: Path, limit: int) -> Any:
     except OSError as exc:
         raise CredentialsError(f"{path}: cannot read ({exc.strerror or exc})") from None
     try:
-        return json.loads(data)
+        doc: object = json.loads(data)
     except (ValueError, RecursionError):
         raise CredentialsError(f"{path}: not JSON5 as etswarm writes it (JSON)") from None
+    return doc
 
 
 def _canonical(acl: Any) -> Any:
@@ -297,7 +306,10 @@ def check_folder(folder: Path, run_id: str, neighbours: Mapping[str, Sequence[st
     for where in linked or [folder / ROUTER_FILE]:
         router = read_router(where)
         acl = router["access_control"]
-        keys = [k for rule in acl.get("rules", []) if isinstance(rule, dict)
+        if not isinstance(acl, dict):  # read_router checked it: a map
+            raise CredentialsError(f"{where}: not a router's credentials (no access_control)")
+        rules = acl.get("rules")
+        keys = [k for rule in (rules if isinstance(rules, list) else []) if isinstance(rule, dict)
                 for k in rule.get("key_exprs", []) if isinstance(k, str)]  # fmt: skip
         if not any(k.startswith(f"{RunKeys(run_id).root}/") for k in keys):
             raise CredentialsError(f"--credentials {folder}: made for another run id than '{run_id}'")
@@ -316,7 +328,9 @@ def check_folder(folder: Path, run_id: str, neighbours: Mapping[str, Sequence[st
         except (KeyError, TypeError, AttributeError):
             raise CredentialsError(f"{where}: not a router's credentials (access_control)") from None
         if not same:
-            made = [s.get("id") for s in acl.get("subjects", []) if isinstance(s, dict)]
+            subjects = acl.get("subjects")
+            given = subjects if isinstance(subjects, list) else []
+            made = [s.get("id") for s in given if isinstance(s, dict)]
             theirs = sorted(str(m)[len("agent-"):] for m in made if str(m).startswith("agent-"))
             ours = sorted(neighbours)
             what = "agents" if theirs != ours else "neighbours"

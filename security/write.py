@@ -15,7 +15,6 @@ import os
 import secrets
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 from etswarm.bus.files import refuse_unless_file
 from etswarm.security.credentials import ROUTER_FILE, USERS_FILE, access_control, members
@@ -120,8 +119,8 @@ def _documents(
                 files[f"{name}.json5"] = (json.dumps(doc, indent=2) + "\n").encode()
         else:
             files.update(certificates(everyone, router_hosts))
-        router: dict[str, Any] = {"transport": {"link": {"tls": router_tls}}, "access_control": acl}
-        fragments: dict[str, Any] = {
+        router: dict[str, object] = {"transport": {"link": {"tls": router_tls}}, "access_control": acl}
+        fragments: dict[str, object] = {
             m: {
                 "transport": {
                     "link": {

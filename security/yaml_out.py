@@ -9,26 +9,27 @@ PyYAML has it (a thousand agents' file in 0.6 s instead of 1.4 s).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING
 
 import yaml
 
 MERGE_TAG = "tag:yaml.org,2002:merge"
 
 
-class Flow(list[Any]):
+class Flow(list[object]):
     """A list, or (made from a dict) a map, written in flow style on one line."""
 
-    def __init__(self, items: Any) -> None:
-        self.mapping = dict(items) if isinstance(items, dict) else None
+    def __init__(self, items: Iterable[object] | Mapping[str, object]) -> None:
+        self.mapping = dict(items) if isinstance(items, Mapping) else None
         super().__init__([] if self.mapping is not None else items)
 
 
-class _Anchored(dict[str, Any]):
+class _Anchored(dict[str, object]):
     """A map that appears several times: written once with its anchor, then as its alias."""
 
 
-def anchored(mapping: dict[str, Any]) -> dict[str, Any]:
+def anchored(mapping: Mapping[str, object]) -> dict[str, object]:
     return _Anchored(mapping)
 
 
@@ -39,7 +40,7 @@ else:  # libyaml's emitter where PyYAML was built with it
 
 
 class _Dumper(_Base):
-    def ignore_aliases(self, data: Any) -> bool:
+    def ignore_aliases(self, data: object) -> bool:
         return not isinstance(data, _Anchored)  # only the shared map is an alias; the rest is data
 
 
@@ -53,11 +54,11 @@ class _MergeKey(str):
     """The key ``<<`` as YAML's merge, not the string '<<' (which the dumper would quote)."""
 
 
-def _merge_first(mapping: dict[str, Any]) -> dict[Any, Any]:
+def _merge_first(mapping: Mapping[str, object]) -> dict[object, object]:
     return {(_MergeKey("<<") if k == "<<" else k): v for k, v in mapping.items()}
 
 
-def _map(dumper: _Dumper, data: dict[str, Any]) -> yaml.Node:
+def _map(dumper: _Dumper, data: Mapping[str, object]) -> yaml.Node:
     return dumper.represent_mapping("tag:yaml.org,2002:map", _merge_first(data))
 
 
@@ -67,7 +68,7 @@ _Dumper.add_representer(_Anchored, _map)
 _Dumper.add_representer(_MergeKey, lambda d, data: yaml.ScalarNode(MERGE_TAG, "<<"))
 
 
-def dump_compose(doc: dict[str, Any]) -> str:
+def dump_compose(doc: Mapping[str, object]) -> str:
     """``doc`` as YAML: block style, flow where marked, keys in their order, lines never wrapped."""
     text: str = yaml.dump(doc, Dumper=_Dumper, sort_keys=False, default_flow_style=False, width=1 << 30,
                           allow_unicode=False)  # fmt: skip

@@ -10,7 +10,7 @@ YAML and the schema.
 from __future__ import annotations
 
 from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from etswarm.topology.errors import TopologyError
@@ -29,7 +29,7 @@ _LAZY = {
 __all__ = ["Edge", "InputEdge", "Protocol", "Topology", "TopologyError", "load_topology"]
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name in _LAZY:
         return getattr(import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'topology' has no attribute {name!r}")

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from etswarm.bus.data import JSONValue
 from etswarm.topology.errors import TopologyError
 from etswarm.topology.protocol import Protocol
 
@@ -53,7 +54,7 @@ def arrays_document(
     if a.shape != (n, n, d, d):
         raise TopologyError(f"weights: expected an array of shape (n, n, d, d), got shape {a.shape}")
     ids = _ids(agents, n, "", "agents")
-    edges = []
+    edges: list[JSONValue] = []
     for i in range(n):
         if np.any(a[i, i] != 0):
             raise TopologyError(f"weights[{i}, {i}]: an agent has no edge to itself (A_ii must be 0)")
@@ -64,7 +65,7 @@ def arrays_document(
                 )
             if np.any(a[i, j] != 0):
                 edges.append({"between": [ids[i], ids[j]], "weight": a[i, j].tolist()})
-    doc: Document = {"name": name, "dimension": d, "agents": ids, "edges": edges}
+    doc: Document = {"name": name, "dimension": d, "agents": list[JSONValue](ids), "edges": edges}
     if (inputs is None) != (input_weights is None):
         raise TopologyError("inputs and input_weights: give both (a leader-follower network) or neither")
     if inputs is not None and input_weights is not None:

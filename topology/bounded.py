@@ -19,7 +19,7 @@ from etswarm.topology.errors import TopologyError
 from etswarm.topology.limits import MAX_DEPTH, VALUES
 
 # The C loader (libyaml) parses about thirty times faster than the pure-Python one.
-_Loader: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_Loader = yaml.CSafeLoader if hasattr(yaml, "CSafeLoader") else yaml.SafeLoader
 
 
 def _too_many(label: str, limit: int) -> TopologyError:
@@ -42,7 +42,7 @@ def _scan(text: str, label: str) -> None:
     sizes: dict[str, tuple[int, int]] = {}  # anchor -> (nodes, height)
     try:
         while loader.check_event():
-            event: yaml.Event = loader.get_event()
+            event = loader.get_event()
             if isinstance(event, yaml.CollectionStartEvent):
                 if len(stack) >= MAX_DEPTH:
                     raise _too_deep(label)
@@ -75,19 +75,20 @@ def _scan(text: str, label: str) -> None:
         loader.dispose()
 
 
-def _load(text: str) -> Any:
+def _load(text: str) -> object:
     # The loader builds a node per value before the data: collecting garbage among a million
     # young objects made loading quadratic (6 MB: 9 s with the collector, 3.5 s without).
     enabled = gc.isenabled()
     gc.disable()
     try:
-        return yaml.load(text, Loader=_Loader)  # a safe loader: plain data only
+        data: object = yaml.load(text, Loader=_Loader)  # a safe loader: plain data only
+        return data
     finally:
         if enabled:
             gc.enable()
 
 
-def parse_yaml(text: str, label: str) -> Any:
+def parse_yaml(text: str, label: str) -> object:
     """The YAML document in ``text``, or a one-line TopologyError (syntax, depth, size)."""
     try:
         _scan(text, label)
@@ -106,7 +107,7 @@ def parse_yaml(text: str, label: str) -> Any:
         raise TopologyError(f"{label}: a value cannot be read ({reason})") from None
 
 
-def _children(value: Any) -> Iterator[Any]:
+def _children(value: object) -> Iterator[object]:
     if isinstance(value, dict):
         yield from value.keys()
         yield from value.values()
@@ -114,7 +115,7 @@ def _children(value: Any) -> Iterator[Any]:
         yield from value
 
 
-def check_document(doc: Any, label: str) -> None:
+def check_document(doc: object, label: str) -> None:
     """Refuse a parsed document (YAML, JSON, or built) deeper or larger than the limits.
 
     Walks without recursion and stops at the first limit, so a shared or self-referencing
@@ -122,7 +123,7 @@ def check_document(doc: Any, label: str) -> None:
     """
     limit = int(VALUES.value())
     nodes = 0
-    stack: list[tuple[Any, int]] = [(doc, 1)]
+    stack: list[tuple[object, int]] = [(doc, 1)]
     while stack:
         value, depth = stack.pop()
         nodes += 1

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from etswarm.bus.data import JSONValue
 from etswarm.topology.model import Document
 
 
@@ -40,15 +41,15 @@ def random_network_document(
         i, j = rng.integers(0, n, size=2)
         if i != j:
             pairs.add((min(i, j), max(i, j)))
-    agents = [str(k + 1) for k in range(n)]
-    edges = []
+    agents: list[JSONValue] = [str(k + 1) for k in range(n)]
+    edges: list[JSONValue] = []
     for i, j in sorted(pairs):
         q, _ = np.linalg.qr(rng.standard_normal((dimension, dimension)))
         lam = rng.uniform(*eig_range, size=dimension)
         w = (q * lam) @ q.T
         w = 0.5 * (w + w.T) * (sigma[i] * sigma[j])
         edges.append({"between": [agents[i], agents[j]], "weight": w.round(6).tolist()})
-    return {
+    doc: Document = {
         "name": f"random-{n}-{seed}",
         "dimension": dimension,
         "agents": agents,
@@ -64,3 +65,4 @@ def random_network_document(
         },
         "horizon": horizon,
     }
+    return doc

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 
 from pydantic import ValidationError
 
+from etswarm.bus.data import JSONValue
 from etswarm.topology.bounded import check_document, parse_yaml
 from etswarm.topology.checks import build_topology
 from etswarm.topology.errors import TopologyError
@@ -84,7 +86,7 @@ def _first_error(exc: ValidationError) -> str:
     return f"{where}: {err['msg']}"
 
 
-def effective_document(doc: Document, overrides: Document | None = None) -> Document:
+def effective_document(doc: Document, overrides: Mapping[str, JSONValue] | None = None) -> Document:
     """The document with protocol/horizon overrides applied (the input is not changed)."""
     doc = dict(doc)
     for key, value in (overrides or {}).items():
@@ -93,14 +95,15 @@ def effective_document(doc: Document, overrides: Document | None = None) -> Docu
         if key in ("horizon", "law"):  # the law: a LawSpec's as_dict(), checked with the rest
             doc[key] = value
         else:
-            protocol = dict(doc.get("protocol") or {})
+            given = doc.get("protocol")
+            protocol = dict(given) if isinstance(given, dict) else {}
             protocol[key] = value
             doc["protocol"] = protocol
     return doc
 
 
 def topology_from_document(
-    doc: Document, label: str, overrides: Document | None = None
+    doc: Document, label: str, overrides: Mapping[str, JSONValue] | None = None
 ) -> Topology:
     """Validate a raw document (with protocol/horizon overrides) and build the Topology."""
     doc = effective_document(doc, overrides)
@@ -125,7 +128,7 @@ def _check_sizes(doc: Document, label: str) -> None:
         check_agents(label, len(agents))
 
 
-def load_topology(ref: str, overrides: Document | None = None) -> Topology:
+def load_topology(ref: str, overrides: Mapping[str, JSONValue] | None = None) -> Topology:
     """Load, override and check the topology at path or built-in name ``ref``.
 
     ``overrides`` maps protocol keys (``saturation``, ``rho``, ``delta``, ``beta``, ``theta``,

@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from etswarm.bus.data import JSONValue
 from etswarm.topology.laws import DYNAMIC, LawSpec
 from etswarm.topology.protocol import GainRule, Protocol
 
 FloatArray = NDArray[np.float64]
-# A topology document as read from YAML, before etswarm.topology.schema has checked it.
-Document = dict[str, Any]
+# A topology document as YAML or JSON holds it, before etswarm.topology.schema has checked it.
+Document = dict[str, JSONValue]
 __all__ = ["Edge", "FloatArray", "GainRule", "InputEdge", "Protocol", "Topology"]
 
 
