@@ -11,7 +11,8 @@ import tokenize
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PARTS = ("topology", "bus", "faults", "security", "agents", "figures", "recorder", "coordinator", "api", "cli")
+PARTS = ("topology", "bus", "faults", "security", "agents", "figures", "recorder", "coordinator", "api",
+         "cli")  # fmt: skip
 LIMIT = 30
 
 
@@ -33,7 +34,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--list", action="store_true", help="list every line that names Any")
     args = parser.parse_args()
-    files = [ROOT / "etswarm" / "__init__.py"] + sorted(p for part in PARTS for p in (ROOT / part).rglob("*.py"))
+    sources = sorted(p for part in PARTS for p in (ROOT / part).rglob("*.py"))
+    files = [ROOT / "etswarm" / "__init__.py", *sources]
     total = 0
     for path in files:
         found = uses(path)
