@@ -12,7 +12,7 @@ import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn, TypeAlias
 
 from etswarm.bus.clock import ClockKind
 from etswarm.bus.data import JSONValue
@@ -50,7 +50,7 @@ class Parser(argparse.ArgumentParser):
 
 
 # What a command group adds its parsers to (etswarm.cli.main: one per group module)
-SubParsers = argparse._SubParsersAction[Parser]
+SubParsers: TypeAlias = "argparse._SubParsersAction[Parser]"  # a string: not subscriptable at run time
 
 # a mean degree above the agent limit's ceiling (10^6) is the complete graph anyway; 1e308 made round(inf)
 degree = in_range(float, lambda v: 0 <= v <= 1e6, "a finite number >= 0, at most 10^6")
