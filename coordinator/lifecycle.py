@@ -36,7 +36,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from enum import StrEnum
-from typing import TYPE_CHECKING, Protocol, TypedDict, TypeVar, Unpack, cast
+from typing import TYPE_CHECKING, Protocol, TypeVar, Unpack, cast
 
 from etswarm.agents.acceptance import come, refuse_summary
 from etswarm.agents.summary import report_of
@@ -117,15 +117,6 @@ class ClockDriver(Protocol):
 
     def stalled(self, limit: float) -> str:
         """What the driver has waited for in vain for ``limit`` seconds."""
-
-
-class CoordinatorOptions(TypedDict, total=False):
-    """The keyword arguments of :class:`RunCoordinator` beyond its bus, request and driver."""
-
-    waits: Waits | None
-    expect_recorder: bool
-    progress: Progress | None
-    clock: Clock | None
 
 
 class RunCoordinator:

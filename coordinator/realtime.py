@@ -21,9 +21,9 @@ from typing import Unpack
 
 from etswarm.bus.messages import GrantMsg, encode
 from etswarm.bus.transport import Bus
-from etswarm.coordinator.lifecycle import CoordinatorOptions, RunCoordinator
+from etswarm.coordinator.lifecycle import RunCoordinator
 from etswarm.coordinator.request import RunRequest
-from etswarm.coordinator.spec import BROADCASTS_UNSEEN, StartFields, crashes_of
+from etswarm.coordinator.spec import BROADCASTS_UNSEEN, CoordinatorOptions, StartFields, crashes_of
 from etswarm.topology.model import Topology
 
 PROGRESS_EVERY_S = 0.1  # the progress is said at most ten times a second

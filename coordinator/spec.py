@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, TypedDict
 
 from etswarm.agents.report import AgentReport
+from etswarm.bus.clock import Clock
 from etswarm.bus.messages import SummaryMsg
 from etswarm.coordinator.request import RunRequest
 
@@ -28,6 +29,15 @@ def plan_document(faults: FaultPlan | None) -> PlanDocument | None:
 def crashes_of(faults: FaultPlan | None) -> tuple[tuple[str, float], ...]:
     """The crashes of a fault plan: the clock driver's events."""
     return tuple(faults.crashes) if faults is not None else ()
+
+
+class CoordinatorOptions(TypedDict, total=False):
+    """The keyword arguments of :class:`RunCoordinator` beyond its bus, request and driver."""
+
+    waits: Waits | None
+    expect_recorder: bool
+    progress: Progress | None
+    clock: Clock | None
 
 
 class StartFields(TypedDict, total=False):

@@ -21,10 +21,10 @@ from etswarm.bus.answers import decode_answer
 from etswarm.bus.plan import Cause, EventKind, Tag
 from etswarm.bus.transport import Bus
 from etswarm.bus.wire import BadMessage, decode_plan, encode_grant
-from etswarm.coordinator.lifecycle import CoordinatorOptions, Phase, RunCoordinator
+from etswarm.coordinator.lifecycle import Phase, RunCoordinator
 from etswarm.coordinator.request import RunRequest
 from etswarm.coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
-from etswarm.coordinator.spec import RunFailed, StartFields, crashes_of
+from etswarm.coordinator.spec import CoordinatorOptions, RunFailed, StartFields, crashes_of
 from etswarm.coordinator.zeno import ZenoBudget
 from etswarm.topology.model import Topology
 

@@ -68,6 +68,7 @@ def test_the_wheel_holds_etswarm_alone(installed: tuple[Path, Path, Path]) -> No
     names = zipfile.ZipFile(wheel).namelist()
     assert {n.split("/")[0] for n in names} == {"etswarm", "etswarm-0.1.0.dist-info"}
     assert "etswarm/api/run.py" in names and "etswarm/topology/builtin/paper-g1.yaml" in names
+    assert "etswarm/bus/threadstate.c" in names  # python -m etswarm.bus.build compiles the kernel there
     entry = zipfile.ZipFile(wheel).read("etswarm-0.1.0.dist-info/entry_points.txt").decode()
     assert "etswarm = etswarm.cli.main:main" in entry
     purelib = next((venv / "lib").glob("python3*/site-packages"))
