@@ -49,14 +49,7 @@ from etswarm.coordinator.claiming import ClaimDesk
 from etswarm.coordinator.claims import Claims
 from etswarm.coordinator.guard import guard
 from etswarm.coordinator.request import RunRequest
-from etswarm.coordinator.spec import (
-    CoordinatorOutcome,
-    Progress,
-    RunFailed,
-    StartFields,
-    Waits,
-    config_document,
-)
+from etswarm.coordinator.spec import CoordinatorOutcome, Progress, RunFailed, Waits, config_document
 from etswarm.coordinator.summary import cross_check
 
 if TYPE_CHECKING:
@@ -103,7 +96,7 @@ class ClockDriver(Protocol):
     clock_name: str
     speed: float
 
-    def start_fields(self) -> StartFields:
+    def start_fields(self) -> run_spec.StartFields:
         """What the start message carries for this clock (the real-time clock's t0 and speed)."""
 
     def begin(self) -> None:
@@ -310,7 +303,7 @@ class RunCoordinator:
         self._publish_control("stop")
         self._maybe_finish()
 
-    def _publish_control(self, kind: str, **fields: Unpack[StartFields]) -> None:
+    def _publish_control(self, kind: str, **fields: Unpack[run_spec.StartFields]) -> None:
         msg = ControlMsg(kind=kind, t_end=self.t_end, wall=self.clock.wall(), **fields)  # type: ignore[arg-type]
         self.bus.publish(self.keys.control, encode(msg))
         self.control += 1
