@@ -21,7 +21,9 @@ Handlers are installed from the main thread (Python runs them there); elsewhere 
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
+import io
 import os
 import signal
 import sys
@@ -101,7 +103,10 @@ def _arm(what: str, status: int, bound: float) -> Callable[[], None]:
     before = signal.signal(signal.SIGALRM, alarm) if main else None
     if main:
         signal.setitimer(signal.ITIMER_REAL, bound)
-    faulthandler.dump_traceback_later(bound + 5.0, exit=True)
+    # the process's own stderr: a notebook's sys.stderr has no file descriptor (etswarm.run); with
+    # none at all the alarm above still bounds the clean-up
+    with contextlib.suppress(io.UnsupportedOperation, ValueError, AttributeError):
+        faulthandler.dump_traceback_later(bound + 5.0, exit=True, file=sys.__stderr__ or sys.stderr)
 
     def disarm() -> None:
         faulthandler.cancel_dump_traceback_later()
