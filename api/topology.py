@@ -58,7 +58,7 @@ class Topology(model.Topology):
         overrides: dict[str, JSONValue] = {k: v for k, v in given.items() if v is not None}
         if law is not None:
             try:
-                overrides["law"] = parse_law(law).as_dict()
+                overrides["law"] = {**parse_law(law).as_dict()}
             except LawError as exc:
                 raise TopologyError(str(exc).replace("--law ", "law ", 1)) from None
         return cls.of(load_topology(os.fspath(name_or_path), overrides))

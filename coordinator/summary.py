@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, NotRequired, TypedDict
+from typing import NotRequired, TypedDict
 
 import numpy as np
 
@@ -63,7 +63,7 @@ class Summary(TypedDict):
 
     topology: str
     clock: str
-    law: dict[str, Any]  # {"kind": ..., <params>}: the triggering law (etswarm.topology.laws)
+    law: dict[str, str | float]  # {"kind": ..., <params>}: the triggering law (etswarm.topology.laws)
     t_end: float
     agents: list[str]
     broadcasts: dict[str, int]

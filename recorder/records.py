@@ -7,7 +7,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 if TYPE_CHECKING:
-    from etswarm.bus.data import JSONValue
     from etswarm.faults.plan import PlanDocument
     from etswarm.topology.model import Document
 
@@ -27,7 +26,7 @@ class RunDocument(TypedDict):
     faults: NotRequired[PlanDocument | None]
     security: NotRequired[str]
     max_silence: NotRequired[float | None]
-    law: NotRequired[dict[str, JSONValue]]  # {"kind": ..., <params>} (topology.laws); none: the paper's
+    law: NotRequired[dict[str, str | float]]  # {"kind": ..., <params>} (topology.laws); none: the paper's
 
 
 class StateRecord(TypedDict):

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 MAX_VALUE = 1e40  # etswarm.topology.limits.MAX_MAGNITUDE (not imported: it imports dataclasses)
 MAX_GRID_INSTANTS = 10**12  # periodic and petc: grid instants before the horizon, each a distinct float
@@ -56,9 +56,9 @@ class LawSpec(NamedTuple):
                 return v
         raise KeyError(f"law {self.kind} has no parameter {name!r}")
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, str | float]:
         """``{"kind": ..., <params>}``: the ``law`` of every summary, the topology's ``law:`` section."""
-        out: dict[str, Any] = {"kind": self.kind}
+        out: dict[str, str | float] = {"kind": self.kind}
         for key, v in self.params:
             out[key] = v
         return out
@@ -223,12 +223,12 @@ def describe(spec: LawSpec) -> dict[str, str]:
     return {"rule": RULE[spec.kind], "conditions": CONDITIONS[spec.kind], "zeno": zeno}
 
 
-def law_text(doc: Mapping[str, Any]) -> str:
+def law_text(doc: Mapping[str, object]) -> str:
     """``--law``'s text of a ``law`` map (a summary's, a check report's): its kind and the parameters
     it has, in order; other keys are ignored, and a map without a known kind reads as its kind."""
     kind = str(doc.get("kind", "?"))
     names = PARAMETERS.get(kind, ())
-    values = [(k, doc[k]) for k in names if isinstance(doc.get(k), int | float)]
+    values = [(k, v) for k in names if isinstance(v := doc.get(k), int | float)]
     if not values:
         return kind
     return kind + ":" + ",".join(f"{k}={_number(float(v))}" for k, v in values)

@@ -3,7 +3,7 @@ data (docs/design.md: it shares ``agents``, ``gains`` and ``bipartition`` with t
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 
@@ -70,7 +70,7 @@ class CheckReport(TypedDict):
     gain_rule: str
     gains: dict[str, float]
     protocol: ProtocolReport
-    law: dict[str, Any]  # the law's spec, rule, conditions and Zeno behaviour (etswarm.topology.laws)
+    law: dict[str, object]  # the law's spec, rule, conditions and Zeno behaviour (etswarm.topology.laws)
     horizon: float
     n: int
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -44,7 +44,7 @@ class TopologySpec(_Strict):
     input_edges: list[InputEdgeSpec] = Field(default_factory=list)
     protocol: ProtocolSpec
     horizon: float = Field(gt=0)
-    law: Any = None  # checked by etswarm.topology.laws (one line per parameter)
+    law: object = None  # checked by etswarm.topology.laws (one line per parameter)
 
     @field_validator("agents", mode="before")
     @classmethod
