@@ -7,6 +7,7 @@ from etswarm.bus.native import extend
 # is current (etswarm.bus.native).
 COMPILED = (
     "law",
+    "lookahead",
     "vectors",
     "acceptance",
     "config",

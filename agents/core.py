@@ -52,6 +52,7 @@ from etswarm.agents.acceptance import state_acceptable
 from etswarm.agents.config import AgentConfig, Vector
 from etswarm.agents.laws.base import TriggerLaw
 from etswarm.agents.laws.registry import make_law
+from etswarm.agents.lookahead import earliest_firing, row_sums
 from etswarm.agents.report import AgentReport, FlowPoint, flow_points
 from etswarm.agents.vectors import InputRows, dot, float_vector, flow, matvec, saturate
 
@@ -134,6 +135,8 @@ class AgentCore:
         self.x_hat: Vector = zeros
         self.law: TriggerLaw = make_law(c)
         self._nb = {j: _Neighbour(k) for k, j in enumerate(c.neighbours)}
+        self._stamps = [0.0] * len(c.neighbours)  # the lookahead's: each last applied copy's stamp
+        self._row_sums = row_sums(c.weights)
         rows = InputRows(c.weights, c.signs, c.input_weights, c.input_signs, c.input_values, d)
         self._rows = rows
         self._drive, self._gather = rows.drive, rows.gather
@@ -191,17 +194,9 @@ class AgentCore:
         return self._trigger
 
     def earliest_fire(self) -> float:
-        """A lower bound on the agent's next firing, whatever its neighbours broadcast from now
-        (``t_ref``) on: the law's bound (:mod:`etswarm.agents.laws.base`, rule 5), or the keepalive
-        if that comes first; ``math.inf`` once the agent has finished."""
-        if self._finished:
-            return math.inf
-        bound = self.law.earliest_fire(self.t_ref)
-        if self.max_silence is not None and self.trigger_times:
-            keepalive = self.trigger_times[-1] + self.max_silence
-            if keepalive < bound:
-                return keepalive
-        return bound
+        """A lower bound on the agent's next firing whatever its neighbours broadcast from now on,
+        the keepalive included (:func:`etswarm.agents.lookahead.earliest_firing`)."""
+        return earliest_firing(self)
 
     @property
     def since_saturation(self) -> list[FlowPoint]:
@@ -249,8 +244,12 @@ class AgentCore:
         self._running = True
         self._set_input(self.t_ref)
 
-    def receive(self, t_apply: float, sender: str, seq: int, x_hat: Iterable[float]) -> bool:
-        """Apply a neighbour's broadcast at local time ``t_apply`` (rule 2); False if rejected."""
+    def receive(
+        self, t_apply: float, sender: str, seq: int, x_hat: Iterable[float], stamp: float = -1.0
+    ) -> bool:
+        """Apply a neighbour's broadcast at local time ``t_apply`` (rule 2); False if rejected.
+        ``stamp`` is the broadcast's sim time when a delay made it earlier than ``t_apply`` (for the
+        lookahead: the sender's state moves on from there)."""
         self._require_started()
         nb = self._nb.get(sender)
         d = self._d
@@ -262,6 +261,7 @@ class AgentCore:
         self._advance(t)
         nb.seq = seq
         nb.applied += 1
+        self._stamps[nb.index] = t if stamp < 0.0 else stamp
         stack, at = self._stack, (nb.index + 1) * d
         for k in range(d):
             stack[at + k] = values[k]

@@ -60,13 +60,13 @@ class AgentRuntime:
         """Take a neighbour's copy stamped ``t`` (rule 1): (APPLIED, t_apply), (DROPPED, t),
         (DELAYED, the time it will be applied) or (REJECTED, t_apply)."""
         if not self._faulty:
-            return self._apply(t_apply, sender, seq, x_hat), t_apply
+            return self._apply(t_apply, sender, seq, x_hat, t), t_apply
         delay = self.inbox.offer(sender, seq, t, x_hat)
         if delay is None:
             return CopyOutcome.DROPPED, t
         if delay > 0.0:
             return CopyOutcome.DELAYED, t + delay
-        return self._apply(t_apply, sender, seq, x_hat), t_apply
+        return self._apply(t_apply, sender, seq, x_hat, t), t_apply
 
     def plan(self) -> Plan | None:
         """The next event of this agent (rule 2), or None."""
@@ -83,7 +83,12 @@ class AgentRuntime:
         if copy.seq < self.core.last_applied(copy.sender):
             self.inbox.discard_stale(copy.sender)
             return copy, CopyOutcome.STALE
-        return copy, self._apply(copy.t_apply if t is None else t, copy.sender, copy.seq, copy.x_hat)
+        return copy, self._apply(copy.t_apply if t is None else t, copy.sender, copy.seq, copy.x_hat, copy.t)
+
+    def bound(self) -> float:
+        """A lower bound on this agent's next firing whatever its neighbours broadcast (the
+        lookahead the virtual clock batches by; ``math.inf``: none before the horizon)."""
+        return self.core.earliest_fire()
 
     def fire(self, t: float) -> Broadcast:
         return self.core.fire(t)
@@ -95,8 +100,10 @@ class AgentRuntime:
         report.crashed = t
         return report
 
-    def _apply(self, t_apply: float, sender: str, seq: int, x_hat: tuple[float, ...]) -> CopyOutcome:
-        ok = self.core.receive(t_apply, sender, seq, x_hat)
+    def _apply(
+        self, t_apply: float, sender: str, seq: int, x_hat: tuple[float, ...], stamp: float
+    ) -> CopyOutcome:
+        ok = self.core.receive(t_apply, sender, seq, x_hat, stamp)
         return CopyOutcome.APPLIED if ok else CopyOutcome.REJECTED
 
     @property

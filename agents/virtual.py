@@ -103,5 +103,7 @@ class VirtualAgent(Driver):
         self.ctx.report(core.finish(max(core.config.t_end, core.t_ref)))
 
     def _publish_plan(self, cause: Cause, agent: str | None, seq: int) -> None:
-        payload = encode_answer(cause, agent, seq, self.runtime.plan(), self._sender_of, self.clock.wall())
+        runtime = self.runtime
+        payload = encode_answer(cause, agent, seq, runtime.plan(), self._sender_of, self.clock.wall(),
+                                runtime.bound())  # fmt: skip
         self.bus.publish(self._plan_key, payload)

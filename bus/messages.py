@@ -73,7 +73,8 @@ class PlanMsg(_Hot):
     ``cause``: ``start`` (the initial plan, after all initial broadcasts), ``state`` (the
     broadcast ``cause_agent``/``cause_seq``, its own or a neighbour's), ``deliver`` (a granted
     delivery of that copy). The next event is a firing or the delivery of a held copy
-    (``next_sender``, ``next_seq``).
+    (``next_sender``, ``next_seq``). ``t_bound``: no firing of the agent before it, whatever its
+    neighbours broadcast (its law's lookahead; None: none), which the virtual clock batches by.
     """
 
     cause: Literal["start", "state", "deliver"]
@@ -84,6 +85,7 @@ class PlanMsg(_Hot):
     next_sender: Id | None = None
     next_seq: Seq = 0
     wall: Wall
+    t_bound: float | None = None
 
 
 class GrantMsg(_Hot):

@@ -93,6 +93,7 @@ class Answer(NamedTuple):
     next_sender: str | None
     next_seq: int
     wall: float
+    t_bound: float | None = None
 
 
 # -- plain data ---------------------------------------------------------------------------------
@@ -317,6 +318,7 @@ def decode_plan(payload: bytes) -> Answer:
             _optional(_ident, _field(data, "next_sender", None), "next_sender"),
             _int(_field(data, "next_seq", 0), 0, MAX_SEQ, "next_seq"),
             _wall(_field(data, "wall"), "wall"),
+            _optional(_number, _field(data, "t_bound", None), "t_bound"),
         ))  # fmt: skip
         _no_extra(data, _ANSWER)
     except _Refused as r:
@@ -334,12 +336,13 @@ def encode_state(seq: int, t: float, x_hat: list[float], wall: float) -> bytes:
 
 def encode_plan(
     cause: str, cause_agent: str | None, cause_seq: int, t_next: float | None, next_kind: str | None,
-    next_sender: str | None, next_seq: int, wall: float,
+    next_sender: str | None, next_seq: int, wall: float, t_bound: float | None = None,
 ) -> bytes:  # fmt: skip
     """msgpack of a :class:`etswarm.bus.messages.PlanMsg` from its fields (the hot path of every step)."""
     out: bytes = _pack(
         {"cause": cause, "cause_agent": cause_agent, "cause_seq": cause_seq, "t_next": t_next,
-         "next_kind": next_kind, "next_sender": next_sender, "next_seq": next_seq, "wall": wall}
+         "next_kind": next_kind, "next_sender": next_sender, "next_seq": next_seq, "wall": wall,
+         "t_bound": t_bound}
     )  # fmt: skip
     return out
 

@@ -9,6 +9,7 @@ COMPILED = (
     "guard",
     "virtual",
     "sequencer",
+    "batches",
     "simulate",
 )
 extend(__path__, __name__)  # the compiled sequencer and simulate, when built from these sources

@@ -180,6 +180,7 @@ def timing_of(outcome: CoordinatorOutcome, spawn_seconds: float | None = None) -
     """Wall-clock figures of a run: spawning (paced by the joins), the rest of the joining,
     stepping, and per broadcast event (grant)."""
     walls = sorted(outcome.step_walls)
+    rounds = sorted(outcome.round_sizes)
     handled = sum(s.handled for s in outcome.summaries.values())
     cpu = sum(s.handler_cpu_s for s in outcome.summaries.values())
     swarm_cpu = outcome.steps_cpu_seconds
@@ -198,6 +199,10 @@ def timing_of(outcome: CoordinatorOutcome, spawn_seconds: float | None = None) -
         # CPU time of the whole swarm per event: this process (coordinator, and the router unless
         # --connect), the recorder and the agents
         "swarm_cpu_per_event_s": swarm_cpu / len(walls) if walls and swarm_cpu is not None else None,
+        # the virtual clock's rounds: how many, and the events granted in each (median, p90)
+        "rounds": len(rounds),
+        "batch_median": rounds[len(rounds) // 2] if rounds else None,
+        "batch_p90": rounds[int(0.9 * len(rounds))] if rounds else None,
     }
 
 

@@ -85,6 +85,7 @@ class ClockDriver(Protocol):
 
     plans: int
     step_walls: list[float]
+    round_sizes: list[int]
 
     @property
     def grants(self) -> int:
@@ -218,8 +219,6 @@ class RunCoordinator:
             if self._error is not None:
                 raise self._error
             d = self.driver
-            joined, stopped = self.marks.get("join", (started, None)), self.marks.get("stop", (started, None))
-            events = self.marks.get("events", joined)
             return CoordinatorOutcome(
                 reports=[report_of(a, self._summaries[a]) for a in self.topology.agents],
                 summaries=dict(self._summaries),
@@ -229,11 +228,9 @@ class RunCoordinator:
                 wall_seconds=self.clock.monotonic() - started,
                 recorder_report=self.recorder_report,
                 step_walls=list(d.step_walls),
-                join_seconds=joined[0] - started,
-                start_seconds=events[0] - joined[0] if "events" in self.marks else None,
-                start_cpu_seconds=run_spec.cpu_between(joined, events) if "events" in self.marks else None,
-                steps_seconds=stopped[0] - events[0],
-                steps_cpu_seconds=run_spec.cpu_between(events, stopped),
+                round_sizes=list(d.round_sizes),
+                started=started,
+                marks=dict(self.marks),
                 crashed=dict(self.crashed),
             )
 

@@ -50,6 +50,7 @@ class RealtimeClock:
         self.plans = 0
         self.kills = 0
         self.step_walls: list[float] = []
+        self.round_sizes: list[int] = []
         self.t0: float | None = None
         self._said_at = -float("inf")  # when the progress was last said (monotonic)
 

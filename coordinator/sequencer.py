@@ -19,6 +19,11 @@ Rules:
 5. At most ``max_events`` events are given: a network within every input limit can still ask
    for more events than any machine can follow (huge gains trigger every few nanoseconds);
    past the budget :class:`EventBudgetExceeded` says where the run was.
+6. An answer may carry the agent's bound: no firing of it before that time, whatever its
+   neighbours broadcast (its law's lookahead). :meth:`Sequencer.next_events` gives, in one
+   round, every event no other can precede and change (:mod:`etswarm.coordinator.batches`): the
+   same events, each to the same agent in the same state, as :meth:`Sequencer.next_event` one
+   at a time; without bounds, exactly the one :meth:`Sequencer.next_event` gives.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from collections.abc import Sequence
 from typing import Final, NamedTuple
 
 from etswarm.bus.plan import START_TAG, Cause, EventKind, Plan, Tag
+from etswarm.coordinator.batches import Lows, earliest_firings, earliest_plans, final_crashes, final_plans
 
 CRASH, DELIVER, FIRE = EventKind.CRASH, EventKind.DELIVER, EventKind.FIRE
 _STATE, _CRASH_CAUSE, _DELIVER_CAUSE = Cause.STATE, Cause.CRASH, Cause.DELIVER
@@ -35,6 +41,7 @@ _STATE, _CRASH_CAUSE, _DELIVER_CAUSE = Cause.STATE, Cause.CRASH, Cause.DELIVER
 # An event and its tags are made per event: tuple.__new__ skips NamedTuple's __new__, a Python frame.
 _new_tuple = tuple.__new__
 _DELIVER_KIND: Final = int(EventKind.DELIVER)  # the heap holds kinds as plain ints
+CANDIDATES = 16  # the plans a round looks at, at least (four times the last round's events if more)
 MAX_EVENTS = 1_000_000  # the default budget: about 80 s of simulate, far more than any example needs
 
 
@@ -88,17 +95,23 @@ class Sequencer:
         self._copy_seq = [0] * n
         self._seq = [1] * n  # broadcast numbers given so far (seq 1 is the initial broadcast)
         self.alive = [True] * n
+        self.bounds = [-math.inf] * n  # each agent's bound on its next firing (rule 6)
+        self.last_round = 0
         self.awaiting: dict[int, Tag] = dict.fromkeys(range(n), START_TAG)
         self.events = 0
         self.grants = 0  # firings given (the initial broadcasts are not grants)
         self.t_over = math.nan  # the time of the event past the budget (rule 5)
 
-    def answer(self, agent: int, tag: Tag, plan: Plan | None) -> bool:
-        """Take ``agent``'s answer ``tag`` with its fresh plan (rules 1, 3); False if not due."""
+    def answer(self, agent: int, tag: Tag, plan: Plan | None, bound: float = -math.inf) -> bool:
+        """Take ``agent``'s answer ``tag`` with its fresh plan and bound (rules 1, 3, 6); False if
+        not due. A bound past the agent's own planned firing is taken as that firing."""
         due = self.awaiting.get(agent)
         if due is not tag and due != tag:  # most answers carry the very tag the event named
             return False
         del self.awaiting[agent]
+        if plan is not None and plan[1] == FIRE and bound > plan[0]:
+            bound = plan[0]
+        self.bounds[agent] = bound if bound == bound else -math.inf  # NaN: no bound
         if tag[0] == _CRASH_CAUSE:
             self.alive[agent] = False
             self._answering = []
@@ -154,6 +167,63 @@ class Sequencer:
     def broadcasts(self) -> list[int]:
         """Each agent's broadcasts so far, the initial one included (who fired most, at a budget)."""
         return list(self._seq)
+
+    def next_events(self) -> list[Event]:
+        """Every event final now (rule 6), in the sequencer's order; [] when the run is over."""
+        if self.awaiting:
+            raise RuntimeError(f"answers still due from agents {sorted(self.awaiting)}")
+        crashes, alive = self._crashes, self.alive
+        while self._next_crash < len(crashes) and not alive[crashes[self._next_crash][1]]:
+            self._next_crash += 1
+        heap = self._heap
+        crash_first = self._next_crash < len(crashes) and (
+            not heap or crashes[self._next_crash][0] <= self._t[heap[0]]
+        )  # fmt: skip
+        if not crash_first and not heap:
+            return []
+        # The candidates: the earliest plans, more of them the larger the last round was (a plan
+        # far ahead of them is all but never final: some agent within two hops fires first).
+        candidates = earliest_plans(self, max(CANDIDATES, 4 * self.last_round))
+        t_max = self._t[candidates[-1]] if candidates else crashes[self._next_crash][0]
+        low = Lows(*earliest_firings(self, candidates, t_max, 4 * len(candidates)))
+        n_crashes = max(final_crashes(self, low, t_max), 1 if crash_first else 0)
+        crashing = [crashes[self._next_crash + i][1] for i in range(n_crashes)]
+        agents = final_plans(self, candidates, -1 if crash_first else heap[0], low, crashing)
+        events: list[Event] = []
+        awaiting: dict[int, Tag] = {}
+        for _ in range(n_crashes):
+            t, agent = crashes[self._next_crash]
+            self._next_crash += 1
+            if alive[agent]:
+                events.append(self._take_crash(t, agent, awaiting))
+        for agent in agents:
+            events.append(self._take_plan(agent, awaiting))
+        self.awaiting = awaiting
+        self.last_round = len(events)
+        events.sort(key=_order)
+        return events
+
+    def _take_crash(self, t: float, agent: int, awaiting: dict[int, Tag]) -> Event:
+        self._count(t)
+        self._remove(agent)  # its plan dies with it
+        awaiting[agent] = _new_tuple(Tag, (_CRASH_CAUSE, agent, 0))
+        return _new_tuple(Event, (t, CRASH, agent, -1, 0))
+
+    def _take_plan(self, agent: int, awaiting: dict[int, Tag]) -> Event:
+        t = self._t[agent]
+        self._count(t)
+        self._remove(agent)
+        if self._kind[agent] == _DELIVER_KIND:
+            sender, seq = self._sender[agent], self._copy_seq[agent]
+            awaiting[agent] = _new_tuple(Tag, (_DELIVER_CAUSE, sender, seq))
+            return _new_tuple(Event, (t, DELIVER, agent, sender, seq))
+        self.grants += 1
+        self._seq[agent] += 1
+        q = self._seq[agent]
+        tag = _new_tuple(Tag, (_STATE, agent, q))
+        for j in self.replanners(agent):
+            awaiting[j] = tag
+        return _new_tuple(Event, (t, FIRE, agent, -1, q))
 
     def replanners(self, agent: int) -> tuple[int, ...]:
         """The agents that answer a firing of ``agent``: itself, then its live neighbours."""
@@ -222,3 +292,8 @@ class Sequencer:
         if last != agent:  # the last agent fills the hole, and _fix records where it settles
             heap[slot] = last
             self._fix(slot)
+
+
+def _order(ev: Event) -> tuple[float, int, int]:
+    """An event's place in the sequencer's order: (t, kind, agent)."""
+    return (ev[0], int(ev[1]), ev[2])

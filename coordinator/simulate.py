@@ -4,6 +4,7 @@ receiver-side fault layer, driven by the sequencer shared with the virtual clock
 from __future__ import annotations
 
 import gc
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -13,7 +14,7 @@ from etswarm.agents.core import AgentCore, Broadcast, TracePoint
 from etswarm.agents.report import AgentReport
 from etswarm.agents.runtime import AgentRuntime, CopyOutcome
 from etswarm.bus.plan import Cause, EventKind, Tag
-from etswarm.coordinator.sequencer import MAX_EVENTS, EventBudgetExceeded, Sequencer
+from etswarm.coordinator.sequencer import MAX_EVENTS, Event, EventBudgetExceeded, Sequencer
 from etswarm.coordinator.summary import LinkRow
 from etswarm.coordinator.zeno import zeno_budget
 from etswarm.faults.inbox import Fates
@@ -40,6 +41,7 @@ class SimulationResult:
     links: list[LinkRow] = field(default_factory=list)
     delayed_applied: list[tuple[float, str, str, int]] = field(default_factory=list)
     stale: list[tuple[float, str, str, int]] = field(default_factory=list)
+    rounds: list[int] = field(default_factory=list)  # batched: the events of each round
 
 
 def links_table(
@@ -82,6 +84,7 @@ def simulate(
     crashes: tuple[tuple[str, float], ...] = (),
     max_silence: float | None = None,
     max_events: int = MAX_EVENTS,
+    batched: bool = False,
 ) -> SimulationResult:
     """Run the whole swarm on the exact clock (docs/design.md).
 
@@ -103,6 +106,10 @@ def simulate(
         The event budget: past it :class:`etswarm.coordinator.zeno.ZenoBudget` (an
         ``EventBudgetExceeded``) names the law, the busiest agent and where its inter-event
         times collapsed.
+    batched : bool
+        Step in the virtual clock's rounds (every final event at once, by the agents' bounds:
+        :meth:`etswarm.coordinator.sequencer.Sequencer.next_events`) instead of one event at a
+        time: the same result bit for bit, and ``rounds`` says how many events each round had.
     """
     horizon = topology.horizon if t_end is None else float(t_end)
     # The run makes no reference cycles (refcounting frees all it drops), and with a thousand
@@ -110,7 +117,7 @@ def simulate(
     collecting = gc.isenabled()
     gc.disable()
     try:
-        return _run(topology, x0, horizon, trace, faults, crashes, max_silence, max_events)
+        return _run(topology, x0, horizon, trace, faults, crashes, max_silence, max_events, batched)
     finally:
         if collecting:
             gc.enable()
@@ -125,6 +132,7 @@ def _run(
     crashes: tuple[tuple[str, float], ...],
     max_silence: float | None,
     max_events: int,
+    batched: bool,
 ) -> SimulationResult:
     n = topology.n
     index = {a: i for i, a in enumerate(topology.agents)}
@@ -146,33 +154,16 @@ def _run(
             runtimes[j].on_copy(0.0, b.agent, b.seq, b.t, b.x_hat)
     for i, rt in enumerate(runtimes):
         rt.core.begin()
-        sequencer.answer(i, sequencer.awaiting[i], rt.plan())
+        sequencer.answer(i, sequencer.awaiting[i], rt.plan(), rt.bound() if batched else -math.inf)
     try:
-        while (ev := sequencer.next_event()) is not None:
-            i = ev.agent
-            rt = runtimes[i]
-            if ev.kind == _CRASH:
-                reports[i] = rt.crash(ev.t)
-                sequencer.answer(i, Tag(Cause.CRASH, i, 0), None)
-            elif ev.kind == _DELIVER:
-                copy, outcome = rt.deliver()
-                row = (copy.t_apply, rt.agent, copy.sender, copy.seq)
-                (result.stale if outcome == CopyOutcome.STALE else result.delayed_applied).append(row)
-                sequencer.answer(i, sequencer.awaiting[i], rt.plan())
-            else:
-                b = rt.fire(ev.t)
-                log.append(b)
-                awaiting = sequencer.awaiting
-                for j in nbrs[i]:
-                    if j not in awaiting:
-                        continue  # crashed
-                    if faults is None:  # every copy applied at once: straight to the core
-                        cores[j].receive(b.t, b.agent, b.seq, b.x_hat)
-                    else:
-                        runtimes[j].on_copy(b.t, b.agent, b.seq, b.t, b.x_hat)
-                tag = awaiting[i]
-                for j in list(awaiting):
-                    sequencer.answer(j, tag, runtimes[j].plan())
+        if batched:
+            while events := sequencer.next_events():
+                result.rounds.append(len(events))
+                for each in events:  # each touches agents no other of the round touches
+                    _step(each, sequencer, runtimes, nbrs, faults, result, reports, True)
+        else:
+            while (ev := sequencer.next_event()) is not None:
+                _step(ev, sequencer, runtimes, nbrs, faults, result, reports, False)
     except EventBudgetExceeded:
         times = [core.trigger_times for core in cores]
         raise zeno_budget(
@@ -185,3 +176,37 @@ def _run(
     result.traces = [rt.core.trace or [] for rt in runtimes] if trace else []
     result.links = links_table(topology, runtimes, result.reports)
     return result
+
+
+def _step(
+    ev: Event, sequencer: Sequencer, runtimes: list[AgentRuntime], nbrs: list[tuple[int, ...]],
+    faults: Fates | None, result: SimulationResult, reports: list[AgentReport | None], bounds: bool,
+) -> None:  # fmt: skip
+    """Event ``ev`` done, and its answers given to the sequencer (with the agents' bounds)."""
+    i = ev.agent
+    rt = runtimes[i]
+    if ev.kind == _CRASH:
+        reports[i] = rt.crash(ev.t)
+        sequencer.answer(i, Tag(Cause.CRASH, i, 0), None)
+        return
+    awaiting = sequencer.awaiting
+    tag = awaiting[i]
+    if ev.kind == _DELIVER:
+        copy, outcome = rt.deliver()
+        row = (copy.t_apply, rt.agent, copy.sender, copy.seq)
+        (result.stale if outcome == CopyOutcome.STALE else result.delayed_applied).append(row)
+        sequencer.answer(i, tag, rt.plan(), rt.bound() if bounds else -math.inf)
+        return
+    b = rt.fire(ev.t)
+    result.broadcasts.append(b)
+    answering = [i]
+    for j in nbrs[i]:
+        if awaiting.get(j) != tag:
+            continue  # crashed
+        answering.append(j)
+        if faults is None:  # every copy applied at once: straight to the core
+            runtimes[j].core.receive(b.t, b.agent, b.seq, b.x_hat)
+        else:
+            runtimes[j].on_copy(b.t, b.agent, b.seq, b.t, b.x_hat)
+    for j in answering:
+        sequencer.answer(j, tag, runtimes[j].plan(), runtimes[j].bound() if bounds else -math.inf)

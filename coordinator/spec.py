@@ -84,12 +84,43 @@ class CoordinatorOutcome:
     wall_seconds: float
     recorder_report: Verdict | None = None
     step_walls: list[float] = field(default_factory=list)
-    join_seconds: float = 0.0
-    start_seconds: float | None = None  # virtual clock: the start, up to the first grant
-    start_cpu_seconds: float | None = None  # CPU of every process of the swarm in the start
-    steps_seconds: float = 0.0  # the events: from the first grant (real time: the start) to stop
-    steps_cpu_seconds: float | None = None  # CPU of every process of the swarm in the events
+    round_sizes: list[int] = field(default_factory=list)  # virtual clock: the events of each round
+    started: float = 0.0
+    # (monotonic time, the swarm's CPU seconds or None) when the run reached "join" (every member
+    # joined), "events" (the virtual clock's start over: every initial plan in) and "stop"
+    marks: dict[str, tuple[float, float | None]] = field(default_factory=dict)
     crashed: dict[str, float] = field(default_factory=dict)
+
+    def _mark(self, name: str, default: str = "") -> tuple[float, float | None]:
+        return self.marks.get(name) or self.marks.get(default) or (self.started, None)
+
+    @property
+    def join_seconds(self) -> float:
+        return self._mark("join")[0] - self.started
+
+    @property
+    def start_seconds(self) -> float | None:
+        """The virtual clock's start (the initial broadcasts and plans, no event); else None."""
+        return self._mark("events")[0] - self._mark("join")[0] if "events" in self.marks else None
+
+    @property
+    def start_cpu_seconds(self) -> float | None:
+        return cpu_between(self._mark("join"), self._mark("events")) if "events" in self.marks else None
+
+    @property
+    def steps_seconds(self) -> float:
+        """The events: from the end of the start (real time: from the join) to the stop."""
+        return self._mark("stop")[0] - self._mark("events", "join")[0]
+
+    @property
+    def steps_cpu_seconds(self) -> float | None:
+        """CPU of every process of the swarm in the events."""
+        return cpu_between(self._mark("events", "join"), self._mark("stop"))
+
+
+def cpu_between(a: tuple[float, float | None], b: tuple[float, float | None]) -> float | None:
+    """The swarm's CPU seconds between two marks (None without a probe)."""
+    return None if a[1] is None or b[1] is None else b[1] - a[1]
 
 
 def config_document(spec: RunRequest, i: int, clock: str, speed: float) -> ConfigDocument:
@@ -110,11 +141,6 @@ def config_document(spec: RunRequest, i: int, clock: str, speed: float) -> Confi
         "clock": clock,
         "speed": speed,
     }
-
-
-def cpu_between(a: tuple[float, float | None], b: tuple[float, float | None]) -> float | None:
-    """The swarm's CPU seconds between two marks (None without a probe)."""
-    return None if a[1] is None or b[1] is None else b[1] - a[1]
 
 
 def launcher_stopped(frozen: float, lease: float, exc: RunFailed) -> RunFailed:

@@ -54,6 +54,9 @@ class Timing(TypedDict):
     per_event_p90_s: float | None
     agent_handler_cpu_mean_s: float | None
     swarm_cpu_per_event_s: float | None
+    rounds: int
+    batch_median: int | None
+    batch_p90: int | None
 
 
 class Summary(TypedDict):

@@ -3,12 +3,14 @@
 The clock driver of :class:`etswarm.coordinator.lifecycle.RunCoordinator`. Rules:
 
 1. After the start, wait for every agent's initial plan.
-2. Then, as long as the sequencer has an event at or before the horizon: grant it on
-   ``clock/<agent>`` (fire, deliver or crash) and wait for the answers the sequencer says
-   the event awaits (:mod:`etswarm.coordinator.sequencer`, rule 3). A plan with another tag is
-   stale or foreign and ignored; an undecodable one is counted.
-3. A crash step awaits the crashed agent's summary; the coordinator then tells it ``kill``
-   and goes on without it.
+2. Then, as long as the sequencer has an event at or before the horizon, a round: grant every
+   event final now (:meth:`etswarm.coordinator.sequencer.Sequencer.next_events`, by the bounds
+   the agents' answers carry: one event when they give no lookahead), each on
+   ``clock/<agent>`` (fire, deliver or crash), and wait for every answer the round awaits
+   (:mod:`etswarm.coordinator.sequencer`, rule 3). A plan with another tag is stale or foreign
+   and ignored; an undecodable one is counted.
+3. A crash awaits the crashed agent's summary; the coordinator then tells it ``kill`` and goes
+   on without it.
 4. No event left: the lifecycle stops the run.
 """
 
@@ -17,7 +19,7 @@ from __future__ import annotations
 import time
 from typing import Unpack
 
-from etswarm.bus.answers import decode_answer
+from etswarm.bus.answers import bound_of, decode_answer
 from etswarm.bus.plan import Cause, EventKind, Tag
 from etswarm.bus.transport import Bus
 from etswarm.bus.wire import BadMessage, decode_plan, encode_grant
@@ -47,8 +49,9 @@ class VirtualClock:
         self.sequencer = Sequencer(nbrs, t_end, [(t, self.index[a]) for a, t in crashes], max_events)
         self.plans = 0
         self.kills = 0
-        self.step_walls: list[float] = []
-        self._event: Event | None = None
+        self.step_walls: list[float] = []  # per event: its round's wall time over the round's events
+        self.round_sizes: list[int] = []
+        self._round: list[Event] = []
         self._step_started = 0.0
 
     @property
@@ -72,20 +75,27 @@ class VirtualClock:
 
     def stalled(self, limit: float) -> str:
         agents = self.topology.agents
-        due = ", ".join(agents[i] for i in sorted(self.sequencer.awaiting))
-        ev = self._event
-        what = "the initial plans" if ev is None else (
-            f"step {self.sequencer.events} ({_KINDS[ev.kind]} of agent {agents[ev.agent]} at t = {ev.t!r})"
-        )  # fmt: skip
+        waiting = sorted(self.sequencer.awaiting)
+        due = ", ".join(agents[i] for i in waiting[:10])
+        if len(waiting) > 10:
+            due += f" and {len(waiting) - 10} more"
+        what = "the initial plans"
+        if self._round:
+            ev = self._round[0]
+            more = f", and {len(self._round) - 1} more events" if len(self._round) > 1 else ""
+            what = (f"step {self.sequencer.events - len(self._round) + 1} ({_KINDS[ev.kind]} of agent "
+                    f"{agents[ev.agent]} at t = {ev.t!r}{more})")  # fmt: skip
         return f"no answer within {limit:g} s for {what} from agent(s) {due}"
 
     def on_crash_report(self, agent: int) -> bool:
         """Rule 3."""
         if not self.sequencer.answer(agent, Tag(Cause.CRASH, agent, 0), None):
             return False
-        self._grant_msg(agent, "kill", self._event.t if self._event else 0.0, 0, None)
+        t = next((ev.t for ev in self._round if ev.agent == agent and ev.kind == EventKind.CRASH), 0.0)
+        self._grant_msg(agent, "kill", t, 0, None, self.sequencer.events)
         self.kills += 1
-        self._next_step()
+        if not self.sequencer.awaiting:  # the round's other answers may still be due
+            self._next_step()
         return True
 
     def _on_plan(self, key: str, payload: bytes) -> None:
@@ -95,37 +105,45 @@ class VirtualClock:
             return
         self.plans += 1
         try:
-            answer = decode_answer(decode_plan(payload), self.index)
+            msg = decode_plan(payload)
         except BadMessage:
             return  # counted as a plan; the recorder counts it as rejected
-        if answer is None or not self.sequencer.answer(self.index[parts.agent], *answer):
+        answer = decode_answer(msg, self.index)
+        if answer is None or not self.sequencer.answer(self.index[parts.agent], *answer, bound_of(msg)):
             return  # stale or foreign: not an answer due
         run.progressed()
         if not self.sequencer.awaiting:
             self._next_step()
 
     def _next_step(self) -> None:
-        """Grant the next event, or end the steps when there is none (rule 2, 4)."""
+        """Grant the next round, or end the steps when there is none (rule 2, 4)."""
         run = self.run
         seqr = self.sequencer
-        if self._event is not None:
-            self.step_walls.append(time.perf_counter() - self._step_started)
+        if self._round:
+            size = len(self._round)
+            per_event = (time.perf_counter() - self._step_started) / size
+            self.step_walls.extend([per_event] * size)
+            self.round_sizes.append(size)
             if run.progress is not None:
-                run.progress(self._event.t, self.topology.n + seqr.grants)
+                run.progress(self._round[-1].t, self.topology.n + seqr.grants)
         elif "events" not in run.marks:
             run.mark("events")  # every initial plan is in: the start is over
         try:
-            ev = seqr.next_event()
+            events = seqr.next_events()
         except EventBudgetExceeded:
             raise RunFailed(str(self._over_budget())) from None
-        if ev is None:
+        self._round = events
+        if not events:
             run.steps_over()
             return
-        self._event = ev
         self._step_started = time.perf_counter()
         run.progressed()
-        sender = None if ev.sender < 0 else self.topology.agents[ev.sender]
-        self._grant_msg(ev.agent, _KINDS[ev.kind], ev.t, ev.seq, sender)
+        agents = self.topology.agents
+        step = seqr.events - len(events)
+        for ev in events:
+            step += 1
+            sender = None if ev.sender < 0 else agents[ev.sender]
+            self._grant_msg(ev.agent, _KINDS[ev.kind], ev.t, ev.seq, sender, step)
 
     def _over_budget(self) -> ZenoBudget:
         """The budget's end as :mod:`etswarm.coordinator.zeno` says it: the law, the agent with the
@@ -136,9 +154,9 @@ class VirtualClock:
         law, agent = self.topology.law.text(), self.topology.agents[busiest]
         return ZenoBudget(law, seqr.max_events, seqr.t_end, seqr.t_over, agent, counts[busiest], None, None)
 
-    def _grant_msg(self, agent: int, kind: str, t: float, seq: int, sender: str | None) -> None:
+    def _grant_msg(self, agent: int, kind: str, t: float, seq: int, sender: str | None, step: int) -> None:
         name = self.topology.agents[agent]
-        payload = encode_grant(self.sequencer.events, name, kind, t, seq, sender, self.run.clock.wall())
+        payload = encode_grant(step, name, kind, t, seq, sender, self.run.clock.wall())
         self.run.bus.publish(self._clock_keys[agent], payload)
 
 

@@ -231,3 +231,29 @@ def threshold_laws(draw: st.DrawFn) -> tuple[float, float, float]:
     over the range where the threshold and the error meet within a few seconds."""
     c0 = draw(st.sampled_from([0.0, 0.0, 1e-3, 0.02, 0.1]))
     return c0, draw(st.floats(1e-3, 1.0)), draw(st.floats(0.05, 8.0))
+
+
+@st.composite
+def fault_plans(draw: st.DrawFn, agents: Sequence[str], horizon: float) -> dict[str, object]:
+    """A fault plan document: drops, delays (constant, uniform, exponential), partitions (drop 1.0
+    in a window) and at most one crash, on random links."""
+    some = st.lists(st.sampled_from(list(agents)), min_size=1, max_size=3, unique=True)
+    ids = st.one_of(st.just("*"), some)
+    rules: list[dict[str, object]] = []
+    for _ in range(draw(st.integers(0, 3))):
+        rule: dict[str, object] = {"from": draw(ids), "to": draw(ids)}
+        kind = draw(st.sampled_from(["drop", "delay", "partition"]))
+        if kind == "drop":
+            rule["drop"] = draw(st.sampled_from([0.1, 0.3, 0.5]))
+        elif kind == "delay":
+            rule["delay"] = draw(st.sampled_from([
+                {"constant": 0.01}, {"uniform": [0.0, 0.05]}, {"exponential": 0.02}]))  # fmt: skip
+        else:
+            a = draw(st.sampled_from([0.0, 0.2, 0.5]))
+            rule["drop"], rule["window"] = 1.0, [a, min(horizon, a + 0.4)]
+        rules.append(rule)
+    doc: dict[str, object] = {"seed": draw(st.integers(0, 2**32)), "links": rules}
+    if draw(st.booleans()):
+        crash = draw(st.sampled_from([0.3, 0.7]))
+        doc["agents"] = [{"agent": draw(st.sampled_from(list(agents))), "crash": crash}]
+    return doc

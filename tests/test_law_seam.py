@@ -88,15 +88,16 @@ def _started(max_silence: float | None = None) -> AgentCore:
 
 
 @pytest.mark.pure
-def test_without_lookahead_the_earliest_firing_is_now() -> None:
-    """Every law says the current time unless it proves a later bound (seam rule 5): the core's
-    bound is its t_ref, below its plan, and the base class's is the time asked about."""
+def test_the_earliest_firing_is_between_now_and_the_plan() -> None:
+    """Every law says the current time unless it proves a later bound (seam rule 5): the dynamic
+    law's bound (its lookahead, etswarm.agents.lookahead) lies between the core's t_ref and its
+    plan, and the base class's is the time asked about."""
     core = _started()
     assert isinstance(core.law, DynamicLaw)
-    assert core.earliest_fire() == 0.0 < core.next_event_time
+    assert 0.0 < core.earliest_fire() <= core.next_event_time  # saturated: a real lookahead
     t1 = 0.5 * core.next_event_time
     core.receive(t1, "2", 2, [-0.4, 0.4, -0.1])
-    assert core.earliest_fire() == t1 <= core.next_event_time
+    assert t1 <= core.earliest_fire() <= core.next_event_time
     assert TriggerLaw().earliest_fire(2.5) == 2.5
     core.finish(1.0)
     assert core.earliest_fire() == math.inf  # a finished agent fires no more
@@ -109,7 +110,7 @@ def test_a_keepalive_due_before_the_laws_bound_is_the_bound() -> None:
     lookahead subclassed in Python, so on the sources only)."""
 
     class Later(DynamicLaw):
-        def earliest_fire(self, t: float) -> float:  # a law claiming lookahead far ahead
+        def earliest_fire(self, t: float, reach: object = None) -> float:  # lookahead far ahead
             return t + 100.0
 
     core = _started(max_silence=0.25)

@@ -21,13 +21,15 @@ Rules (the core keeps the first three; a law keeps the rest):
    or a grid instant computed as ``k * h``; ``t_ref`` itself when F is already positive there (a
    neighbour's copy can do that); ``math.inf`` when there is none at or before ``t_end``. It does
    not change the law: asking twice gives the same answer.
-5. ``earliest_fire(t)`` is a lower bound on the agent's next firing made by this law, valid
-   whatever its neighbours broadcast from ``t`` on (``t`` at least the interval's ``t_ref``): any
-   sequence of input changes after ``t``, at any times, leaves every firing of this law at or
-   after the bound, and the bound is at most ``next_trigger``. It is what a clock may use to let
-   agents run ahead without waiting for each other. A law without lookahead says ``t`` itself
-   (the base class's answer, correct for every law); a law may give a later bound only with a
-   proof in its docstring.
+5. ``earliest_fire(t, reach)`` is a lower bound on the agent's next firing made by this law,
+   valid whatever its neighbours broadcast from ``t`` on (``t`` at least the interval's
+   ``t_ref``): any sequence of input changes after ``t``, at any times, leaves every firing of
+   this law at or after the bound, and the bound is at most ``next_trigger``. ``reach``
+   (:class:`etswarm.agents.lookahead.Reach`, or None when the core cannot say) is how far the
+   error and the input can move meanwhile. It is what a clock may use to let agents run ahead
+   without waiting for each other (the virtual clock's batches). A law without lookahead says
+   ``t`` itself (the base class's answer, correct for every law); a law may give a later bound
+   only with a proof in its docstring.
 6. ``restart_due()`` and ``restart()`` are for clocks that fire late (real time): a law whose
    internal variable a late firing can push out of its invariant (psi <= 0) says so, and is set
    back to its initial value (core rule 9). A law without one is never due.
@@ -38,6 +40,8 @@ the hot path) and is never shared between agents.
 """
 
 from __future__ import annotations
+
+from etswarm.agents.lookahead import Reach
 
 
 class TriggerLaw:
@@ -57,7 +61,7 @@ class TriggerLaw:
         """Rule 4: the next firing on the current interval, or ``math.inf``."""
         raise NotImplementedError
 
-    def earliest_fire(self, t: float) -> float:
+    def earliest_fire(self, t: float, reach: Reach | None = None) -> float:
         """Rule 5: a lower bound on the next firing whatever the neighbours broadcast from ``t``
         on; without lookahead, ``t`` itself."""
         return t

@@ -15,9 +15,11 @@ from typing import Final
 
 from etswarm.agents.law import Interval, trigger_time
 from etswarm.agents.laws.base import TriggerLaw
+from etswarm.agents.lookahead import Reach, dynamic_bound
 from etswarm.topology.protocol import Protocol
 
 _INF: Final = math.inf
+_nextafter: Final = math.nextafter
 
 
 class DynamicLaw(TriggerLaw):
@@ -45,6 +47,19 @@ class DynamicLaw(TriggerLaw):
     def next_trigger(self, t_end: float) -> float:
         planned = trigger_time(self.interval, self.t_ref, t_end)
         return _INF if planned is None else planned
+
+    def earliest_fire(self, t: float, reach: Reach | None = None) -> float:
+        """The lookahead of eqs. (9)-(10) (:func:`etswarm.agents.lookahead.dynamic_bound`, whose
+        docstring is the proof): psi cannot fall faster than ``(beta + delta/theta) psi`` before a
+        firing, the error grows at most at D per component, and g stays above the floor the
+        neighbours' reachable inputs leave it."""
+        if reach is None:
+            return t
+        psi = self.psi if t == self.t_ref else self.interval.psi(t - self.t_ref)
+        tau = dynamic_bound(reach, psi, self._gain, self._theta, self._beta, self._delta)
+        if tau == _INF:
+            return _INF
+        return max(t, _nextafter(t + tau, -_INF))  # the sum rounded down, never past t + tau
 
     def restart_due(self) -> bool:
         return self.psi <= 0.0

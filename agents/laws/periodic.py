@@ -27,6 +27,7 @@ import math
 from typing import Final
 
 from etswarm.agents.laws.base import TriggerLaw
+from etswarm.agents.lookahead import Reach
 
 _INF: Final = math.inf
 _floor: Final = math.floor
@@ -92,7 +93,7 @@ class PeriodicLaw(TriggerLaw):
         t = k * self.h
         return t if t <= t_end else _INF
 
-    def earliest_fire(self, t: float) -> float:
+    def earliest_fire(self, t: float, reach: Reach | None = None) -> float:
         """Rule 5."""
         nxt = self.pending if self.pending != _INF else self.next_k * self.h
         return nxt if nxt > t else t
