@@ -60,9 +60,14 @@ def compose_text(args: argparse.Namespace, agents: Sequence[str]) -> str:
 
 def write_compose(path: Path, text: str) -> None:
     """``text`` at ``path``, replacing the file (never writing through a link) or leaving it as it was."""
+    write_file(path, text, "--compose")
+
+
+def write_file(path: Path, text: str, option: str) -> None:
+    """``text`` at ``path`` (given as ``option``), replacing the file, never through a link."""
     kind = not_a_file(path)
     if kind is not None:
-        raise UsageError(f"--compose {path}: is {kind}, not a regular file; nothing was written")
+        raise UsageError(f"{option} {path}: is {kind}, not a regular file; nothing was written")
     tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
@@ -72,4 +77,4 @@ def write_compose(path: Path, text: str) -> None:
     except OSError as exc:
         with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)
-        raise UsageError(f"--compose {path}: cannot write ({exc.strerror or exc})") from None
+        raise UsageError(f"{option} {path}: cannot write ({exc.strerror or exc})") from None

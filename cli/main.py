@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 from etswarm.bus.options import error_line
 from etswarm.bus.shutdown import Terminated
-from etswarm.cli import members, network, recordings, run, simulate
+from etswarm.cli import deploy, members, network, recordings, run, simulate
 from etswarm.cli.options import Failed, Parser, UsageError
 from etswarm.coordinator.sequencer import EventBudgetExceeded
 from etswarm.faults.plan import FaultPlanError
@@ -48,7 +48,7 @@ def build_parser() -> Parser:
     # The kernel's state says how fast the exact clock runs here (the results are the same).
     parser.add_argument("--version", action="version", version=f"etswarm {ours} (kernel: {status()})")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
-    for group in (network, simulate, run, members, recordings):
+    for group in (network, simulate, run, members, recordings, deploy):
         group.add_parsers(sub)
     return parser
 
