@@ -179,3 +179,54 @@ def test_a_swarm_over_a_chain_of_three_routers(clock: str, chain: dict[str, str]
         assert summary["trigger_times"] == exact_trigger_times("paper-g1")
     else:
         assert summary["consensus_error"] < 1e-2
+
+
+ROUNDS_SUBNET = "10.213.79"  # only inside the namespaces the rounds test makes
+
+
+def test_rounds_of_several_events_over_a_chain_of_routers_are_bit_for_bit(tmp_path: Path) -> None:
+    """random-60 to t = 0.3 over three hosts each behind its own router (r3 -> r2 -> r1), twenty
+    agents a host (`etswarm agents --ids k/3`): the virtual clock's rounds hold several events
+    (the dynamic law's lookahead) and the run is simulate's bit for bit."""
+    tag = f"etr{os.getpid() % 100000}"
+    roles = {"r1": f"{tag}-r1", "r2": f"{tag}-r2", "r3": f"{tag}-r3", "control": f"{tag}-c",
+             "h1": f"{tag}-h1", "h2": f"{tag}-h2", "h3": f"{tag}-h3"}  # fmt: skip
+    with _namespaces(tag, ROUNDS_SUBNET, roles) as ns:
+        address = {name: f"{ROUNDS_SUBNET}.{k}" for k, name in enumerate(ns, start=1)}
+        endpoint = {r: f"tcp/{address[r]}:7447" for r in ("r1", "r2", "r3")}
+        first = subprocess.Popen(_in(ns["r1"], "router", "--listen", endpoint["r1"]),
+                                 stderr=subprocess.DEVNULL, process_group=0)  # fmt: skip
+        group = first.pid
+        procs: list[subprocess.Popen[bytes]] = []
+        try:
+            for r, upstream in (("r2", "r1"), ("r3", "r2")):
+                argv = _in(ns[r], "router", "--listen", endpoint[r], "--connect", endpoint[upstream])
+                procs.append(subprocess.Popen(argv, stderr=subprocess.DEVNULL, process_group=group))
+            (tmp_path / "out").mkdir()
+            coordinator = subprocess.Popen(
+                _in(ns["control"], "run", "random-60", "--x0-seed", "0", "--t-end", "0.3", "--run-id",
+                    "rounds", "--connect", endpoint["r1"], "--external", "--json", "--out",
+                    str(tmp_path / "out")),
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, process_group=group,
+            )  # fmt: skip
+            procs.append(coordinator)
+            record = _in(ns["control"], "record", "--run-id", "rounds", "--connect", endpoint["r1"],
+                         "--out", str(tmp_path / "out" / "recording.mcap"), "--timeout", "60")  # fmt: skip
+            procs.append(subprocess.Popen(record, stderr=subprocess.DEVNULL, process_group=group))
+            for k, (host, router) in enumerate((("h1", "r1"), ("h2", "r2"), ("h3", "r3")), start=1):
+                argv = _in(ns[host], "agents", "--run-id", "rounds", "--ids", f"{k}/3", "--connect",
+                           endpoint[router], "--timeout", "60", "--logs",
+                           str(tmp_path / f"logs{k}"))  # fmt: skip
+                procs.append(subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                              process_group=group))  # fmt: skip
+            out, err = coordinator.communicate(timeout=300)
+            assert coordinator.returncode == 0, err
+            for p in procs[3:]:
+                assert p.wait(timeout=60) == 0
+        finally:
+            end_group(group, [first, *procs])
+    summary = json.loads(out)
+    assert summary["verification"]["ok"]
+    assert summary["trigger_times"] == exact_trigger_times("random-60", 0.3)
+    timing = summary["timing"]
+    assert timing["rounds"] < timing["events"] and timing["batch_p90"] >= 2  # rounds of several events
