@@ -305,14 +305,15 @@ def test_simulate_verbose_prints_every_agent(capsys: pytest.CaptureFixture[str])
 @pytest.mark.processes
 def test_simulate_random_200_prints_a_short_summary() -> None:
     """`etswarm simulate random-200 --t-end 0.2`: a handful of lines, each under 100 characters,
-    with the broadcasts as min / median / max and nothing on stderr."""
+    the law under the header, the broadcasts as min / median / max and nothing on stderr."""
     proc = run_cli(["simulate", "random-200", "--t-end", "0.2"])
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
     lines = proc.stdout.splitlines()
-    assert len(lines) <= 6 and all(len(line) < LINE_LIMIT for line in lines), lines
+    assert len(lines) <= 7 and all(len(line) < LINE_LIMIT for line in lines), lines
+    assert lines[1] == "law: dynamic", lines[1]
     stats = r"broadcasts: \d+ from 200 agents; per agent min \d+, median [\d.]+, max \d+"
-    assert re.fullmatch(stats, lines[1]), lines[1]
-    assert lines[2].startswith("busiest: ") and lines[2].count("(") == 5
+    assert re.fullmatch(stats, lines[2]), lines[2]
+    assert lines[3].startswith("busiest: ") and lines[3].count("(") == 5
 
 
 @pytest.mark.pure
