@@ -10,7 +10,10 @@ Rules:
    that comes during a normal clean-up is raised once it is done), an interruption that landed
    before the shield went up runs the clean-up again (it is idempotent), and a last-resort alarm
    ends the process (``os._exit``) after a bound, with one line saying what would not stop
-   (SIGALRM, and faulthandler's C watchdog behind it: no Python thread).
+   (SIGALRM, and faulthandler's C watchdog behind it: no Python thread). Only in a process whose
+   shell called :func:`install` (the command line and the members): a program that uses the
+   library (``etswarm.run`` in a notebook) is never ended by it, its clean-ups bounded by their own
+   waits.
 3. At the very end (:func:`leave`), threads that zenoh left behind (its non-daemon handler threads
    of a session that could not close) never keep the interpreter alive: after a bound, one line
    names them and the process exits with its status. Both signals are ignored from there on
@@ -50,6 +53,7 @@ def _raise_for(signum: int) -> None:
 
 _noted: list[int] = []  # signals that came while interrupting was off (rule 1, 2)
 _raise: list[Callable[[int], None]] = [_raise_for]
+_installed: list[bool] = []  # install() ran: this process is an etswarm shell (rule 2's last resort)
 
 
 def _note(signum: int, frame: object) -> None:
@@ -75,6 +79,7 @@ def install(raising: Callable[[int], None] = _raise_for) -> None:
     raises), every later one is only noted."""
     _raise[0] = raising
     _noted.clear()
+    _installed[:] = [True]
     if threading.current_thread() is threading.main_thread():
         for sig in SIGNALS:
             signal.signal(sig, _first)
@@ -89,7 +94,10 @@ def _arm(what: str, status: int, bound: float) -> Callable[[], None]:
     """The last resort of rule 2, without a Python thread: SIGALRM after ``bound`` seconds writes
     the one line and ends the process; should the main thread be stuck in C code and never run
     that handler, faulthandler's own C thread ends it 5 s later (its traceback in the line's
-    place). Returns the disarm."""
+    place). Returns the disarm. Nothing is armed in a process that did not :func:`install`: the
+    library's caller owns its process (its alarm, its stderr, its life)."""
+    if not _installed:
+        return lambda: None
     main = threading.current_thread() is threading.main_thread()
     text = f"etswarm: error: {what} did not stop within {bound:g} s; exiting anyway\n"
     line = text.encode("utf-8", "replace")

@@ -48,8 +48,21 @@ def test_a_clean_up_that_never_ends_is_ended_after_its_bound_with_one_line(stuck
     import subprocess
     import sys
 
-    code = ("import threading, time; from etswarm.bus.shutdown import shielded; "
+    code = ("import threading, time; from etswarm.bus.shutdown import install, shielded; install(); "
             f"shielded(lambda: {stuck}, 'the stuck part', bound=1.0, status=7)")  # fmt: skip
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
     assert proc.returncode == 7
     assert proc.stderr == "etswarm: error: the stuck part did not stop within 1 s; exiting anyway\n"
+
+
+def test_a_library_callers_process_is_never_ended_by_a_slow_clean_up() -> None:
+    """In a program that uses the library (no shell installed the signal handling: etswarm.run in
+    a notebook), a shielded clean-up past its bound is waited for, and the process lives on."""
+    import subprocess
+    import sys
+
+    code = ("import time; from etswarm.bus.shutdown import shielded; "
+            "shielded(lambda: time.sleep(2.0), 'the slow part', bound=0.5, status=7); "
+            "print('alive')")  # fmt: skip
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert (proc.returncode, proc.stdout, proc.stderr) == (0, "alive\n", "")
